@@ -1,0 +1,65 @@
+# liftkit: 3D human pose lifting on LibTorch. One library per top-level folder,
+# dependencies one way: data <- models <- train / eval <- export, the CLI on top.
+cmake_minimum_required(VERSION 3.20)
+project(liftkit VERSION 0.1 LANGUAGES C CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(LIFTKIT_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(LIFTKIT_USE_PCH "Share one precompiled torch header between targets" ON)
+option(LIFTKIT_USE_CCACHE "Use ccache when it is installed" ON)
+
+if(LIFTKIT_USE_CCACHE)
+  find_program(LIFTKIT_CCACHE ccache)
+  if(LIFTKIT_CCACHE)
+    # pch_defines/time_macros let ccache cache translation units that use the PCH.
+    set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env
+        CCACHE_SLOPPINESS=pch_defines,time_macros,include_file_mtime,include_file_ctime
+        ${LIFTKIT_CCACHE})
+    set(CMAKE_C_COMPILER_LAUNCHER ${LIFTKIT_CCACHE})
+  endif()
+endif()
+
+find_package(Torch REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C CXX)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(CLI11 REQUIRED)
+find_package(fmt REQUIRED)
+
+# Warnings for our own code; third-party headers come in as system includes.
+add_library(liftkit_warnings INTERFACE)
+target_compile_options(liftkit_warnings INTERFACE -Wall -Wextra)
+
+# The repository root is the include root: #include "data/dataset.h".
+add_library(liftkit_include INTERFACE)
+target_include_directories(liftkit_include INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+
+# One precompiled <torch/torch.h>, built once and reused by every torch target.
+add_library(liftkit_torch_pch OBJECT cli/pch.cpp)
+target_link_libraries(liftkit_torch_pch PUBLIC torch fmt::fmt liftkit_include liftkit_warnings)
+if(LIFTKIT_USE_PCH)
+  target_precompile_headers(liftkit_torch_pch PRIVATE <torch/torch.h>)
+endif()
+function(liftkit_use_torch target)
+  target_link_libraries(${target} PUBLIC torch)
+  if(LIFTKIT_USE_PCH)
+    target_precompile_headers(${target} REUSE_FROM liftkit_torch_pch)
+  endif()
+endfunction()
+
+add_subdirectory(data)
+add_subdirectory(models)
+# add_subdirectory(train)
+# add_subdirectory(eval)
+add_subdirectory(cli)
+
+if(LIFTKIT_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,22 @@
+// The CLI's subcommand table: each register_* adds its subcommands (and their options)
+// and the closure that runs each; main() parses once, then runs the one that was chosen.
+#pragma once
+
+#include <functional>
+#include <vector>
+
+namespace CLI {
+class App;
+}
+
+namespace liftkit::cli {
+
+struct Command {
+  CLI::App* app;              // the leaf subcommand
+  std::function<void()> run;  // throws liftkit::Error / UsageError
+};
+
+// `root` is the top-level app, `bench` the `liftkit bench` group.
+void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
+
+}  // namespace liftkit::cli

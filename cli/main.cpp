@@ -1,0 +1,59 @@
+// liftkit entry point: parse the command line, set threads, dispatch to one subcommand.
+// Exit codes: 0 success, 1 data/runtime error, 2 usage error.
+#include <malloc.h>
+
+#include <CLI/CLI.hpp>
+#include <iostream>
+#include <thread>
+
+#include <torch/torch.h>
+
+#include "cli/commands.h"
+#include "data/error.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"liftkit: train, evaluate and export 3D human pose lifting models"};
+  app.require_subcommand(1);
+  app.set_help_all_flag("--help-all", "Show help for every subcommand");
+  int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  app.add_option("--threads", threads, "LibTorch intra-op threads (default: all cores)")
+      ->check(CLI::Range(1, 1024));
+
+  CLI::App* bench = app.add_subcommand("bench", "Benchmarks: throughput and memory");
+  bench->require_subcommand(1);
+
+  std::vector<liftkit::cli::Command> commands;
+  liftkit::cli::register_data_commands(app, *bench, commands);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 2;
+  }
+
+  at::set_num_threads(threads);
+  try {
+    for (const auto& command : commands) {
+      if (command.app->parsed()) {
+        command.run();
+        return 0;
+      }
+    }
+    std::cerr << "error: no command given; see liftkit --help\n";
+    return 2;
+  } catch (const liftkit::UsageError& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 2;
+  } catch (const liftkit::Error& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 1;
+  }
+}

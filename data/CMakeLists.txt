@@ -1,0 +1,15 @@
+# liftkit_data: the liftkit-pose format, Human3.6M geometry, synthetic data, samplers.
+# Torch-free; HDF5 is private to this library.
+add_library(liftkit_data
+  array.cpp
+  dataset_io.cpp
+  validate.cpp
+  camera.cpp
+  h36m.cpp
+  synth.cpp
+  sampler.cpp
+  bench_data.cpp
+)
+target_link_libraries(liftkit_data
+  PUBLIC liftkit_include
+  PRIVATE liftkit_warnings HDF5::HDF5 Eigen3::Eigen fmt::fmt)

@@ -1,0 +1,1 @@
+# liftkit_eval: added by its issue.

@@ -1,0 +1,8 @@
+# liftkit_models: the model families behind one contract (models/model.h).
+add_library(liftkit_models
+  registry.cpp
+  temporal_model.cpp
+  layers.cpp
+)
+target_link_libraries(liftkit_models PUBLIC liftkit_data liftkit_include PRIVATE liftkit_warnings fmt::fmt)
+liftkit_use_torch(liftkit_models)

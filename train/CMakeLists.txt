@@ -1,0 +1,1 @@
+# liftkit_train: added by its issue.
