@@ -9,6 +9,7 @@ add_library(liftkit_data
   synth.cpp
   sampler.cpp
   bench_data.cpp
+  predictions.cpp
 )
 target_link_libraries(liftkit_data
   PUBLIC liftkit_include
