@@ -55,8 +55,8 @@ endfunction()
 
 add_subdirectory(data)
 add_subdirectory(models)
-# add_subdirectory(train)
-# add_subdirectory(eval)
+add_subdirectory(train)
+add_subdirectory(eval)
 add_subdirectory(cli)
 
 if(LIFTKIT_BUILD_TESTS)

@@ -1,6 +1,15 @@
 add_executable(liftkit
   main.cpp
   data_commands.cpp
+  train_commands.cpp
+  eval_commands.cpp
 )
-target_link_libraries(liftkit PRIVATE liftkit_data CLI11::CLI11 fmt::fmt liftkit_warnings liftkit_include)
+target_link_libraries(liftkit PRIVATE liftkit_data liftkit_models CLI11::CLI11 fmt::fmt
+                      liftkit_warnings liftkit_include)
+if(TARGET liftkit_train)
+  target_link_libraries(liftkit PRIVATE liftkit_train)
+endif()
+if(TARGET liftkit_eval)
+  target_link_libraries(liftkit PRIVATE liftkit_eval)
+endif()
 liftkit_use_torch(liftkit)

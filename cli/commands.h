@@ -18,5 +18,9 @@ struct Command {
 
 // `root` is the top-level app, `bench` the `liftkit bench` group.
 void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
+// `liftkit train`, `liftkit models`, `liftkit bench train`, `liftkit bench eval`.
+void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
+// `liftkit eval`.
+void register_eval_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
 
 }  // namespace liftkit::cli

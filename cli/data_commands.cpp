@@ -1,5 +1,231 @@
-// placeholder: being written
+// `liftkit data inspect|synth|cameras` and `liftkit bench data`: thin wrappers over the
+// data library; every check that can be a CLI11 validator is one, so bad options exit 2.
+#include <fmt/format.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <iostream>
+#include <limits>
+#include <memory>
+#include <string>
+#include <system_error>
+#include <vector>
+
 #include "cli/commands.h"
+#include "data/bench_data.h"
+#include "data/dataset.h"
+#include "data/error.h"
+#include "data/h36m.h"
+#include "data/synth.h"
+
 namespace liftkit::cli {
-void register_data_commands(CLI::App&, CLI::App&, std::vector<Command>&) {}
+namespace {
+
+namespace fs = std::filesystem;
+
+// write_dataset cleans up after itself, but a missing directory deserves a plain message.
+void require_output_directory(const std::string& path) {
+  const fs::path parent = fs::path(path).parent_path();
+  if (parent.empty()) return;  // the current directory
+  std::error_code ec;
+  if (!fs::is_directory(parent, ec))
+    throw Error(fmt::format("{}: cannot write: directory {} does not exist", path,
+                            parent.string()));
 }
+
+// "1.2 MB": decimal megabytes, as file managers show them.
+std::string file_size_string(const std::string& path) {
+  std::error_code ec;
+  const auto bytes = fs::file_size(path, ec);
+  if (ec) return "size unknown";
+  return fmt::format("{:.1f} MB", static_cast<double>(bytes) / 1e6);
+}
+
+// "7 subjects, 210 actions, 4 cameras per subject, 126000 frames".
+// Frames count each action once (per camera they are the same), the 2D length.
+std::string dataset_counts(const data::Dataset& dataset) {
+  size_t actions = 0, max_cameras = 0;
+  int64_t frames = 0;
+  for (const auto& [name, subject] : dataset.subjects) {
+    actions += subject.actions.size();
+    max_cameras = std::max(max_cameras, subject.cameras.size());
+    for (const auto& [action_name, action] : subject.actions) frames += action.num_frames();
+  }
+  return fmt::format("{} subjects, {} actions, {} cameras per subject, {} frames",
+                     dataset.subjects.size(), actions, max_cameras, frames);
+}
+
+// ---- JSON for `data cameras --json` (numbers only, ids and names are plain ASCII) ----
+
+std::string json_string(const std::string& s) {
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') out += '\\';
+    out += c;
+  }
+  return out + "\"";
+}
+
+// fmt's "{}" prints the shortest text that reads back as the same float.
+template <size_t N>
+std::string json_floats(const std::array<float, N>& values) {
+  std::string out = "[";
+  for (size_t i = 0; i < N; ++i) {
+    LIFTKIT_ASSERT(std::isfinite(values[i]), "camera parameters must be finite for JSON");
+    out += fmt::format("{}{}", i ? ", " : "", values[i]);
+  }
+  return out + "]";
+}
+
+std::string camera_json(const data::Camera& cam) {
+  return fmt::format(
+      "{{\"id\": {}, \"res_w\": {}, \"res_h\": {}, \"focal_length\": {}, \"center\": {}, "
+      "\"radial_distortion\": {}, \"tangential_distortion\": {}, \"orientation\": {}, "
+      "\"translation\": {}}}",
+      json_string(cam.id), cam.res_w, cam.res_h, json_floats(cam.focal_length),
+      json_floats(cam.center), json_floats(cam.radial_distortion),
+      json_floats(cam.tangential_distortion), json_floats(cam.orientation),
+      json_floats(cam.translation));
+}
+
+template <size_t N>
+std::string text_floats(const std::array<float, N>& values) {
+  std::string out = "(";
+  for (size_t i = 0; i < N; ++i) out += fmt::format("{}{:g}", i ? ", " : "", values[i]);
+  return out + ")";
+}
+
+void print_cameras(const std::vector<std::string>& subjects, bool json) {
+  if (json) {
+    std::string out = "{\n";
+    for (size_t s = 0; s < subjects.size(); ++s) {
+      out += fmt::format("  {}: [\n", json_string(subjects[s]));
+      const auto cameras = data::h36m_cameras(subjects[s]);
+      for (size_t c = 0; c < cameras.size(); ++c)
+        out += fmt::format("    {}{}\n", camera_json(cameras[c]), c + 1 < cameras.size() ? "," : "");
+      out += fmt::format("  ]{}\n", s + 1 < subjects.size() ? "," : "");
+    }
+    std::cout << out << "}\n";
+    return;
+  }
+  for (const auto& subject : subjects) {
+    std::cout << subject << "\n";
+    for (const auto& cam : data::h36m_cameras(subject)) {
+      std::cout << fmt::format(
+          "  {}  {}x{} px  focal_length {}  center {}  radial {}  tangential {}\n"
+          "            orientation (w,x,y,z) {}  translation_m {}\n",
+          cam.id, cam.res_w, cam.res_h, text_floats(cam.focal_length), text_floats(cam.center),
+          text_floats(cam.radial_distortion), text_floats(cam.tangential_distortion),
+          text_floats(cam.orientation), text_floats(cam.translation));
+    }
+  }
+}
+
+const CLI::Range kPositiveInt64(int64_t{1}, std::numeric_limits<int64_t>::max());
+
+}  // namespace
+
+void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out) {
+  CLI::App* data_app = root.add_subcommand("data", "Datasets: inspect, synthesize, cameras");
+  data_app->require_subcommand(1);
+  const std::vector<std::string> known_subjects = data::h36m_subjects();
+
+  {  // data inspect FILE
+    auto path = std::make_shared<std::string>();
+    CLI::App* app = data_app->add_subcommand("inspect", "Validate a liftkit-pose file and summarize it");
+    // No CLI::ExistingFile: a missing dataset is a data error (exit 1), reported by the reader.
+    app->add_option("file", *path, "liftkit-pose HDF5 file")->required();
+    out.push_back({app, [path] {
+                     const data::Dataset dataset = data::read_dataset(*path);
+                     std::cout << data::summarize(dataset, *path);
+                   }});
+  }
+
+  {  // data synth --out FILE
+    struct Options {
+      std::string out;
+      data::SynthOptions synth;
+    };
+    auto opt = std::make_shared<Options>();
+    CLI::App* app = data_app->add_subcommand(
+        "synth", "Write procedural Human3.6M-format data (real cameras, synthetic motion)");
+    app->add_option("--out", opt->out, "output liftkit-pose HDF5 file")->required();
+    app->add_option("--subjects", opt->synth.subjects, "comma-separated subjects (default: all 7)")
+        ->delimiter(',')
+        ->check(CLI::IsMember(known_subjects));
+    app->add_option("--frames", opt->synth.frames, "frames per action sequence")
+        ->check(kPositiveInt64)
+        ->capture_default_str();
+    app->add_option("--seed", opt->synth.seed, "random seed")->capture_default_str();
+    app->add_option("--noise-px", opt->synth.noise_px, "std of 2D pixel noise (> 0 adds outliers)")
+        ->check(CLI::NonNegativeNumber)
+        ->capture_default_str();
+    app->add_option("--fps", opt->synth.fps, "frame rate, frames per second")
+        ->check(CLI::PositiveNumber)
+        ->capture_default_str();
+    out.push_back({app, [opt] {
+                     require_output_directory(opt->out);
+                     const data::Dataset dataset = data::synthesize(opt->synth);
+                     data::write_dataset(dataset, opt->out);
+                     std::cout << fmt::format("wrote {}: {}, {} fps, {}\n", opt->out,
+                                              dataset_counts(dataset), dataset.fps,
+                                              file_size_string(opt->out));
+                   }});
+  }
+
+  {  // data cameras [--subject S] [--json]
+    struct Options {
+      std::string subject;
+      bool json = false;
+    };
+    auto opt = std::make_shared<Options>();
+    CLI::App* app = data_app->add_subcommand(
+        "cameras", "Print the built-in Human3.6M camera parameters (translation in metres)");
+    app->add_option("--subject", opt->subject, "only this subject (default: all)")
+        ->check(CLI::IsMember(known_subjects));
+    app->add_flag("--json", opt->json, "JSON: {subject: [camera, ...]}");
+    out.push_back({app, [opt, known_subjects] {
+                     print_cameras(opt->subject.empty() ? known_subjects
+                                                        : std::vector<std::string>{opt->subject},
+                                   opt->json);
+                   }});
+  }
+
+  {  // bench data [--data FILE]
+    struct Options {
+      std::string data;
+      data::BenchDataOptions bench;
+    };
+    auto opt = std::make_shared<Options>();
+    CLI::App* app = bench.add_subcommand("data", "Throughput of training-batch assembly");
+    app->add_option("--data", opt->data,
+                    "liftkit-pose file with 3D (default: synthetic, 7 subjects, 600 frames, seed 1)")
+        ->check(CLI::ExistingFile);
+    app->add_option("--batches", opt->bench.batches, "timed batches per repeat")
+        ->check(kPositiveInt64)
+        ->capture_default_str();
+    app->add_option("--batch-size", opt->bench.batch_size, "chunks per batch")
+        ->check(kPositiveInt64)
+        ->capture_default_str();
+    out.push_back({app, [opt] {
+                     data::Dataset dataset;
+                     if (opt->data.empty()) {
+                       data::SynthOptions synth;  // all subjects
+                       synth.frames = 600;
+                       synth.seed = 1;
+                       dataset = data::synthesize(synth);
+                       std::cout << "data: synthetic, " << dataset_counts(dataset) << "\n";
+                     } else {
+                       dataset = data::read_dataset(opt->data);
+                       std::cout << "data: " << opt->data << ", " << dataset_counts(dataset) << "\n";
+                     }
+                     data::bench_data(dataset, opt->bench, std::cout);
+                   }});
+  }
+}
+
+}  // namespace liftkit::cli

@@ -12,6 +12,11 @@
 #include "data/error.h"
 
 int main(int argc, char** argv) {
+  // Keep freed activation blocks (tens of MB each) in the heap for the next training step
+  // instead of returning them to the kernel: a fresh mmap of a [9216, 1024] float block
+  // costs ~60 ms of page faults, a reused one < 1 ms.
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   CLI::App app{"liftkit: train, evaluate and export 3D human pose lifting models"};
   app.require_subcommand(1);
   app.set_help_all_flag("--help-all", "Show help for every subcommand");
@@ -24,6 +29,8 @@ int main(int argc, char** argv) {
 
   std::vector<liftkit::cli::Command> commands;
   liftkit::cli::register_data_commands(app, *bench, commands);
+  liftkit::cli::register_train_commands(app, *bench, commands);
+  liftkit::cli::register_eval_commands(app, *bench, commands);
 
   try {
     app.parse(argc, argv);

@@ -6,7 +6,7 @@ add_library(liftkit_data
   validate.cpp
   camera.cpp
   h36m.cpp
-  synth.cpp
+  synth.cpp synth_motion.cpp synth_blocks.cpp synth_actions.cpp
   sampler.cpp
   bench_data.cpp
   predictions.cpp

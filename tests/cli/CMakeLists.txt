@@ -1,0 +1,3 @@
+# End-to-end tests of the real liftkit binary (exit codes, messages, data subcommands).
+add_test(NAME cli COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py
+                          $<TARGET_FILE:liftkit>)
