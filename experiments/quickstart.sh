@@ -1,11 +1,24 @@
 #!/usr/bin/env bash
 # The main job on the embedded default: synthesize a small Human3.6M-format dataset,
-# inspect it, and draw training batches from it.
+# inspect it, draw training batches from it, train configs/smoke.toml on it, evaluate
+# the best checkpoint and print the per-action table. A few minutes on 2 cores.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bin="${LIFTKIT_BIN:-$root/build/cli/liftkit}"
 run="${LIFTKIT_RUN_DIR:-$root/runs/quickstart}"
 mkdir -p "$run"
-"$bin" data synth --out "$run/synth.h5" --frames 300 --seed 1 --noise-px 2
-"$bin" data inspect "$run/synth.h5"
-"$bin" bench data --data "$run/synth.h5" --batches 20
+data="$run/synth.h5"
+
+echo "== 1/5 synthesize Human3.6M-format data"
+"$bin" data synth --out "$data" --subjects S1,S5,S9,S11 --frames 120 --seed 1
+echo "== 2/5 inspect it"
+"$bin" data inspect "$data" | head -n 16
+echo "== 3/5 sampler throughput"
+"$bin" bench data --data "$data" --batches 10
+echo "== 4/5 train configs/smoke.toml"
+rm -rf "$run/smoke"
+"$bin" train --config "$root/configs/smoke.toml" --data "$data" --out "$run/smoke"
+echo "== 5/5 evaluate on S9 and S11"
+"$bin" eval --checkpoint "$run/smoke/best.pt" --data "$data" --subjects S9,S11 \
+    --json "$run/smoke/eval.json"
+echo "run directory: $run/smoke (config.toml, metrics.csv, loss.svg, last.pt, best.pt, eval.json)"

@@ -1,0 +1,197 @@
+// `liftkit train`, `liftkit models`, `liftkit bench train` and `liftkit bench eval`: thin
+// wrappers over the train library (and eval's bench_eval); option checks that can be
+// CLI11 validators are, so bad options exit 2.
+#include <fmt/format.h>
+
+#include <CLI/CLI.hpp>
+#include <ctime>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "cli/commands.h"
+#include "data/dataset.h"
+#include "data/error.h"
+#include "eval/bench_eval.h"
+#include "train/bench_train.h"
+#include "train/config.h"
+#include "train/model_table.h"
+#include "train/trainer.h"
+
+namespace liftkit::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+// "cpu", "cuda" or "cuda:N"; CUDA only when this LibTorch build has a usable device.
+torch::Device parse_device(const std::string& name) {
+  if (name == "cpu") return torch::kCPU;
+  if (name == "cuda" || name.rfind("cuda:", 0) == 0) {
+    if (!torch::cuda::is_available())
+      throw UsageError("--device " + name + ": this LibTorch build has no usable CUDA device");
+    return torch::Device(name);
+  }
+  throw UsageError("--device " + name + ": expected cpu, cuda or cuda:N");
+}
+
+// The shipped configs directory, or "" when it cannot be found (bare names then fail
+// with a clear message in resolve_config_path).
+std::string configs_dir_or_empty() {
+  try {
+    return train::find_configs_dir();
+  } catch (const Error&) {
+    return "";
+  }
+}
+
+// A config path (or a bare shipped name) with --set overrides, and --data recorded in it so
+// the resolved config saved with the run names the data actually used.
+train::RunConfig load_cli_config(const std::string& config, const std::vector<std::string>& sets,
+                                 const std::string& data_path, std::string* resolved_path = nullptr) {
+  const std::string path = train::resolve_config_path(config, configs_dir_or_empty());
+  if (resolved_path) *resolved_path = path;
+  train::RunConfig cfg = train::load_config(path, sets);
+  if (!data_path.empty()) cfg.data.path = data_path;
+  return cfg;
+}
+
+// runs/<config name>-YYYYmmdd-HHMMSS
+std::string default_run_dir(const std::string& config_path) {
+  const std::time_t now = std::time(nullptr);
+  std::tm local{};
+  localtime_r(&now, &local);
+  char stamp[32];
+  std::strftime(stamp, sizeof stamp, "%Y%m%d-%H%M%S", &local);
+  return "runs/" + fs::path(config_path).stem().string() + "-" + stamp;
+}
+
+struct TrainArgs {
+  std::string config, data, out, resume, device = "cpu";
+  std::vector<std::string> sets;
+};
+
+void run_train(const TrainArgs& a) {
+  train::TrainOptions options;
+  options.device = parse_device(a.device);
+  train::RunConfig cfg;
+  if (!a.resume.empty()) {
+    if (!a.config.empty())
+      throw UsageError("--resume uses the run's saved config; change keys with --set instead of --config");
+    if (!a.out.empty()) throw UsageError("--resume continues in RUN_DIR itself; drop --out");
+    cfg = train::resume_config(a.resume, a.sets);
+    if (!a.data.empty()) cfg.data.path = a.data;
+    options.run_dir = a.resume;
+    options.resume = true;
+  } else {
+    if (a.config.empty()) throw UsageError("train: --config is required (or --resume RUN_DIR)");
+    std::string path;
+    cfg = load_cli_config(a.config, a.sets, a.data, &path);
+    options.run_dir = a.out.empty() ? default_run_dir(path) : a.out;
+  }
+  std::string source;
+  const data::Dataset dataset = train::load_run_data(cfg.data, "", source);
+  train::train(cfg, dataset, source, options, std::cout);
+  std::cout << "run directory: " << options.run_dir << " (last.pt, best.pt, metrics.csv, loss.svg)\n";
+}
+
+}  // namespace
+
+void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out) {
+  // ---- liftkit train ----
+  auto train_args = std::make_shared<TrainArgs>();
+  CLI::App* train_app = root.add_subcommand("train", "Train a lifting model from a TOML config");
+  train_app->add_option("--config", train_args->config,
+                        "Run config (TOML file, or a shipped name such as videopose3d_27f)");
+  train_app->add_option("--data", train_args->data,
+                        "liftkit-pose HDF5 file (default: the config's data.path, else synthetic data)")
+      ->check(CLI::ExistingFile);
+  train_app->add_option("--out", train_args->out, "Run directory (default: runs/<config>-<time>)");
+  train_app->add_option("--set", train_args->sets, "Override a config key: table.key=value (repeatable)");
+  train_app->add_option("--resume", train_args->resume, "Continue the run in RUN_DIR from its last.pt")
+      ->check(CLI::ExistingDirectory);
+  train_app->add_option("--device", train_args->device, "cpu or cuda")->capture_default_str();
+  out.push_back(Command{train_app, [train_args] { run_train(*train_args); }});
+
+  // ---- liftkit models ----
+  auto configs_dir = std::make_shared<std::string>();
+  CLI::App* models_app = root.add_subcommand(
+      "models", "List the shipped configs: family, receptive field, parameters, FLOPs");
+  models_app->add_option("--configs", *configs_dir, "Configs directory (default: the shipped configs/)")
+      ->check(CLI::ExistingDirectory);
+  out.push_back(Command{models_app, [configs_dir] {
+                          train::list_models(configs_dir->empty() ? train::find_configs_dir() : *configs_dir,
+                                             std::cout);
+                        }});
+
+  // ---- liftkit bench train ----
+  struct BenchTrainArgs {
+    std::string config, data, device = "cpu";
+    std::vector<std::string> sets;
+    train::BenchTrainOptions options;
+  };
+  auto bt = std::make_shared<BenchTrainArgs>();
+  CLI::App* bench_train_app =
+      bench.add_subcommand("train", "Training throughput: sampler + forward + backward + Adam per step");
+  bench_train_app->add_option("--config", bt->config, "Run config (file or shipped name)")->required();
+  bench_train_app->add_option("--data", bt->data, "liftkit-pose HDF5 file (default: as `train`)")
+      ->check(CLI::ExistingFile);
+  bench_train_app->add_option("--batches", bt->options.batches, "Timed steps")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{1}, int64_t{1000000}));
+  bench_train_app->add_option("--warmup", bt->options.warmup, "Untimed steps first")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{0}, int64_t{1000000}));
+  bench_train_app->add_option("--set", bt->sets, "Override a config key: table.key=value (repeatable)");
+  bench_train_app->add_option("--device", bt->device, "cpu or cuda")->capture_default_str();
+  out.push_back(Command{bench_train_app, [bt] {
+                          const train::RunConfig cfg = load_cli_config(bt->config, bt->sets, bt->data);
+                          train::BenchTrainOptions options = bt->options;
+                          options.device = parse_device(bt->device);
+                          std::string source;
+                          const data::Dataset dataset = train::load_run_data(cfg.data, "", source);
+                          train::bench_train(cfg, dataset, source, options, std::cout);
+                        }});
+
+  // ---- liftkit bench eval ----
+  struct BenchEvalArgs {
+    std::string config, data;
+    std::vector<std::string> sets;
+    eval::BenchEvalOptions options;
+  };
+  auto be = std::make_shared<BenchEvalArgs>();
+  CLI::App* bench_eval_app =
+      bench.add_subcommand("eval", "Evaluation throughput and memory of a config's Dense model");
+  bench_eval_app->add_option("--config", be->config, "Run config (file or shipped name)")->required();
+  bench_eval_app->add_option("--data", be->data,
+                             "liftkit-pose HDF5 file: only its joint count is used (default 17)")
+      ->check(CLI::ExistingFile);
+  bench_eval_app->add_option("--frames", be->options.frames, "Timed sequence length")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{1}, int64_t{100000000}));
+  bench_eval_app->add_option("--long-frames", be->options.long_frames,
+                             "Frames of the untimed peak-memory pass (0 skips it)")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{0}, int64_t{100000000}));
+  bench_eval_app->add_option("--repeats", be->options.repeats, "Timed repeats (median reported)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
+  bench_eval_app->add_option("--set", be->sets, "Override a config key: table.key=value (repeatable)");
+  out.push_back(Command{bench_eval_app, [be] {
+                          const train::RunConfig cfg = load_cli_config(be->config, be->sets, "");
+                          models::ModelConfig model = cfg.model;
+                          model.num_joints_in = model.num_joints_out = 17;
+                          if (!be->data.empty()) {
+                            const data::Dataset dataset = data::read_dataset(be->data);
+                            model = train::model_config_for(cfg, dataset);
+                          }
+                          eval::BenchEvalOptions options = be->options;
+                          options.seed = cfg.train.seed;
+                          eval::bench_eval(model, options, std::cout);
+                        }});
+}
+
+}  // namespace liftkit::cli

@@ -1,0 +1,39 @@
+// Accumulates error sums per action group over the windows of whole sequences, so that
+// evaluation memory never grows with the dataset.
+#pragma once
+
+#include <map>
+#include <string>
+
+#include <torch/torch.h>
+
+#include "eval/report.h"
+
+namespace liftkit::eval {
+
+class MetricAccumulator {
+ public:
+  // full_metrics off: MPJPE only (cheap per-epoch validation).
+  explicit MetricAccumulator(bool full_metrics = true) : full_metrics_(full_metrics) {}
+
+  // Starts a sequence (one camera of one action); its errors go to the group
+  // data::action_group(action). Velocities are never taken across sequences.
+  void begin_sequence(const std::string& action);
+
+  // The next W >= 1 frames of the current sequence, in metres, any floating dtype and
+  // device; per-frame errors in that dtype, summed in float64, in millimetres. Windows must be
+  // consecutive: the velocity across the boundary uses the previous window's last frame.
+  // pred_m, target_m: [W, J, 3]
+  void add(const torch::Tensor& pred_m, const torch::Tensor& target_m);
+
+  bool full_metrics() const { return full_metrics_; }
+  const std::map<std::string, GroupSums>& groups() const { return groups_; }
+
+ private:
+  bool full_metrics_;
+  std::map<std::string, GroupSums> groups_;
+  GroupSums* current_ = nullptr;
+  torch::Tensor last_pred_mm_, last_target_mm_;  // [1, J, 3], undefined at a sequence start
+};
+
+}  // namespace liftkit::eval

@@ -1,0 +1,157 @@
+// bench_eval: median-of-repeats timing of the evaluation path on a synthetic sequence.
+#include "eval/bench_eval.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <fstream>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "data/error.h"
+#include "data/sampler.h"
+#include "eval/evaluate.h"
+#include "eval/predict.h"
+
+namespace liftkit::eval {
+namespace {
+
+// A field of /proc/self/status in MiB ("VmHWM", "VmRSS"); 0 when unreadable.
+double proc_status_mb(const std::string& field) {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind(field + ":", 0) == 0) return std::stod(line.substr(field.size() + 1)) / 1024.0;
+  }
+  return 0.0;
+}
+
+// Resets VmHWM to the current RSS (Linux >= 4.0); false when not permitted.
+bool reset_peak_rss() {
+  std::ofstream out("/proc/self/clear_refs");
+  out << "5";
+  out.flush();
+  return static_cast<bool>(out);
+}
+
+// One synthetic sequence: inputs uniform in [-1, 1], targets ~0.2 m around the root.
+data::SequenceSet random_sequence(int64_t frames, int joints, uint64_t seed) {
+  torch::manual_seed(seed);
+  data::SequenceSet set;
+  set.num_joints = joints;
+  set.sequences.push_back({"S0", "Bench", "cam", 0, frames});
+  const auto x = torch::rand({frames, joints, 2}) * 2 - 1;
+  const auto y = torch::randn({frames, joints, 3}) * 0.2;
+  set.inputs_2d.assign(x.data_ptr<float>(), x.data_ptr<float>() + x.numel());
+  set.targets_3d.assign(y.data_ptr<float>(), y.data_ptr<float>() + y.numel());
+  set.root_3d.assign(static_cast<size_t>(frames) * 3, 0.0f);
+  return set;
+}
+
+// Median seconds of `repeats` timed runs of each of two workloads after one warm-up run of
+// each; runs alternate so that background load affects both alike.
+template <class A, class B>
+std::pair<double, double> median_seconds(int repeats, A&& run_a, B&& run_b) {
+  run_a();  // warm-up: first-touch allocations, thread pool start
+  run_b();
+  std::vector<double> a, b;
+  auto time = [](auto&& run) {
+    const auto t0 = std::chrono::steady_clock::now();
+    run();
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  for (int i = 0; i < repeats; ++i) {
+    a.push_back(time(run_a));
+    b.push_back(time(run_b));
+  }
+  std::sort(a.begin(), a.end());
+  std::sort(b.begin(), b.end());
+  return {a[a.size() / 2], b[b.size() / 2]};
+}
+
+}  // namespace
+
+BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOptions& options,
+                           std::ostream& out) {
+  if (options.frames < 1 || options.repeats < 1 || options.window_frames < 1 ||
+      options.long_frames < 0)
+    throw UsageError(fmt::format(
+        "bench eval: expected frames >= 1, repeats >= 1, window_frames >= 1 and "
+        "long_frames >= 0, got {}, {}, {}, {}",
+        options.frames, options.repeats, options.window_frames, options.long_frames));
+
+  torch::manual_seed(options.seed);
+  auto model = models::make_model(cfg, models::Variant::Dense);
+  model->eval();
+  const int64_t R = model->receptive_field();
+  const int J = static_cast<int>(cfg.num_joints_in);
+  if (cfg.num_joints_out != cfg.num_joints_in)
+    throw UsageError("bench eval: needs num_joints_in == num_joints_out (targets are random poses)");
+
+  EvalOptions eval_options;
+  eval_options.tta = false;
+  eval_options.window_frames = options.window_frames;
+
+  const auto set = random_sequence(options.frames, J, options.seed);
+  const double baseline_mb = proc_status_mb("VmRSS");
+  BenchEvalResult result;
+  result.peak_reset = reset_peak_rss();
+
+  // (a) The windowed Dense forward alone, on the iterator's padded inputs.
+  data::SequenceIterator iterator(set, model->pad(), model->causal_shift());
+  data::EvalSequence seq;
+  iterator.next(seq);
+  const auto inputs = torch::from_blob(seq.inputs.data(), {options.frames + R - 1, J, 2});
+  auto forward = [&] {
+    c10::InferenceMode no_autograd;
+    for (int64_t s = 0; s < options.frames; s += options.window_frames) {
+      const int64_t w = std::min(options.window_frames, options.frames - s);
+      const auto pred = predict_window(model, inputs.narrow(0, s, w + R - 1), torch::Tensor());
+      LIFTKIT_ASSERT(pred.size(0) == w, "forward returned the wrong number of frames");
+    }
+  };
+  // (b) evaluate(): windows, forward and the four metrics, as `liftkit eval` runs them.
+  auto evaluation = [&] {
+    const auto report = evaluate(model, set, eval_options);
+    LIFTKIT_ASSERT(report.total_frames() == options.frames, "evaluate skipped frames");
+  };
+  const auto [forward_s, evaluate_s] = median_seconds(options.repeats, forward, evaluation);
+  result.peak_rss_mb = proc_status_mb("VmHWM");
+
+  const double flops = models::dense_flops_per_frame(cfg);
+  const double frames = static_cast<double>(options.frames);
+  result.forward_fps = frames / forward_s;
+  result.evaluate_fps = frames / evaluate_s;
+  result.forward_gflops = flops * result.forward_fps / 1e9;
+  result.evaluate_gflops = flops * result.evaluate_fps / 1e9;
+
+  if (options.long_frames > 0) {
+    const auto long_set = random_sequence(options.long_frames, J, options.seed + 1);
+    if (result.peak_reset) result.peak_reset = reset_peak_rss();
+    const auto report = evaluate(model, long_set, eval_options);
+    LIFTKIT_ASSERT(report.total_frames() == options.long_frames, "evaluate skipped frames");
+    result.long_peak_rss_mb = proc_status_mb("VmHWM");
+  }
+
+  out << fmt::format(
+      "bench eval: {}, {} parameters, {} channels, {} threads, TTA off, window {} frames\n",
+      model_name(cfg.family, R), models::count_parameters(*model), cfg.channels,
+      at::get_num_threads(), options.window_frames);
+  out << fmt::format("  {}-frame sequence, median of {} after a warm-up:\n", options.frames,
+                     options.repeats);
+  out << fmt::format("    dense forward        {:9.0f} frames/s  {:7.1f} GFLOP/s\n",
+                     result.forward_fps, result.forward_gflops);
+  out << fmt::format("    evaluate (+metrics)  {:9.0f} frames/s  {:7.1f} GFLOP/s\n",
+                     result.evaluate_fps, result.evaluate_gflops);
+  out << fmt::format("  peak memory (VmHWM{}): {:.0f} MiB for {} frames", 
+                     result.peak_reset ? "" : ", cumulative: reset not permitted",
+                     result.peak_rss_mb, options.frames);
+  if (options.long_frames > 0)
+    out << fmt::format(", {:.0f} MiB for {} frames", result.long_peak_rss_mb, options.long_frames);
+  out << fmt::format(" (RSS before: {:.0f} MiB)\n", baseline_mb);
+  return result;
+}
+
+}  // namespace liftkit::eval

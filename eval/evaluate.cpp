@@ -1,0 +1,253 @@
+// evaluate(): sequences one at a time, each in windows of window_frames outputs, so that
+// memory stays bounded however long the sequences and however large the dataset.
+#include "eval/evaluate.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <algorithm>
+#include <map>
+#include <set>
+#include <utility>
+
+#include "data/error.h"
+#include "eval/accumulator.h"
+#include "eval/predict.h"
+
+namespace liftkit::eval {
+namespace {
+
+torch::Device model_device(models::LiftingModel& model) {
+  for (const auto& p : model->parameters()) return p.device();
+  for (const auto& b : model->buffers()) return b.device();
+  return torch::kCPU;
+}
+
+// Restores the model's training flag however evaluation ends.
+class EvalModeGuard {
+ public:
+  explicit EvalModeGuard(models::LiftingModel& model)
+      : model_(model), was_training_(model->is_training()) {
+    model_->eval();
+  }
+  ~EvalModeGuard() { model_->train(was_training_); }
+  EvalModeGuard(const EvalModeGuard&) = delete;
+  EvalModeGuard& operator=(const EvalModeGuard&) = delete;
+
+ private:
+  models::LiftingModel& model_;
+  bool was_training_;
+};
+
+// Per-(subject, action) prediction buffers, cameras in the order met.
+struct PendingRecord {
+  std::vector<std::string> cameras;
+  int64_t frames = -1;
+  std::vector<float> predictions, targets;  // [C * T * J * 3]
+};
+
+}  // namespace
+
+torch::Device parse_device(const std::string& name) {
+  if (name == "cpu") return torch::kCPU;
+  if (name == "cuda" || name.rfind("cuda:", 0) == 0) {
+    if (!torch::cuda::is_available())
+      throw UsageError("--device " + name + ": no CUDA device is available to this LibTorch build");
+    try {
+      return torch::Device(name);
+    } catch (const c10::Error&) {
+      throw UsageError("--device " + name + ": expected cuda or cuda:N");
+    }
+  }
+  throw UsageError("--device " + name + ": expected cpu, cuda or cuda:N");
+}
+
+EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
+                    const EvalOptions& options, std::vector<data::PredictionRecord>* predictions) {
+  const auto& cfg = model->config();
+  const int64_t R = model->receptive_field();
+  const int J = set.num_joints;
+  if (options.window_frames < 1)
+    throw UsageError(fmt::format("evaluation window: expected >= 1 output frames, got {}",
+                                 options.window_frames));
+  if (!set.has_3d()) throw Error("evaluation needs 3D targets, but the sequences have none");
+  if (cfg.num_joints_in != J || cfg.num_joints_out != J)
+    throw Error(fmt::format("model {} maps {} to {} joints, but the data has {} joints",
+                            model_name(cfg.family, R), cfg.num_joints_in, cfg.num_joints_out, J));
+  LIFTKIT_ASSERT(R % 2 == 1, "receptive field must be odd, got " + std::to_string(R));
+
+  EvalReport report;
+  report.model_name = model_name(cfg.family, R);
+  report.parameters = models::count_parameters(*model);
+  report.receptive_field = R;
+  report.tta = options.tta;
+  report.full_metrics = options.full_metrics;
+
+  const torch::Device device = model_device(model);
+  const auto perm = options.tta
+                        ? mirror_permutation(J, set.joints_left, set.joints_right, device)
+                        : torch::Tensor();
+  EvalModeGuard mode(model);
+  c10::InferenceMode no_autograd;
+
+  MetricAccumulator accumulator(options.full_metrics);
+  std::map<std::pair<std::string, std::string>, PendingRecord> pending;
+  std::vector<std::pair<std::string, std::string>> record_order;
+
+  data::SequenceIterator sequences(set, model->pad(), model->causal_shift());
+  data::EvalSequence seq;
+  while (sequences.next(seq)) {
+    const int64_t T = seq.frames;
+    LIFTKIT_ASSERT(seq.sequence != nullptr && seq.targets != nullptr && T >= 1,
+                   "SequenceIterator returned an empty or target-less sequence");
+    LIFTKIT_ASSERT(static_cast<int64_t>(seq.inputs.size()) == (T + R - 1) * J * 2,
+                   fmt::format("padded inputs of {} floats, expected (T + R - 1) * J * 2 = {}",
+                               seq.inputs.size(), (T + R - 1) * J * 2));
+    accumulator.begin_sequence(seq.sequence->action);
+    // Views of the iterator's buffers: no copies on the CPU.
+    const auto inputs = torch::from_blob(seq.inputs.data(), {T + R - 1, J, 2}, torch::kFloat32);
+    const auto targets =
+        torch::from_blob(const_cast<float*>(seq.targets), {T, J, 3}, torch::kFloat32);
+
+    PendingRecord* record = nullptr;
+    if (predictions != nullptr) {
+      const auto key = std::make_pair(seq.sequence->subject, seq.sequence->action);
+      if (!pending.count(key)) record_order.push_back(key);
+      record = &pending[key];
+      LIFTKIT_ASSERT(record->frames < 0 || record->frames == T,
+                     "cameras of " + key.first + " / " + key.second + " differ in length");
+      record->frames = T;
+      record->cameras.push_back(seq.sequence->camera);
+      record->targets.insert(record->targets.end(), seq.targets, seq.targets + T * J * 3);
+    }
+
+    for (int64_t start = 0; start < T; start += options.window_frames) {
+      const int64_t w = std::min(options.window_frames, T - start);
+      const auto x = inputs.narrow(0, start, w + R - 1).to(device);  // [w + R - 1, J, 2]
+      const auto pred = predict_window(model, x, perm);                // [w, J, 3]
+      accumulator.add(pred, targets.narrow(0, start, w));
+      if (record != nullptr) {
+        const auto host = pred.to(torch::kCPU, torch::kFloat32).contiguous();
+        record->predictions.insert(record->predictions.end(), host.data_ptr<float>(),
+                                   host.data_ptr<float>() + host.numel());
+      }
+    }
+  }
+  report.groups = accumulator.groups();
+
+  if (predictions != nullptr) {
+    for (const auto& key : record_order) {
+      auto& p = pending.at(key);
+      data::PredictionRecord r;
+      r.subject = key.first;
+      r.action = key.second;
+      r.cameras = p.cameras;
+      const std::vector<int64_t> shape{static_cast<int64_t>(p.cameras.size()), p.frames, J, 3};
+      r.predictions_3d.shape = shape;
+      r.predictions_3d.values = std::move(p.predictions);
+      r.targets_3d.shape = shape;
+      r.targets_3d.values = std::move(p.targets);
+      LIFTKIT_ASSERT(r.predictions_3d.numel() ==
+                         static_cast<int64_t>(r.predictions_3d.values.size()),
+                     "prediction buffer does not match its shape");
+      predictions->push_back(std::move(r));
+    }
+  }
+  return report;
+}
+
+EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
+                    const EvalOptions& options, const std::string& source) {
+  std::vector<std::string> available;
+  for (const auto& entry : dataset.subjects) available.push_back(entry.first);
+  std::set<std::string> seen;
+  for (const auto& name : options.subjects) {
+    if (!dataset.subjects.count(name))
+      throw Error(fmt::format("{}: subject '{}' not found; available subjects: {}", source, name,
+                              fmt::join(available, ", ")));
+    if (!seen.insert(name).second)
+      throw Error(fmt::format("{}: subject '{}' is listed twice", source, name));
+  }
+  auto selected = [&](const std::string& action) {
+    if (options.action_prefixes.empty()) return true;
+    return std::any_of(options.action_prefixes.begin(), options.action_prefixes.end(),
+                       [&](const std::string& p) { return action.compare(0, p.size(), p) == 0; });
+  };
+
+  // One action at a time: the prepared copy (inputs, camera-frame targets) then never holds
+  // more than one action's cameras, however large the dataset.
+  EvalReport total;
+  bool any = false;
+  std::vector<data::PredictionRecord> records;
+  const bool save = !options.save_predictions.empty();
+  for (const auto& subject_name : options.subjects) {
+    const data::Subject& subject = dataset.subjects.at(subject_name);
+    for (const auto& [action_name, action] : subject.actions) {
+      if (!selected(action_name) || action.num_frames() <= 0) continue;
+      data::Dataset one;
+      one.layout = dataset.layout;
+      one.fps = dataset.fps;
+      one.skeleton = dataset.skeleton;
+      data::Subject& s = one.subjects[subject_name];
+      s.cameras = subject.cameras;
+      s.actions.emplace(action_name, action);
+      data::SplitOptions split;
+      split.subjects = {subject_name};
+      split.require_3d = true;
+      const auto set = data::prepare_sequences(one, split, source);
+      const auto part = evaluate(model, set, options, save ? &records : nullptr);
+      if (!any) {
+        total = part;
+        any = true;
+        continue;
+      }
+      for (const auto& [group, g] : part.groups) {
+        GroupSums& t = total.groups[group];
+        t.frames += g.frames;
+        t.velocity_frames += g.velocity_frames;
+        t.mpjpe_mm += g.mpjpe_mm;
+        t.p_mpjpe_mm += g.p_mpjpe_mm;
+        t.n_mpjpe_mm += g.n_mpjpe_mm;
+        t.mpjve_mm += g.mpjve_mm;
+      }
+    }
+  }
+  if (!any)
+    throw Error(fmt::format("{}: no sequences to evaluate (subjects: {}; action prefixes: {})",
+                            source, fmt::join(options.subjects, ", "),
+                            options.action_prefixes.empty()
+                                ? std::string("all")
+                                : fmt::format("{}", fmt::join(options.action_prefixes, ", "))));
+  if (save) data::write_predictions(options.save_predictions, dataset.skeleton, dataset.fps, records);
+  return total;
+}
+
+models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch::Device device) {
+  torch::serialize::InputArchive archive;
+  try {
+    // Always onto the CPU first, so a checkpoint written on a GPU loads anywhere.
+    archive.load_from(checkpoint_path, torch::Device(torch::kCPU));
+  } catch (const c10::Error& e) {
+    throw Error(checkpoint_path + ": cannot read as a LibTorch checkpoint archive: " +
+                e.what_without_backtrace());
+  }
+  try {
+    const auto cfg = models::read_model_config(archive);
+    auto model = models::make_model(cfg, models::Variant::Dense);
+    models::read_model_weights(archive, model);
+    model->to(device);
+    model->eval();
+    return model;
+  } catch (const c10::Error& e) {
+    throw Error(checkpoint_path + ": checkpoint has no usable model: " +
+                e.what_without_backtrace());
+  }
+}
+
+EvalReport evaluate_checkpoint(const std::string& checkpoint_path, const data::Dataset& dataset,
+                               const EvalOptions& options, const std::string& source) {
+  auto model = load_dense_model(checkpoint_path, parse_device(options.device));
+  return evaluate(model, dataset, options, source);
+}
+
+}  // namespace liftkit::eval

@@ -1,0 +1,30 @@
+// One window of a sequence through a lifting model, with optional test-time flip
+// augmentation (TTA): the mean of the prediction and the un-mirrored prediction of the
+// mirrored input.
+#pragma once
+
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "models/model.h"
+
+namespace liftkit::eval {
+
+// perm[j] = the mirror partner of joint j (j itself for joints on the midline), as an
+// int64 tensor [J] on `device`. left[i] and right[i] are partners; indices must be < J.
+torch::Tensor mirror_permutation(int num_joints, const std::vector<int>& left,
+                                 const std::vector<int>& right, torch::Device device);
+
+// A horizontal mirror: negate x and swap left/right joints (its own inverse).
+// poses: [..., J, D] with D = 2 or 3, perm: [J] -> [..., J, D]
+torch::Tensor mirror_poses(const torch::Tensor& poses, const torch::Tensor& perm);
+
+// Runs `model` in its current mode; the caller sets eval mode and no-grad.
+// With perm defined the input and its mirror go through as one batch of 2 and the
+// result is (f(x) + mirror(f(mirror(x)))) / 2.
+// inputs: [T_in, J_in, 2] on the model's device -> [T_in - R + 1, J_out, 3]
+torch::Tensor predict_window(models::LiftingModel& model, const torch::Tensor& inputs,
+                             const torch::Tensor& perm);
+
+}  // namespace liftkit::eval

@@ -1,0 +1,241 @@
+// EvalReport's means, the published-table text and the JSON report.
+#include "eval/report.h"
+
+#include <fmt/format.h>
+#include <stdlib.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+
+#include "data/error.h"
+#include "data/h36m.h"
+
+namespace liftkit::eval {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+Errors means(const GroupSums& g, bool full_metrics) {
+  Errors e;
+  const double frames = static_cast<double>(g.frames);
+  e.mpjpe_mm = g.frames > 0 ? g.mpjpe_mm / frames : kNaN;
+  e.p_mpjpe_mm = full_metrics && g.frames > 0 ? g.p_mpjpe_mm / frames : kNaN;
+  e.n_mpjpe_mm = full_metrics && g.frames > 0 ? g.n_mpjpe_mm / frames : kNaN;
+  e.mpjve_mm = full_metrics && g.velocity_frames > 0
+                   ? g.mpjve_mm / static_cast<double>(g.velocity_frames)
+                   : kNaN;
+  return e;
+}
+
+// "8562739" -> "8,562,739"
+std::string thousands(int64_t n) {
+  std::string digits = std::to_string(n < 0 ? -n : n);
+  std::string out;
+  for (size_t i = 0; i < digits.size(); ++i) {
+    if (i > 0 && (digits.size() - i) % 3 == 0) out += ',';
+    out += digits[i];
+  }
+  return n < 0 ? "-" + out : out;
+}
+
+std::string json_number(double v) {
+  return std::isfinite(v) ? fmt::format("{}", v) : "null";
+}
+
+std::string json_errors(const Errors& e) {
+  return fmt::format("\"mpjpe\": {}, \"p_mpjpe\": {}, \"n_mpjpe\": {}, \"mpjve\": {}",
+                     json_number(e.mpjpe_mm), json_number(e.p_mpjpe_mm),
+                     json_number(e.n_mpjpe_mm), json_number(e.mpjve_mm));
+}
+
+}  // namespace
+
+std::vector<std::string> EvalReport::group_order() const {
+  std::vector<std::string> order;
+  const auto h36m = data::h36m_action_types();
+  for (const auto& name : h36m)
+    if (groups.count(name)) order.push_back(name);
+  for (const auto& [name, sums] : groups)
+    if (std::find(h36m.begin(), h36m.end(), name) == h36m.end()) order.push_back(name);
+  return order;
+}
+
+Errors EvalReport::group_errors(const std::string& group) const {
+  const auto it = groups.find(group);
+  if (it == groups.end()) throw Error("evaluation report: no action group '" + group + "'");
+  return means(it->second, full_metrics);
+}
+
+Errors EvalReport::average() const {
+  if (groups.empty()) return means(GroupSums{}, full_metrics);
+  Errors sum;
+  for (const auto& [name, sums] : groups) {
+    const Errors e = means(sums, full_metrics);
+    sum.mpjpe_mm += e.mpjpe_mm;
+    sum.p_mpjpe_mm += e.p_mpjpe_mm;
+    sum.n_mpjpe_mm += e.n_mpjpe_mm;
+    sum.mpjve_mm += e.mpjve_mm;  // NaN if any group has no velocities: no silent bias
+  }
+  const double n = static_cast<double>(groups.size());
+  return {sum.mpjpe_mm / n, sum.p_mpjpe_mm / n, sum.n_mpjpe_mm / n, sum.mpjve_mm / n};
+}
+
+Errors EvalReport::frame_weighted() const {
+  GroupSums all;
+  for (const auto& [name, g] : groups) {
+    all.frames += g.frames;
+    all.velocity_frames += g.velocity_frames;
+    all.mpjpe_mm += g.mpjpe_mm;
+    all.p_mpjpe_mm += g.p_mpjpe_mm;
+    all.n_mpjpe_mm += g.n_mpjpe_mm;
+    all.mpjve_mm += g.mpjve_mm;
+  }
+  return means(all, full_metrics);
+}
+
+int64_t EvalReport::total_frames() const {
+  int64_t n = 0;
+  for (const auto& [name, g] : groups) n += g.frames;
+  return n;
+}
+
+std::string model_name(const std::string& family, int64_t receptive_field) {
+  return fmt::format("{}-{}f", family, receptive_field);
+}
+
+std::string format_table(const EvalReport& report) {
+  const auto types = data::h36m_action_types();
+  const auto shorts = data::h36m_action_short_names();
+  LIFTKIT_ASSERT(types.size() == shorts.size(), "h36m action names and short names differ");
+
+  const auto order = report.group_order();
+  std::vector<std::string> headers;
+  std::vector<Errors> columns;
+  for (const auto& group : order) {
+    const auto it = std::find(types.begin(), types.end(), group);
+    headers.push_back(it == types.end() ? group : shorts[static_cast<size_t>(it - types.begin())]);
+    columns.push_back(report.group_errors(group));
+  }
+  headers.push_back("Avg");
+  columns.push_back(report.average());
+
+  std::string out = fmt::format(
+      "{}: {} parameters, receptive field {} frames, test-time flip {}, {} frames in {} "
+      "action groups; errors in mm\n",
+      report.model_name, thousands(report.parameters), report.receptive_field,
+      report.tta ? "on" : "off", thousands(report.total_frames()), order.size());
+
+  constexpr int kLabelWidth = 8;  // "P-MPJPE" + 1
+  std::vector<size_t> widths;
+  out += fmt::format("{:<{}}", "", kLabelWidth);
+  for (const auto& h : headers) {
+    widths.push_back(std::max<size_t>(6, h.size()));
+    out += fmt::format(" {:>{}}", h, widths.back());
+  }
+  out += "\n";
+
+  struct Row {
+    const char* label;
+    double Errors::*field;
+  };
+  std::vector<Row> rows{{"MPJPE", &Errors::mpjpe_mm}};
+  if (report.full_metrics) {
+    rows.push_back({"P-MPJPE", &Errors::p_mpjpe_mm});
+    rows.push_back({"N-MPJPE", &Errors::n_mpjpe_mm});
+    rows.push_back({"MPJVE", &Errors::mpjve_mm});
+  }
+  for (const auto& row : rows) {
+    out += fmt::format("{:<{}}", row.label, kLabelWidth);
+    for (size_t i = 0; i < columns.size(); ++i) {
+      const double v = columns[i].*row.field;
+      out += std::isfinite(v) ? fmt::format(" {:>{}.1f}", v, widths[i])
+                              : fmt::format(" {:>{}}", "-", widths[i]);
+    }
+    out += "\n";
+  }
+  return out;
+}
+
+std::string json_string(const std::string& text) {
+  std::string out = "\"";
+  for (const char c : text) {
+    const auto u = static_cast<unsigned char>(c);
+    switch (c) {
+      case '"': out += "\\\""; break;
+      case '\\': out += "\\\\"; break;
+      case '\b': out += "\\b"; break;
+      case '\f': out += "\\f"; break;
+      case '\n': out += "\\n"; break;
+      case '\r': out += "\\r"; break;
+      case '\t': out += "\\t"; break;
+      default:
+        if (u < 0x20) {
+          out += fmt::format("\\u{:04x}", u);
+        } else {
+          out += c;
+        }
+    }
+  }
+  return out + "\"";
+}
+
+std::string to_json(const EvalReport& report) {
+  std::string out = "{\n";
+  out += fmt::format("  \"model\": {},\n", json_string(report.model_name));
+  out += fmt::format("  \"parameters\": {},\n", report.parameters);
+  out += fmt::format("  \"receptive_field\": {},\n", report.receptive_field);
+  out += fmt::format("  \"tta\": {},\n", report.tta ? "true" : "false");
+  out += "  \"actions\": {";
+  const auto order = report.group_order();
+  for (size_t i = 0; i < order.size(); ++i) {
+    out += fmt::format("{}\n    {}: {{\"frames\": {}, {}}}", i == 0 ? "" : ",",
+                       json_string(order[i]), report.groups.at(order[i]).frames,
+                       json_errors(report.group_errors(order[i])));
+  }
+  out += order.empty() ? "},\n" : "\n  },\n";
+  out += fmt::format("  \"average\": {{{}}}\n", json_errors(report.average()));
+  out += "}\n";
+  return out;
+}
+
+void write_json(const EvalReport& report, const std::string& path) {
+  const std::string text = to_json(report);
+  std::string tmp = path + ".tmp-XXXXXX";
+  const int fd = mkstemp(tmp.data());
+  if (fd < 0)
+    throw Error(fmt::format("{}: cannot create a temporary file: {}", path, std::strerror(errno)));
+  size_t written = 0;
+  while (written < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + written, text.size() - written);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const int err = errno;
+      ::close(fd);
+      std::remove(tmp.c_str());
+      throw Error(fmt::format("{}: write failed: {}", tmp, std::strerror(err)));
+    }
+    written += static_cast<size_t>(n);
+  }
+  // mkstemp creates the file 0600; a report is an ordinary file.
+  const bool chmod_ok = ::fchmod(fd, 0644) == 0;
+  int err = errno;
+  const bool close_ok = ::close(fd) == 0;
+  if (!close_ok) err = errno;
+  if (!chmod_ok || !close_ok) {
+    std::remove(tmp.c_str());
+    throw Error(fmt::format("{}: cannot finish writing: {}", tmp, std::strerror(err)));
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    err = errno;
+    std::remove(tmp.c_str());
+    throw Error(fmt::format("{}: cannot rename {} over it: {}", path, tmp, std::strerror(err)));
+  }
+}
+
+}  // namespace liftkit::eval

@@ -1,0 +1,74 @@
+// The result of an evaluation: error sums per action group, the published-table view of
+// them and their JSON form. Torch-free, so reports can be built and printed anywhere.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace liftkit::eval {
+
+// Error sums of one action group ("Walking" gathers "Walking", "Walking 1", ... over all
+// cameras), so that groups are frame-weighted: mean = sum / frames.
+struct GroupSums {
+  int64_t frames = 0;           // evaluated output frames
+  int64_t velocity_frames = 0;  // frame-to-frame differences: frames - 1 per sequence
+  double mpjpe_mm = 0.0;        // sums over frames of the per-frame errors, millimetres
+  double p_mpjpe_mm = 0.0;
+  double n_mpjpe_mm = 0.0;
+  double mpjve_mm = 0.0;        // sum over velocity_frames
+};
+
+// Mean errors in millimetres; NaN where not computed (full_metrics off, or no velocities).
+struct Errors {
+  double mpjpe_mm = 0.0;
+  double p_mpjpe_mm = 0.0;
+  double n_mpjpe_mm = 0.0;
+  double mpjve_mm = 0.0;
+};
+
+struct EvalReport {
+  std::string model_name;        // family and receptive field, e.g. "videopose3d-27f"
+  int64_t parameters = 0;
+  int64_t receptive_field = 0;   // frames
+  bool tta = true;               // test-time flip augmentation
+  bool full_metrics = true;      // false: only MPJPE was computed
+  std::map<std::string, GroupSums> groups;  // by action group
+
+  // Human3.6M's 15 groups in the order papers tabulate them (those present), then any
+  // other groups by name.
+  std::vector<std::string> group_order() const;
+  // Frame-weighted means of one group; throws liftkit::Error for an unknown group.
+  Errors group_errors(const std::string& group) const;
+  // The headline "Avg": the unweighted mean of the groups' means (NaN with no groups).
+  Errors average() const;
+  // Mean over every evaluated frame, all groups pooled (what training logs as validation).
+  Errors frame_weighted() const;
+  int64_t total_frames() const;
+};
+
+// Model name as reports print it: "<family>-<receptive field>f".
+std::string model_name(const std::string& family, int64_t receptive_field);
+
+// The table researchers publish: a header line (model, parameters, receptive field, TTA,
+// frames), then one column per group with its short name ("Dir.", ..., "WalkT.", other
+// groups by name, "Avg") and one row per protocol (MPJPE, P-MPJPE, N-MPJPE, MPJVE; only
+// MPJPE when full_metrics is off), errors in mm to one decimal.
+std::string format_table(const EvalReport& report);
+
+// {"model": ..., "parameters": N, "receptive_field": R, "tta": bool,
+//  "actions": {"<group>": {"frames": n, "mpjpe": mm, "p_mpjpe": mm, "n_mpjpe": mm,
+//  "mpjve": mm}}, "average": {"mpjpe": ..., "p_mpjpe": ..., "n_mpjpe": ..., "mpjve": ...}}
+// Groups in group_order(); values not computed are null. Ends with a newline.
+std::string to_json(const EvalReport& report);
+
+// Writes to_json(report) to "<path>.tmp-XXXXXX", then renames it over `path`; throws
+// liftkit::Error naming the path on failure, leaving nothing behind.
+void write_json(const EvalReport& report, const std::string& path);
+
+// A JSON string literal, quotes included, with quotes, backslashes and control characters
+// escaped (UTF-8 passes through).
+std::string json_string(const std::string& text);
+
+}  // namespace liftkit::eval

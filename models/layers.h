@@ -1,0 +1,64 @@
+// Building blocks the model families share: a cheap counter-based dropout, a fused
+// training-mode batch norm + ReLU + dropout, the channels-last ("rows": [N, C]) strided
+// convolution that runs the training model as plain matrix products, and BN folding.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+
+namespace liftkit::models {
+
+// ---- Dropout ----------------------------------------------------------------------
+// The keep mask is a hash of (seed, flat element index): no RNG state per element, so a
+// [9216, 1024] dropout takes ~7 ms on 2 cores against ~87 ms for torch::dropout (measured),
+// and backward regenerates it from the seed instead of storing it. In training the seed
+// is drawn from torch's default CPU generator, so torch::manual_seed() makes runs
+// reproducible. CUDA tensors fall back to torch::dropout.
+
+// The next dropout seed, drawn from torch's default CPU generator.
+uint64_t next_dropout_seed();
+
+// keep[i] = hash(seed, i) >= p * 2^32, over the flat index of a contiguous tensor of
+// `shape`. Returns a kBool tensor; exposed for tests and for the kernels' own checks.
+torch::Tensor dropout_keep_mask(at::IntArrayRef shape, double p, uint64_t seed);
+
+// x: any shape (float/double). Returns x * keep / (1 - p) with the mask above; identity
+// when !training or p == 0. Differentiable (custom autograd function).
+torch::Tensor hash_dropout(const torch::Tensor& x, double p, bool training);
+torch::Tensor hash_dropout_seeded(const torch::Tensor& x, double p, uint64_t seed);
+
+// relu(x) then dropout, fused in one pass; backward needs only the output.
+torch::Tensor relu_dropout(const torch::Tensor& x, double p, bool training);
+torch::Tensor relu_dropout_seeded(const torch::Tensor& x, double p, uint64_t seed);
+
+// Training-mode BatchNorm1d over rows, ReLU and dropout fused into one forward pass and
+// two backward passes (batch statistics in double); updates bn's running statistics and
+// batch count exactly as BatchNorm1d::forward does. Falls back to bn(x), relu, dropout when
+// bn is in eval mode or x is not a float/double CPU tensor.
+// x: [N, C] with C = bn's num_features -> [N, C].
+torch::Tensor batch_norm_relu_dropout_rows(const torch::Tensor& x, torch::nn::BatchNorm1d& bn,
+                                           double p, bool training);
+
+// ---- Channels-last convolution and BN folding -------------------------------------
+// A sequence batch [B, T, C] flattened to rows [B*T, C]. Weights stay in Conv1d layout
+// [C_out, C_in, W] so that both model variants share parameter names and shapes.
+
+// Conv with stride == kernel width W: a free reshape to [N/W, W*C_in] and one matmul.
+// x: [N, C_in] contiguous, N % W == 0; weight: [C_out, C_in, W]; bias: [C_out] or
+// undefined. Returns [N/W, C_out].
+torch::Tensor strided_conv_rows(const torch::Tensor& x, const torch::Tensor& weight,
+                                const torch::Tensor& bias = {});
+
+// Inference-mode batch norm as an affine map: y = x * scale + shift, both [C], from the
+// running statistics. Folding scale into a preceding conv weight makes BN free.
+struct BatchNormAffine {
+  torch::Tensor scale;  // [C] = gamma / sqrt(running_var + eps)
+  torch::Tensor shift;  // [C] = beta - running_mean * scale
+};
+BatchNormAffine batch_norm_affine(const torch::nn::BatchNorm1d& bn);
+
+// weight [C_out, C_in, W] scaled per output channel by scale [C_out].
+torch::Tensor fold_scale(const torch::Tensor& weight, const torch::Tensor& scale);
+
+}  // namespace liftkit::models

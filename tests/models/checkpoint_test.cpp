@@ -1,0 +1,118 @@
+// write_model -> read_model_config / read_model_weights round trips, across variants,
+// and clear errors for missing keys and mismatched shapes.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <sstream>
+
+#include "data/error.h"
+#include "models/model.h"
+#include "tests/models/model_test_util.h"
+
+namespace liftkit::models {
+namespace {
+
+using test::random_input;
+using test::small_config;
+
+// Serialises through bytes, as a checkpoint file would.
+std::string save_bytes(torch::serialize::OutputArchive& archive) {
+  std::ostringstream os;
+  archive.save_to(os);
+  return os.str();
+}
+
+void load_bytes(torch::serialize::InputArchive& archive, const std::string& bytes) {
+  std::istringstream is(bytes);
+  archive.load_from(is);
+}
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST(Checkpoint, RoundTripGivesIdenticalOutputsInEitherVariant) {
+  ModelConfig cfg = small_config({3, 3}, /*causal=*/true, /*dropout=*/0.3);
+  cfg.channels = 24;
+  auto original = make_model(cfg, Variant::Training);
+  test::randomise_batch_norms(*original, 3);
+  torch::serialize::OutputArchive out;
+  write_model(out, original);
+  const std::string bytes = save_bytes(out);
+
+  torch::serialize::InputArchive in;
+  load_bytes(in, bytes);
+  const ModelConfig read = read_model_config(in);
+  EXPECT_EQ(read.family, cfg.family);
+  EXPECT_EQ(read.filter_widths, cfg.filter_widths);
+  EXPECT_EQ(read.channels, cfg.channels);
+  EXPECT_DOUBLE_EQ(read.dropout, cfg.dropout);
+  EXPECT_EQ(read.causal, cfg.causal);
+  EXPECT_EQ(read.num_joints_in, cfg.num_joints_in);
+  EXPECT_EQ(read.num_joints_out, cfg.num_joints_out);
+
+  original->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor x = random_input(3, 9, cfg, 8);
+  const torch::Tensor want = original->forward(x);
+  for (Variant v : {Variant::Training, Variant::Dense}) {
+    auto restored = make_model(read, v);
+    read_model_weights(in, restored);
+    restored->eval();
+    EXPECT_TRUE(torch::allclose(restored->forward(x), want, 1e-5, 1e-6));
+    if (v == Variant::Training) {
+      EXPECT_TRUE(torch::equal(restored->forward(x), want));
+    }
+  }
+}
+
+TEST(Checkpoint, MissingConfigKeyIsAClearError) {
+  torch::serialize::OutputArchive out;
+  out.write("model/config/family", c10::IValue(std::string("videopose3d")));
+  torch::serialize::InputArchive in;
+  load_bytes(in, save_bytes(out));
+  const std::string msg = error_of([&] { read_model_config(in); });
+  EXPECT_NE(msg.find("model/config/filter_widths"), std::string::npos) << msg;
+  const std::string w = error_of([&] {
+    auto m = make_model(small_config(), Variant::Dense);
+    read_model_weights(in, m);
+  });
+  EXPECT_NE(w.find("model/weights"), std::string::npos) << w;
+}
+
+TEST(Checkpoint, WrongTypeIsAClearError) {
+  torch::serialize::OutputArchive out;
+  out.write("model/config/family", c10::IValue(std::string("videopose3d")));
+  out.write("model/config/filter_widths", c10::IValue(std::vector<int64_t>{3, 3}));
+  out.write("model/config/channels", c10::IValue(std::string("wide")));
+  torch::serialize::InputArchive in;
+  load_bytes(in, save_bytes(out));
+  const std::string msg = error_of([&] { read_model_config(in); });
+  EXPECT_NE(msg.find("model/config/channels"), std::string::npos) << msg;
+}
+
+TEST(Checkpoint, ShapeMismatchNamesTheTensor) {
+  ModelConfig cfg = small_config();
+  auto m = make_model(cfg, Variant::Dense);
+  torch::serialize::OutputArchive out;
+  write_model(out, m);
+  torch::serialize::InputArchive in;
+  load_bytes(in, save_bytes(out));
+  cfg.channels = 8;
+  auto other = make_model(cfg, Variant::Dense);
+  const std::string msg = error_of([&] { read_model_weights(in, other); });
+  EXPECT_NE(msg.find("expand_conv"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("[16, 10, 3]"), std::string::npos) << msg;
+  cfg = small_config({3, 3, 3, 3});  // one block more than the checkpoint
+  auto deeper = make_model(cfg, Variant::Dense);
+  const std::string missing = error_of([&] { read_model_weights(in, deeper); });
+  EXPECT_NE(missing.find("layers_conv"), std::string::npos) << missing;
+}
+
+}  // namespace
+}  // namespace liftkit::models

@@ -1,0 +1,193 @@
+// Counter-based dropout and the channels-last convolutions against ATen's definitions.
+#include "models/layers.h"
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "tests/models/gradcheck.h"
+
+namespace liftkit::models {
+namespace {
+
+using liftkit::testing::gradcheck;
+
+TEST(Dropout, KeepRateIsOneMinusP) {
+  for (double p : {0.1, 0.25, 0.5, 0.9}) {
+    const torch::Tensor keep = dropout_keep_mask({1000, 1000}, p, /*seed=*/99);
+    const double rate = keep.to(torch::kDouble).mean().item<double>();
+    // Binomial sd at 1e6 draws is <= 5e-4; allow ~5 sd.
+    EXPECT_NEAR(rate, 1.0 - p, 2.5e-3) << "p = " << p;
+  }
+}
+
+TEST(Dropout, NeighboursAndSeedsAreUncorrelated) {
+  const torch::Tensor a = dropout_keep_mask({1 << 20}, 0.5, 1).to(torch::kDouble);
+  const torch::Tensor b = dropout_keep_mask({1 << 20}, 0.5, 2).to(torch::kDouble);
+  // P(agree) = 0.5 for independent fair masks; sd ~ 5e-4.
+  EXPECT_NEAR((a == b).to(torch::kDouble).mean().item<double>(), 0.5, 3e-3);
+  const torch::Tensor next = a.narrow(0, 1, a.size(0) - 1);
+  EXPECT_NEAR((a.narrow(0, 0, a.size(0) - 1) == next).to(torch::kDouble).mean().item<double>(), 0.5,
+              3e-3);
+}
+
+TEST(Dropout, ScalesKeptByInverseKeepRate) {
+  const double p = 0.25;
+  const torch::Tensor x = torch::randn({64, 300});
+  const torch::Tensor keep = dropout_keep_mask(x.sizes(), p, 5);
+  const torch::Tensor y = hash_dropout_seeded(x, p, 5);
+  EXPECT_TRUE(torch::allclose(y, torch::where(keep, x / (1 - p), torch::zeros_like(x))));
+  const torch::Tensor r = relu_dropout_seeded(x, p, 5);
+  EXPECT_TRUE(
+      torch::allclose(r, torch::where(keep, torch::relu(x) / (1 - p), torch::zeros_like(x))));
+}
+
+TEST(Dropout, EvalIsIdentity) {
+  const torch::Tensor x = torch::randn({10, 20});
+  EXPECT_TRUE(torch::equal(hash_dropout(x, 0.25, /*training=*/false), x));
+  EXPECT_TRUE(torch::equal(relu_dropout(x, 0.25, /*training=*/false), torch::relu(x)));
+  EXPECT_TRUE(torch::equal(hash_dropout(x, 0.0, /*training=*/true), x));
+}
+
+TEST(Dropout, SameTorchSeedSameMask) {
+  const torch::Tensor x = torch::randn({128, 64});
+  torch::manual_seed(7);
+  const torch::Tensor a = hash_dropout(x, 0.3, /*training=*/true);
+  const torch::Tensor a2 = hash_dropout(x, 0.3, /*training=*/true);
+  torch::manual_seed(7);
+  const torch::Tensor b = hash_dropout(x, 0.3, /*training=*/true);
+  EXPECT_TRUE(torch::equal(a, b));
+  EXPECT_FALSE(torch::equal(a, a2)) << "consecutive calls must draw fresh masks";
+}
+
+TEST(Dropout, NonContiguousInputUsesItsLogicalOrder) {
+  const torch::Tensor x = torch::randn({30, 40}).t();  // [40, 30], transposed strides
+  EXPECT_TRUE(
+      torch::equal(hash_dropout_seeded(x, 0.5, 3), hash_dropout_seeded(x.contiguous(), 0.5, 3)));
+}
+
+TEST(Dropout, GradientMatchesFiniteDifferences) {
+  const torch::Tensor x = torch::randn({6, 50}, torch::kDouble).requires_grad_();
+  EXPECT_TRUE(gradcheck([](const auto& in) { return hash_dropout_seeded(in[0], 0.4, 11); }, {x}));
+  EXPECT_TRUE(gradcheck([](const auto& in) { return relu_dropout_seeded(in[0], 0.4, 11); }, {x}));
+}
+
+TEST(Dropout, RejectsBadProbability) {
+  const torch::Tensor x = torch::randn({4});
+  EXPECT_THROW(hash_dropout(x, 1.0, /*training=*/true), c10::Error);
+  EXPECT_THROW(relu_dropout(x, -0.1, /*training=*/true), c10::Error);
+}
+
+// rows [B*T, C] -> [B, C, T] for comparison with ATen's conv1d.
+torch::Tensor to_channels_first(const torch::Tensor& rows, int64_t b) {
+  return rows.reshape({b, -1, rows.size(1)}).permute({0, 2, 1});
+}
+
+TEST(ChannelsLastConv, StridedMatchesConv1d) {
+  const int64_t b = 3, t = 12, c_in = 5, c_out = 7, w = 3;
+  const torch::Tensor x = torch::randn({b * t, c_in});
+  const torch::Tensor weight = torch::randn({c_out, c_in, w});
+  const torch::Tensor bias = torch::randn({c_out});
+  const torch::Tensor want =
+      torch::conv1d(to_channels_first(x, b), weight, bias, at::IntArrayRef{w});  // [B, C_out, T/w]
+  const torch::Tensor got = strided_conv_rows(x, weight, bias);                  // [B*T/w, C_out]
+  EXPECT_TRUE(torch::allclose(to_channels_first(got, b), want, 1e-4, 1e-5));
+  EXPECT_THROW(strided_conv_rows(x.narrow(0, 0, 10), weight), c10::Error);
+}
+
+TEST(ChannelsLastConv, GradientsMatchFiniteDifferences) {
+  const auto opts = torch::TensorOptions().dtype(torch::kDouble).requires_grad(true);
+  const torch::Tensor x = torch::randn({12, 4}, opts);
+  const torch::Tensor weight = torch::randn({5, 4, 3}, opts);
+  const torch::Tensor bias = torch::randn({5}, opts);
+  EXPECT_TRUE(gradcheck([](const auto& in) { return strided_conv_rows(in[0], in[1], in[2]); },
+                        {x, weight, bias}));
+}
+
+TEST(ChannelsLastConv, FoldedBatchNormEqualsEvalBatchNorm) {
+  torch::nn::BatchNorm1d bn(6);
+  {
+    torch::NoGradGuard no_grad;
+    bn->weight.uniform_(0.5, 2.0);
+    bn->bias.normal_();
+    bn->running_mean.normal_();
+    bn->running_var.uniform_(0.5, 2.0);
+  }
+  bn->eval();
+  const torch::Tensor x = torch::randn({2, 4, 20});  // [B, C_in, T]
+  const torch::Tensor weight = torch::randn({6, 4, 3});
+  const BatchNormAffine a = batch_norm_affine(bn);
+  const torch::Tensor want = bn(torch::conv1d(x, weight));
+  const torch::Tensor got = torch::conv1d(x, fold_scale(weight, a.scale), a.shift);
+  EXPECT_TRUE(torch::allclose(got, want, 1e-4, 1e-5));
+}
+
+// The fused rows BN against BatchNorm1d + relu + the same dropout mask.
+TEST(FusedBatchNorm, MatchesBatchNorm1dReluDropout) {
+  for (double p : {0.0, 0.3}) {
+    torch::manual_seed(1);
+    torch::nn::BatchNorm1d fused(torch::nn::BatchNorm1dOptions(24).momentum(0.2));
+    torch::nn::BatchNorm1d ref(torch::nn::BatchNorm1dOptions(24).momentum(0.2));
+    {
+      torch::NoGradGuard no_grad;
+      fused->weight.uniform_(0.5, 1.5);
+      fused->bias.normal_();
+      ref->weight.copy_(fused->weight);
+      ref->bias.copy_(fused->bias);
+    }
+    const torch::Tensor x = (torch::randn({300, 24}) * 2 + 3).requires_grad_();
+    const torch::Tensor x2 = x.detach().clone().requires_grad_();
+    torch::manual_seed(42);
+    const torch::Tensor y = batch_norm_relu_dropout_rows(x, fused, p, /*training=*/true);
+    torch::manual_seed(42);
+    const uint64_t seed = p > 0 ? next_dropout_seed() : 0;
+    torch::Tensor want = torch::relu(ref(x2));
+    if (p > 0)
+      want = torch::where(dropout_keep_mask(want.sizes(), p, seed), want / (1 - p),
+                          torch::zeros_like(want));
+    EXPECT_TRUE(torch::allclose(y, want, 1e-4, 1e-5)) << "p " << p;
+    EXPECT_TRUE(torch::allclose(fused->running_mean, ref->running_mean, 1e-5, 1e-6));
+    EXPECT_TRUE(torch::allclose(fused->running_var, ref->running_var, 1e-5, 1e-6));
+    EXPECT_EQ(fused->num_batches_tracked.item<int64_t>(), 1);
+    const torch::Tensor v = torch::randn_like(y);
+    (y * v).sum().backward();
+    (want * v).sum().backward();
+    EXPECT_TRUE(torch::allclose(x.grad(), x2.grad(), 1e-3, 1e-5));
+    EXPECT_TRUE(torch::allclose(fused->weight.grad(), ref->weight.grad(), 1e-3, 1e-4));
+    EXPECT_TRUE(torch::allclose(fused->bias.grad(), ref->bias.grad(), 1e-3, 1e-4));
+  }
+}
+
+TEST(FusedBatchNorm, GradientMatchesFiniteDifferences) {
+  torch::nn::BatchNorm1d bn(6);
+  bn->to(torch::kDouble);
+  const auto opts = torch::TensorOptions().dtype(torch::kDouble).requires_grad(true);
+  const torch::Tensor x = torch::randn({20, 6}, opts);
+  const torch::Tensor gamma = torch::rand({6}, opts) + 0.5, beta = torch::randn({6}, opts);
+  // The fused op reads bn->weight / bn->bias, so point them at the checked tensors; the
+  // dropout mask is fixed by reseeding torch's generator before each evaluation.
+  EXPECT_TRUE(gradcheck(
+      [&](const std::vector<torch::Tensor>& in) {
+        bn->weight = in[1];
+        bn->bias = in[2];
+        torch::manual_seed(3);
+        return batch_norm_relu_dropout_rows(in[0], bn, 0.3, /*training=*/true);
+      },
+      {x, gamma, beta}));
+}
+
+TEST(FusedBatchNorm, EvalModeUsesRunningStatistics) {
+  torch::nn::BatchNorm1d bn(8);
+  {
+    torch::NoGradGuard no_grad;
+    bn->running_mean.normal_();
+    bn->running_var.uniform_(0.5, 2);
+  }
+  bn->eval();
+  const torch::Tensor x = torch::randn({10, 8});
+  EXPECT_TRUE(torch::allclose(batch_norm_relu_dropout_rows(x, bn, 0.5, /*training=*/false),
+                              torch::relu(bn(x))));
+  EXPECT_EQ(bn->num_batches_tracked.item<int64_t>(), 0);
+}
+
+}  // namespace
+}  // namespace liftkit::models

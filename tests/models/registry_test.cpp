@@ -1,0 +1,44 @@
+// The family table: known names, unknown-name errors, construction through make_model.
+#include <gtest/gtest.h>
+
+#include "data/error.h"
+#include "models/model.h"
+#include "models/temporal_model.h"
+#include "tests/models/model_test_util.h"
+
+namespace liftkit::models {
+namespace {
+
+TEST(Registry, ListsVideoPose3dFirst) {
+  const auto names = model_families();
+  ASSERT_FALSE(names.empty());
+  EXPECT_EQ(names.front(), "videopose3d");
+}
+
+TEST(Registry, UnknownFamilyListsTheKnownOnes) {
+  ModelConfig cfg = test::small_config();
+  cfg.family = "transformer9000";
+  try {
+    make_model(cfg, Variant::Dense);
+    FAIL() << "expected UsageError";
+  } catch (const UsageError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("transformer9000"), std::string::npos) << msg;
+    for (const auto& name : model_families()) EXPECT_NE(msg.find(name), std::string::npos) << msg;
+  }
+  EXPECT_THROW(training_flops_per_frame(cfg), UsageError);
+  EXPECT_THROW(dense_flops_per_frame(cfg), UsageError);
+}
+
+TEST(Registry, BuildsTheRequestedVariant) {
+  const ModelConfig cfg = test::small_config();
+  auto dense = make_model(cfg, Variant::Dense);
+  auto strided = make_model(cfg, Variant::Training);
+  EXPECT_NE(dense->as<TemporalModelImpl>(), nullptr);
+  EXPECT_NE(strided->as<TemporalModelOptimized1fImpl>(), nullptr);
+  EXPECT_EQ(dense->config().channels, cfg.channels);
+  EXPECT_EQ(strided->receptive_field(), 27);
+}
+
+}  // namespace
+}  // namespace liftkit::models

@@ -1,0 +1,158 @@
+// Checkpoints: exact round trip of weights, optimizer and state; atomic replacement (a
+// failed write leaves the previous last.pt intact and no temporary file behind).
+#include <gtest/gtest.h>
+#include <sys/resource.h>
+
+#include <csignal>
+#include <fstream>
+
+#include "data/error.h"
+#include "test_util.h"
+#include "train/atomic_file.h"
+#include "train/checkpoint.h"
+#include "train/run_files.h"
+
+namespace liftkit::train {
+namespace {
+
+using testing::TempDir;
+
+models::ModelConfig tiny_model() {
+  models::ModelConfig m;
+  m.filter_widths = {3, 3};
+  m.channels = 8;
+  return m;
+}
+
+// One Adam step on a random batch, so the optimizer has state (step, moments).
+void step_once(models::LiftingModel& model, torch::optim::Adam& optimizer, uint64_t seed) {
+  torch::manual_seed(seed);
+  model->train();
+  auto x = torch::randn({4, model->receptive_field(), 17, 2});
+  auto loss = model->forward(x).square().mean();
+  optimizer.zero_grad();
+  loss.backward();
+  optimizer.step();
+}
+
+TrainingState sample_state(int64_t epochs_done) {
+  TrainingState s;
+  s.epochs_done = epochs_done;
+  s.lr = 9.5e-4;
+  s.bn_momentum = 0.0925;
+  s.sampler_rng = "12345 678 rng-state";
+  s.config_toml = "[train]\nepochs = 3\n";
+  for (int64_t e = 1; e <= epochs_done; ++e)
+    s.history.push_back(EpochMetrics{e, 100.0 / e, 110.0 / e, 1e-3, 0.1, 1.5, 1234.5});
+  return s;
+}
+
+TEST(Checkpoint, RoundTripsWeightsOptimizerAndState) {
+  TempDir dir("roundtrip");
+  torch::manual_seed(1);
+  auto model = models::make_model(tiny_model(), models::Variant::Training);
+  torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(1e-3).amsgrad(true));
+  step_once(model, optimizer, 10);
+  const TrainingState state = sample_state(2);
+  write_checkpoint(dir.file("last.pt"), model, optimizer, state);
+  EXPECT_EQ(dir.files(), std::vector<std::string>{"last.pt"});
+
+  CheckpointReader reader(dir.file("last.pt"));
+  const models::ModelConfig cfg = reader.model_config();
+  EXPECT_EQ(cfg.filter_widths, tiny_model().filter_widths);
+  EXPECT_EQ(cfg.channels, 8);
+  torch::manual_seed(2);  // different init: loading must overwrite every tensor
+  auto loaded = models::make_model(cfg, models::Variant::Training);
+  reader.load_model(loaded);
+  EXPECT_TRUE(testing::identical(*model, *loaded));
+  torch::optim::Adam loaded_optimizer(loaded->parameters(), torch::optim::AdamOptions(1e-3).amsgrad(true));
+  reader.load_optimizer(loaded_optimizer);
+  const TrainingState back = reader.state();
+  EXPECT_EQ(back.epochs_done, 2);
+  EXPECT_EQ(back.lr, state.lr);
+  EXPECT_EQ(back.bn_momentum, state.bn_momentum);
+  EXPECT_EQ(back.sampler_rng, state.sampler_rng);
+  EXPECT_EQ(back.config_toml, state.config_toml);
+  ASSERT_EQ(back.history.size(), 2u);
+  EXPECT_EQ(back.history[1].epoch, 2);
+  EXPECT_EQ(back.history[1].val_mpjpe_mm, 55.0);
+  EXPECT_EQ(back.history[1].samples_per_s, 1234.5);
+
+  // The same next step from both: identical only if the Adam moments came back exactly.
+  step_once(model, optimizer, 11);
+  step_once(loaded, loaded_optimizer, 11);
+  EXPECT_TRUE(testing::identical(*model, *loaded));
+}
+
+TEST(Checkpoint, FailedWriteKeepsThePreviousFileAndLeavesNoTemp) {
+  TempDir dir("atomic");
+  torch::manual_seed(1);
+  auto model = models::make_model(tiny_model(), models::Variant::Training);
+  torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(1e-3));
+  step_once(model, optimizer, 10);
+  const std::string path = dir.file("last.pt");
+  write_checkpoint(path, model, optimizer, sample_state(1));
+
+  // Make every write past 1 KiB fail (EFBIG), as a full disk would; this works as root too,
+  // unlike a read-only directory.
+  step_once(model, optimizer, 12);
+  struct rlimit saved {};
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &saved), 0);
+  auto* old_handler = std::signal(SIGXFSZ, SIG_IGN);
+  struct rlimit small = saved;
+  small.rlim_cur = 1024;
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &small), 0);
+  std::string message;
+  try {
+    write_checkpoint(path, model, optimizer, sample_state(2));
+  } catch (const Error& e) {
+    message = e.what();
+  }
+  ::setrlimit(RLIMIT_FSIZE, &saved);
+  std::signal(SIGXFSZ, old_handler);
+
+  EXPECT_NE(message.find(path + ": cannot write"), std::string::npos) << message;
+  EXPECT_EQ(dir.files(), std::vector<std::string>{"last.pt"});
+  CheckpointReader reader(path);
+  EXPECT_EQ(reader.state().epochs_done, 1);  // the previous checkpoint, intact
+}
+
+TEST(Checkpoint, ErrorsNameTheFile) {
+  TempDir dir("errors");
+  torch::manual_seed(1);
+  auto model = models::make_model(tiny_model(), models::Variant::Training);
+  torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(1e-3));
+  const std::string missing_dir = dir.file("no/such/dir/last.pt");
+  try {
+    write_checkpoint(missing_dir, model, optimizer, sample_state(1));
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(missing_dir), std::string::npos) << e.what();
+  }
+  const std::string junk = dir.file("junk.pt");
+  std::ofstream(junk) << "not a checkpoint";
+  try {
+    CheckpointReader reader(junk);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(junk + ": cannot read as a liftkit checkpoint"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(CheckpointReader(dir.file("absent.pt")), Error);
+}
+
+TEST(Checkpoint, PublishedCopiesSurviveReplacingTheSource) {
+  TempDir dir("publish");
+  write_text_atomically(dir.file("last.pt"), "epoch 1");
+  publish_copy(dir.file("last.pt"), dir.file("best.pt"));
+  write_text_atomically(dir.file("last.pt"), "epoch 2");
+  std::ifstream best(dir.file("best.pt"));
+  std::string text((std::istreambuf_iterator<char>(best)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(text, "epoch 1");
+  EXPECT_EQ(dir.files(), (std::vector<std::string>{"best.pt", "last.pt"}));
+  EXPECT_EQ(epoch_checkpoint_name(7), "epoch_007.pt");
+  EXPECT_EQ(epoch_checkpoint_name(120), "epoch_120.pt");
+}
+
+}  // namespace
+}  // namespace liftkit::train

@@ -1,0 +1,209 @@
+// Typed configs: defaults are the published recipe, unknown keys list the valid ones, type
+// and range errors name the line, --set overrides, and the resolved TOML round-trips. Also
+// loads every shipped config in configs/.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "data/error.h"
+#include "train/config.h"
+
+namespace liftkit::train {
+namespace {
+
+std::string config_error(const std::string& text, const std::vector<std::string>& overrides = {}) {
+  try {
+    TomlDocument doc = parse_toml(text, "run.toml");
+    for (const auto& o : overrides) apply_toml_override(doc, o);
+    config_from_toml(doc);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+RunConfig parse(const std::string& text) { return config_from_toml(parse_toml(text, "run.toml")); }
+
+TEST(Config, DefaultsAreThePublishedRecipe) {
+  const RunConfig c = parse("");
+  EXPECT_EQ(c.model.family, "videopose3d");
+  EXPECT_EQ(c.model.filter_widths, (std::vector<int64_t>{3, 3, 3}));
+  EXPECT_EQ(c.model.channels, 1024);
+  EXPECT_DOUBLE_EQ(c.model.dropout, 0.25);
+  EXPECT_EQ(c.train.epochs, 60);
+  EXPECT_EQ(c.train.batch_size, 1024);
+  EXPECT_DOUBLE_EQ(c.train.lr, 1e-3);
+  EXPECT_DOUBLE_EQ(c.train.lr_decay, 0.95);
+  EXPECT_TRUE(c.train.amsgrad);
+  EXPECT_DOUBLE_EQ(c.train.bn_momentum_start, 0.1);
+  EXPECT_DOUBLE_EQ(c.train.bn_momentum_end, 0.001);
+  EXPECT_TRUE(c.train.augment_flip);
+  EXPECT_EQ(c.data.subjects_train, (std::vector<std::string>{"S1", "S5", "S6", "S7", "S8"}));
+  EXPECT_EQ(c.data.subjects_test, (std::vector<std::string>{"S9", "S11"}));
+  EXPECT_TRUE(c.data.path.empty());
+}
+
+TEST(Config, ReadsEveryTable) {
+  const RunConfig c = parse(
+      "description = \"tiny\"\n"
+      "[model]\nfilter_widths = [3, 5]\nchannels = 64\ndropout = 0\ncausal = true\n"
+      "[data]\npath = \"h36m.h5\"\nsubjects_train = [\"S1\"]\nsubjects_test = [\"S9\"]\n"
+      "actions = [\"Walk\"]\ndownsample = 2\nsubset = 0.5\n"
+      "[synth]\nsubjects = [\"S1\", \"S9\"]\nframes = 100\nseed = 7\nnoise_px = 1.5\nfps = 25\n"
+      "[train]\nepochs = 3\nbatch_size = 256\nlr = 2e-3\nlr_decay = 0.9\namsgrad = false\n"
+      "bn_momentum_start = 0.2\nbn_momentum_end = 0.01\naugment_flip = false\nseed = 99\n"
+      "checkpoint_every = 2\n");
+  EXPECT_EQ(c.description, "tiny");
+  EXPECT_EQ(c.model.filter_widths, (std::vector<int64_t>{3, 5}));
+  EXPECT_EQ(c.model.channels, 64);
+  EXPECT_DOUBLE_EQ(c.model.dropout, 0.0);  // an integer where a float is expected
+  EXPECT_TRUE(c.model.causal);
+  EXPECT_EQ(c.data.path, "h36m.h5");
+  EXPECT_EQ(c.data.actions, (std::vector<std::string>{"Walk"}));
+  EXPECT_EQ(c.data.downsample, 2);
+  EXPECT_DOUBLE_EQ(c.data.subset, 0.5);
+  EXPECT_EQ(c.data.synth.subjects, (std::vector<std::string>{"S1", "S9"}));
+  EXPECT_EQ(c.data.synth.frames, 100);
+  EXPECT_EQ(c.data.synth.seed, 7u);
+  EXPECT_DOUBLE_EQ(c.data.synth.noise_px, 1.5);
+  EXPECT_DOUBLE_EQ(c.data.synth.fps, 25.0);
+  EXPECT_EQ(c.train.epochs, 3);
+  EXPECT_EQ(c.train.batch_size, 256);
+  EXPECT_DOUBLE_EQ(c.train.lr, 2e-3);
+  EXPECT_DOUBLE_EQ(c.train.lr_decay, 0.9);
+  EXPECT_FALSE(c.train.amsgrad);
+  EXPECT_DOUBLE_EQ(c.train.bn_momentum_start, 0.2);
+  EXPECT_DOUBLE_EQ(c.train.bn_momentum_end, 0.01);
+  EXPECT_FALSE(c.train.augment_flip);
+  EXPECT_EQ(c.train.seed, 99u);
+  EXPECT_EQ(c.train.checkpoint_every, 2);
+}
+
+TEST(Config, UnknownKeysListTheValidOnes) {
+  const std::string m = config_error("[train]\nepochs = 3\nepoch = 4\n");
+  EXPECT_NE(m.find("run.toml:3: unknown key 'epoch' in [train]; valid keys: epochs, batch_size, lr, "
+                   "lr_decay, amsgrad, bn_momentum_start, bn_momentum_end, augment_flip, seed, "
+                   "checkpoint_every"),
+            std::string::npos)
+      << m;
+  const std::string root = config_error("epochs = 3\n");
+  EXPECT_NE(root.find("run.toml:1: unknown key 'epochs' in the top level; valid keys: description"),
+            std::string::npos)
+      << root;
+  const std::string table = config_error("[optim]\n");
+  EXPECT_NE(table.find("run.toml:1: unknown table [optim]; valid tables: model, data, synth, train"),
+            std::string::npos)
+      << table;
+  // Typed on the command line: a usage error (exit 2); in a file: a data error (exit 1).
+  TomlDocument from_set = parse_toml("", "run.toml");
+  apply_toml_override(from_set, "train.learning_rate=1");
+  EXPECT_THROW(config_from_toml(from_set), UsageError);
+  try {
+    config_from_toml(parse_toml("[train]\nlearning_rate = 1\n", "run.toml"));
+  } catch (const UsageError&) {
+    ADD_FAILURE() << "a file's mistake is not a usage error";
+  } catch (const Error&) {
+  }
+  const std::string set = config_error("", {"train.learning_rate=1"});
+  EXPECT_NE(set.find("--set train.learning_rate=1: unknown key 'learning_rate' in [train]"),
+            std::string::npos)
+      << set;
+}
+
+TEST(Config, TypeAndRangeErrorsNameTheLine) {
+  struct Case {
+    std::string text, expected;
+  };
+  const std::vector<Case> cases{
+      {"[train]\n\nepochs = \"ten\"\n", "run.toml:3: train.epochs must be an integer, got string \"ten\""},
+      {"[train]\nepochs = 2.0\n", "run.toml:2: train.epochs must be an integer, got float 2.0"},
+      {"[train]\nepochs = 0\n", "run.toml:2: train.epochs must be >= 1, got 0"},
+      {"[train]\nlr = -1e-3\n", "run.toml:2: train.lr must be > 0"},
+      {"[train]\nlr_decay = 1.5\n", "train.lr_decay must be in (0, 1]"},
+      {"[train]\nseed = -1\n", "run.toml:2: train.seed must be >= 0"},
+      {"[train]\namsgrad = 1\n", "train.amsgrad must be a boolean, got integer 1"},
+      {"[model]\nfilter_widths = [3, 4]\n", "run.toml:2: model.filter_widths must be odd and >= 1"},
+      {"[model]\nfilter_widths = []\n", "model.filter_widths must not be empty"},
+      {"[model]\nfilter_widths = [3, \"5\"]\n", "run.toml:2: model.filter_widths must be an integer in each item, got string \"5\""},
+      {"[model]\nfamily = \"transformer\"\n", "run.toml:2: model.family 'transformer' is not a known family"},
+      {"[model]\ndropout = 1.0\n", "model.dropout must be in [0, 1)"},
+      {"[model]\nchannels = 0\n", "model.channels must be >= 1"},
+      {"[data]\nsubjects_train = []\n", "data.subjects_train must name at least one subject"},
+      {"[data]\nsubjects_test = [\"S1\"]\n", "data.subjects_test shares 'S1' with data.subjects_train"},
+      {"[data]\nsubjects_test = [\"S9\", \"S9\"]\n", "data.subjects_test lists 'S9' twice"},
+      {"[data]\nsubset = 0\n", "data.subset must be in (0, 1]"},
+      {"[data]\ndownsample = 0\n", "data.downsample must be >= 1"},
+      {"[data]\npath = 3\n", "data.path must be a string, got integer 3"},
+      {"[synth]\nframes = 0\n", "synth.frames must be >= 1"},
+      {"[synth]\nnoise_px = -1\n", "synth.noise_px must be >= 0"},
+  };
+  for (const auto& c : cases) {
+    const std::string m = config_error(c.text);
+    EXPECT_NE(m.find(c.expected), std::string::npos)
+        << "input: " << c.text << "\nmessage: " << m << "\nexpected to contain: " << c.expected;
+  }
+  const std::string set = config_error("[train]\nepochs = 3\n", {"train.epochs=0"});
+  EXPECT_NE(set.find("--set train.epochs=0: train.epochs must be >= 1"), std::string::npos) << set;
+}
+
+TEST(Config, OverridesWin) {
+  TomlDocument doc = parse_toml("[train]\nepochs = 60\nlr = 1e-3\n", "run.toml");
+  apply_toml_override(doc, "train.epochs=5");
+  apply_toml_override(doc, "model.channels=128");
+  apply_toml_override(doc, "data.subjects_test=[\"S11\"]");
+  const RunConfig c = config_from_toml(doc);
+  EXPECT_EQ(c.train.epochs, 5);
+  EXPECT_DOUBLE_EQ(c.train.lr, 1e-3);
+  EXPECT_EQ(c.model.channels, 128);
+  EXPECT_EQ(c.data.subjects_test, (std::vector<std::string>{"S11"}));
+}
+
+TEST(Config, ResolvedTomlRoundTrips) {
+  RunConfig c = parse("");
+  c.description = "round \"trip\"";
+  c.model.filter_widths = {3, 3, 5};
+  c.model.channels = 96;
+  c.model.dropout = 0.1;
+  c.model.causal = true;
+  c.data.path = "dir/h36m.h5";
+  c.data.actions = {"Walking", "Eating"};
+  c.data.subset = 1.0 / 3.0;
+  c.data.synth.subjects = {"S1", "S9"};
+  c.data.synth.noise_px = 0.7;
+  c.train.lr = 7e-4;
+  c.train.lr_decay = 0.97;
+  c.train.seed = 4321;
+  c.train.checkpoint_every = 10;
+  const std::string text = config_to_toml(c);
+  const RunConfig back = config_from_toml(parse_toml(text, "resolved.toml"));
+  EXPECT_EQ(config_to_toml(back), text);
+  EXPECT_EQ(back.description, c.description);
+  EXPECT_EQ(back.model.filter_widths, c.model.filter_widths);
+  EXPECT_EQ(back.model.causal, true);
+  EXPECT_EQ(back.data.subset, c.data.subset);  // exact: floats are written to round-trip
+  EXPECT_EQ(back.data.actions, c.data.actions);
+  EXPECT_EQ(back.data.synth.subjects, c.data.synth.subjects);
+  EXPECT_EQ(back.train.lr, c.train.lr);
+  EXPECT_EQ(back.train.seed, c.train.seed);
+}
+
+TEST(Config, ShippedConfigsLoad) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::path(LIFTKIT_SOURCE_DIR) / "configs";
+  int count = 0;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (entry.path().extension() != ".toml") continue;
+    ++count;
+    EXPECT_NO_THROW(load_config(entry.path().string(), {})) << entry.path();
+  }
+  EXPECT_GE(count, 5);
+  const RunConfig r243 = load_config((dir / "videopose3d_243f.toml").string(), {});
+  EXPECT_EQ(r243.model.filter_widths, (std::vector<int64_t>{3, 3, 3, 3, 3}));
+  const RunConfig causal = load_config((dir / "videopose3d_243f_causal.toml").string(), {});
+  EXPECT_TRUE(causal.model.causal);
+  const RunConfig r81 = load_config((dir / "videopose3d_81f.toml").string(), {});
+  EXPECT_EQ(r81.model.filter_widths, (std::vector<int64_t>{3, 3, 3, 3}));
+}
+
+}  // namespace
+}  // namespace liftkit::train

@@ -1,0 +1,199 @@
+// The training loop: the loss has known answers, weights copy exactly between variants, a
+// tiny model overfits, and an interrupted + resumed run is bit-identical to one in one go.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "data/error.h"
+#include "data/sampler.h"
+#include "test_util.h"
+#include "train/checkpoint.h"
+#include "train/trainer.h"
+
+namespace liftkit::train {
+namespace {
+
+using testing::TempDir;
+
+TrainOptions quiet(const std::string& dir) {
+  TrainOptions o;
+  o.run_dir = dir;
+  o.progress = ProgressBar::Mode::Off;
+  return o;
+}
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+TEST(Trainer, MpjpeLossKnownAnswers) {
+  auto target = torch::randn({2, 3, 17, 3});
+  auto shifted = target.clone();
+  shifted.select(3, 0) += 0.010;  // 10 mm along x, metres
+  EXPECT_NEAR(mpjpe_loss(shifted, target).item<double>(), 0.010, 1e-6);
+  auto diagonal = target + 0.003;  // (3, 3, 3) mm: |d| = 3 sqrt(3) mm
+  EXPECT_NEAR(mpjpe_loss(diagonal, target).item<double>(), 0.003 * std::sqrt(3.0), 1e-6);
+  EXPECT_DOUBLE_EQ(mpjpe_loss(target, target).item<double>(), 0.0);
+  EXPECT_THROW(mpjpe_loss(target, target.slice(1, 0, 2)), c10::Error);
+}
+
+TEST(Trainer, CopiedWeightsGiveTheSameOutputsInBothVariants) {
+  models::ModelConfig cfg;
+  cfg.filter_widths = {3, 3};
+  cfg.channels = 16;
+  torch::manual_seed(1);
+  auto training = models::make_model(cfg, models::Variant::Training);
+  torch::manual_seed(2);
+  auto dense = models::make_model(cfg, models::Variant::Dense);
+  // Give the BatchNorm running statistics non-default values to copy.
+  training->train();
+  training->forward(torch::randn({64, 9, 17, 2}));
+  copy_weights(training, dense);
+  EXPECT_TRUE(testing::identical(*training, *dense));
+  training->eval();
+  dense->eval();
+  torch::NoGradGuard no_grad;
+  auto x = torch::randn({5, 9, 17, 2});
+  EXPECT_TRUE(torch::allclose(training->forward(x), dense->forward(x), 1e-4, 1e-5));
+}
+
+TEST(Trainer, TinyModelOverfitsAndValidationFollows) {
+  const data::Dataset ds = testing::tiny_dataset(40);
+  data::SplitOptions split;
+  split.subjects = {"S1"};
+  split.action_prefixes = {"Walking 1"};  // 4 cameras x 40 frames
+  const data::SequenceSet set = data::prepare_sequences(ds, split, "tiny");
+
+  models::ModelConfig cfg;
+  cfg.filter_widths = {3};
+  cfg.channels = 64;
+  cfg.dropout = 0.0;
+  torch::manual_seed(5);
+  auto model = models::make_model(cfg, models::Variant::Training);
+  auto dense = models::make_model(cfg, models::Variant::Dense);
+  copy_weights(model, dense);
+  const double before_mm = validation_mpjpe_mm(dense, set, torch::kCPU);
+
+  data::ChunkOptions chunks;
+  chunks.batch_size = 64;
+  chunks.pad = model->pad();
+  chunks.seed = 1;
+  data::ChunkSampler sampler(set, chunks);
+  torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(3e-3).amsgrad(true));
+  data::Batch batch;
+  double first_mm = 0, last_epoch_mm = 0;
+  for (int epoch = 0; epoch < 40; ++epoch) {
+    model->train();
+    sampler.start_epoch();
+    double sum = 0;
+    int64_t n = 0;
+    while (sampler.next(batch)) {
+      auto x = torch::from_blob(batch.inputs.data(), {batch.size, batch.input_frames, 17, 2});
+      auto y = torch::from_blob(batch.targets.data(), {batch.size, 1, 17, 3});
+      auto loss = mpjpe_loss(model->forward(x), y);
+      model->zero_grad(true);
+      loss.backward();
+      optimizer.step();
+      if (epoch == 0 && n == 0) first_mm = 1000 * loss.item<double>();
+      sum += 1000 * loss.item<double>() * batch.size;
+      n += batch.size;
+    }
+    last_epoch_mm = sum / n;
+  }
+  copy_weights(model, dense);
+  const double after_mm = validation_mpjpe_mm(dense, set, torch::kCPU);
+  EXPECT_LT(last_epoch_mm, 0.25 * first_mm) << "first step " << first_mm << " mm";
+  EXPECT_LT(after_mm, 0.35 * before_mm) << "before " << before_mm << " mm";
+}
+
+TEST(Trainer, ResumeIsBitIdenticalToOneGo) {
+  const data::Dataset ds = testing::tiny_dataset(40);
+  const RunConfig cfg = testing::tiny_config();  // 2 epochs
+  TempDir one("one_go"), split("split");
+
+  std::ostringstream log_one, log_split;
+  TrainResult whole = train(cfg, ds, "tiny", quiet(one.str()), log_one);
+  ASSERT_EQ(whole.history.size(), 2u);
+
+  TrainOptions first = quiet(split.str());
+  first.stop_after_epochs = 1;
+  TrainResult half = train(cfg, ds, "tiny", first, log_split);
+  ASSERT_EQ(half.history.size(), 1u);
+  // A second fresh start into the same directory would overwrite the run: refused.
+  EXPECT_THROW(train(cfg, ds, "tiny", quiet(split.str()), log_split), UsageError);
+
+  TrainOptions again = quiet(split.str());
+  again.resume = true;
+  const RunConfig saved = resume_config(split.str(), {});
+  EXPECT_EQ(config_to_toml(saved), config_to_toml(cfg));
+  TrainResult resumed = train(saved, ds, "tiny", again, log_split);
+  ASSERT_EQ(resumed.history.size(), 2u);
+
+  EXPECT_TRUE(testing::identical(*whole.model, *resumed.model));
+  for (size_t e = 0; e < 2; ++e) {
+    EXPECT_EQ(whole.history[e].train_mpjpe_mm, resumed.history[e].train_mpjpe_mm) << e;
+    EXPECT_EQ(whole.history[e].val_mpjpe_mm, resumed.history[e].val_mpjpe_mm) << e;
+    EXPECT_EQ(whole.history[e].lr, resumed.history[e].lr);
+    EXPECT_EQ(whole.history[e].bn_momentum, resumed.history[e].bn_momentum);
+  }
+  EXPECT_EQ(whole.history[1].lr, cfg.train.lr * cfg.train.lr_decay);
+
+  // The saved checkpoints agree too, and nothing temporary is left.
+  CheckpointReader a(one.file("last.pt")), b(split.file("last.pt"));
+  EXPECT_EQ(a.state().sampler_rng, b.state().sampler_rng);
+  EXPECT_EQ(b.state().epochs_done, 2);
+  for (const auto& name : split.files()) EXPECT_EQ(name.find(".tmp-"), std::string::npos) << name;
+  EXPECT_EQ(split.files(), (std::vector<std::string>{"best.pt", "config.toml", "last.pt", "loss.svg",
+                                                     "metrics.csv"}));
+  const std::string csv = read_file(split.file("metrics.csv"));
+  EXPECT_EQ(csv.rfind("epoch,train_mpjpe_mm,val_mpjpe_mm,lr,bn_momentum,seconds,samples_per_s\n1,", 0), 0u)
+      << csv;
+  EXPECT_NE(csv.find("\n2,"), std::string::npos) << csv;
+  EXPECT_EQ(read_file(split.file("config.toml")), config_to_toml(cfg));
+
+  // Negative control: the comparison above is sensitive. Resuming with another seed (other
+  // dropout masks in epoch 2) must change the weights.
+  TempDir other("other_seed");
+  TrainOptions o1 = quiet(other.str());
+  o1.stop_after_epochs = 1;
+  train(cfg, ds, "tiny", o1, log_split);
+  TrainOptions o2 = quiet(other.str());
+  o2.resume = true;
+  TrainResult changed = train(resume_config(other.str(), {"train.seed=8"}), ds, "tiny", o2, log_split);
+  EXPECT_FALSE(testing::identical(*whole.model, *changed.model));
+}
+
+TEST(Trainer, WritesEpochCheckpointsAndSummaries) {
+  const data::Dataset ds = testing::tiny_dataset(40);
+  RunConfig cfg = testing::tiny_config();
+  cfg.train.epochs = 2;
+  cfg.train.checkpoint_every = 1;
+  cfg.model.channels = 8;
+  TempDir dir("epochs");
+  std::ostringstream log;
+  train(cfg, ds, "tiny", quiet(dir.str()), log);
+  EXPECT_EQ(dir.files(), (std::vector<std::string>{"best.pt", "config.toml", "epoch_001.pt", "epoch_002.pt",
+                                                   "last.pt", "loss.svg", "metrics.csv"}));
+  EXPECT_EQ(CheckpointReader(dir.file("epoch_001.pt")).state().epochs_done, 1);
+  EXPECT_EQ(CheckpointReader(dir.file("epoch_002.pt")).state().epochs_done, 2);
+  const std::string text = log.str();
+  EXPECT_NE(text.find("epoch 1/2  train"), std::string::npos) << text;
+  EXPECT_NE(text.find("epoch 2/2  train"), std::string::npos) << text;
+  // A resume with a different model is refused, naming both.
+  TrainOptions resume = quiet(dir.str());
+  resume.resume = true;
+  RunConfig wider = cfg;
+  wider.model.channels = 16;
+  wider.train.epochs = 3;
+  try {
+    train(wider, ds, "tiny", resume, log);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("differs from the config's"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace liftkit::train

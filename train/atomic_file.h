@@ -1,0 +1,38 @@
+// Crash-safe file writes: data goes to "<path>.tmp-<pid>" and is renamed over `path` only
+// once it is complete and flushed, so readers see the old file or the new one, never half.
+#pragma once
+
+#include <cstddef>
+#include <string>
+
+namespace liftkit::train {
+
+class AtomicFile {
+ public:
+  // Creates the temporary file next to `path`; throws liftkit::Error naming it on failure.
+  explicit AtomicFile(std::string path);
+  ~AtomicFile();  // removes the temporary file unless commit() succeeded
+  AtomicFile(const AtomicFile&) = delete;
+  AtomicFile& operator=(const AtomicFile&) = delete;
+
+  // Appends bytes; on failure returns false and remembers the error (no exception, so it
+  // can back a writer callback inside LibTorch). Later writes are ignored after a failure.
+  bool write(const void* data, size_t bytes);
+  // Flushes to disk and renames over `path`; throws liftkit::Error (with the first write
+  // error, if any) and removes the temporary file on failure.
+  void commit();
+
+  bool failed() const { return !error_.empty(); }
+  const std::string& temp_path() const { return temp_path_; }
+
+ private:
+  std::string path_, temp_path_;
+  int fd_ = -1;
+  std::string error_;  // first failure, e.g. "No space left on device"
+  bool committed_ = false;
+};
+
+// Writes `text` to `path` through an AtomicFile.
+void write_text_atomically(const std::string& path, const std::string& text);
+
+}  // namespace liftkit::train

@@ -1,0 +1,39 @@
+// Training-step throughput (`liftkit bench train`): times whole steps (sampler + forward +
+// backward + Adam) and each phase, after a warm-up, on a config's model and data.
+#pragma once
+
+#include <cstdint>
+#include <ostream>
+#include <string>
+
+#include <torch/torch.h>
+
+#include "data/dataset.h"
+#include "train/config.h"
+
+namespace liftkit::train {
+
+struct BenchTrainOptions {
+  int64_t batches = 20;  // timed steps
+  int64_t warmup = 3;    // untimed steps first (allocator, OpenBLAS buffers)
+  torch::Device device = torch::kCPU;
+};
+
+struct BenchTrainResult {
+  int64_t batch_size = 0;           // output frames per step
+  double samples_per_s = 0;         // median over timed steps
+  double step_ms = 0;               // median step time
+  double sampler_ms = 0, forward_ms = 0, backward_ms = 0, optimizer_ms = 0;  // medians
+  double gflop_per_s = 0;           // 3 x training_flops_per_frame x samples/s
+  double peak_rss_mib = 0;          // VmHWM of this process
+};
+
+// Runs the benchmark and prints a small report to `out`.
+BenchTrainResult bench_train(const RunConfig& config, const data::Dataset& dataset,
+                             const std::string& source, const BenchTrainOptions& options,
+                             std::ostream& out);
+
+// VmHWM (peak resident set) of this process in MiB, from /proc/self/status; 0 if unknown.
+double peak_rss_mib();
+
+}  // namespace liftkit::train

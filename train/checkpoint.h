@@ -1,0 +1,59 @@
+// Training checkpoints: everything needed to continue a run bit-identically (weights,
+// Adam state, epoch, sampler RNG, resolved config, per-epoch history), written atomically.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "models/model.h"
+
+namespace liftkit::train {
+
+// One row of metrics.csv.
+struct EpochMetrics {
+  int64_t epoch = 0;               // 1-based
+  double train_mpjpe_mm = 0;       // mean training loss over the epoch (dropout on)
+  double val_mpjpe_mm = 0;         // MPJPE on the test subjects, Dense variant, no flips
+  double lr = 0;                   // learning rate used in this epoch
+  double bn_momentum = 0;          // BatchNorm momentum used in this epoch
+  double seconds = 0;              // wall time of training + validation
+  double samples_per_s = 0;        // training samples (output frames) per second
+};
+
+struct TrainingState {
+  int64_t epochs_done = 0;          // completed epochs; the next one is epochs_done (0-based)
+  double lr = 0;                    // of the next epoch
+  double bn_momentum = 0;           // of the next epoch
+  std::string sampler_rng;          // data::ChunkSampler::rng_state() after the last epoch
+  std::string config_toml;          // the resolved config (train/config.h)
+  std::vector<EpochMetrics> history;  // one row per completed epoch
+};
+
+// Writes model (models::write_model), optimizer and state to "<path>.tmp-<pid>", then
+// renames it over `path`. Throws liftkit::Error naming `path`; on failure the previous
+// file at `path` is untouched and no temporary file remains.
+void write_checkpoint(const std::string& path, models::LiftingModel& model,
+                      const torch::optim::Optimizer& optimizer, const TrainingState& state);
+
+// Reads a checkpoint written by write_checkpoint; throws liftkit::Error naming the file
+// when it is missing or not a liftkit checkpoint.
+class CheckpointReader {
+ public:
+  // Tensors (weights, optimizer state) are loaded onto `device`.
+  explicit CheckpointReader(const std::string& path, torch::Device device = torch::kCPU);
+  const std::string& path() const { return path_; }
+  models::ModelConfig model_config();
+  TrainingState state();
+  void load_model(models::LiftingModel& model);        // model built from model_config()
+  void load_optimizer(torch::optim::Optimizer& optimizer);  // over model's parameters
+
+ private:
+  std::string path_;
+  torch::serialize::InputArchive archive_;
+};
+
+}  // namespace liftkit::train

@@ -1,0 +1,35 @@
+// What `train` and `bench train` share: the data split and chunking a config asks for, the
+// MPJPE loss, and one training step (forward, MPJPE, backward, fused Adam).
+#pragma once
+
+#include <torch/torch.h>
+
+#include "data/sampler.h"
+#include "models/model.h"
+#include "train/config.h"
+
+namespace liftkit::train {
+
+// The training split (subset, seed) or, with `test`, the validation split (whole sequences).
+data::SplitOptions split_options(const RunConfig& config, bool test);
+
+// 1-frame chunks (the Training variant predicts one frame) padded for `model`'s receptive
+// field, flipped and shuffled as the config says.
+data::ChunkOptions chunk_options(const RunConfig& config, const models::LiftingModelImpl& model);
+
+// MPJPE loss: mean over B, T, J of the Euclidean distance, in the input unit.
+// predicted, target: [B, T, J, 3].
+torch::Tensor mpjpe_loss(const torch::Tensor& predicted, const torch::Tensor& target);
+
+// Wall time of a step's phases, ms (device synchronised before each reading).
+struct StepTimes {
+  double forward_ms = 0, backward_ms = 0, optimizer_ms = 0;
+};
+
+// One step on `batch` (inputs [B, R, J, 2], targets [B, 1, J, 3], wrapped without a copy on
+// the CPU): gradients set to none, backward, adam_step. Returns the loss in metres.
+// Fills `times` when given.
+double train_step(models::LiftingModel& model, torch::optim::Adam& optimizer, data::Batch& batch,
+                  torch::Device device, StepTimes* times = nullptr);
+
+}  // namespace liftkit::train

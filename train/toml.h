@@ -1,0 +1,67 @@
+// A small, strict subset of TOML for run configs: [table] headers, key = value lines with
+// basic strings ("..." with escapes), integers, floats, booleans and arrays of those, and #
+// comments. Anything else is a liftkit::Error naming the file and line.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace liftkit::train {
+
+struct TomlValue {
+  enum class Kind { String, Integer, Float, Boolean, Array };
+  Kind kind = Kind::Integer;
+  std::string string;
+  int64_t integer = 0;
+  double floating = 0.0;
+  bool boolean = false;
+  std::vector<TomlValue> array;
+
+  static TomlValue of_string(std::string s);
+  static TomlValue of_integer(int64_t v);
+  static TomlValue of_float(double v);
+  static TomlValue of_boolean(bool v);
+  static TomlValue of_array(std::vector<TomlValue> items);
+};
+
+// "string", "integer", "float", "boolean", "array".
+const char* kind_name(TomlValue::Kind kind);
+
+struct TomlEntry {
+  std::string key;
+  TomlValue value;
+  std::string origin;  // where it came from, for messages: "configs/x.toml:12" or "--set a.b=1"
+};
+
+struct TomlTable {
+  std::string name;     // "" for the root table (keys before any [header])
+  std::string origin;   // "file:line" of the header
+  std::vector<TomlEntry> entries;  // in file order; keys are unique
+  const TomlEntry* find(const std::string& key) const;
+};
+
+struct TomlDocument {
+  std::string source;             // file name, for messages
+  std::vector<TomlTable> tables;  // tables[0] is the root table; names are unique
+  const TomlTable* find(const std::string& name) const;
+  TomlTable& get_or_add(const std::string& name, const std::string& origin);
+};
+
+// Parses `text`; `source` names the file in errors ("source:line: what was expected").
+TomlDocument parse_toml(const std::string& text, const std::string& source);
+// Reads and parses a file; throws liftkit::Error when it cannot be read.
+TomlDocument read_toml_file(const std::string& path);
+
+// One value with the same grammar as the right-hand side of `key = value`; `origin` names
+// where it came from in errors (e.g. "--set train.epochs=5").
+TomlValue parse_toml_value(const std::string& text, const std::string& origin);
+
+// Applies "table.key=value" (or "key=value" for the root table): replaces the entry or
+// adds it. Throws liftkit::UsageError for a malformed assignment.
+void apply_toml_override(TomlDocument& document, const std::string& assignment);
+
+// TOML text for a value that parse_toml_value reads back exactly (floats round-trip).
+std::string format_toml_value(const TomlValue& value);
+
+}  // namespace liftkit::train

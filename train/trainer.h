@@ -1,0 +1,64 @@
+// The training loop of the VideoPose3D recipe: strided Training variant, Adam (AMSGrad),
+// per-epoch lr and BatchNorm-momentum schedules, MPJPE loss, per-epoch validation with the
+// Dense variant, crash-safe checkpoints and bit-identical resume.
+#pragma once
+
+#include <cstdint>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "data/dataset.h"
+#include "data/sampler.h"
+#include "models/model.h"
+#include "train/checkpoint.h"
+#include "train/config.h"
+#include "train/progress.h"
+#include "train/step.h"
+
+namespace liftkit::train {
+
+struct TrainOptions {
+  std::string run_dir;             // created if missing; holds checkpoints, metrics, plots
+  bool resume = false;             // continue from run_dir/last.pt
+  torch::Device device = torch::kCPU;
+  ProgressBar::Mode progress = ProgressBar::Mode::Auto;
+  int64_t stop_after_epochs = -1;  // >= 0: return once this many epochs are done (of all)
+};
+
+struct TrainResult {
+  std::vector<EpochMetrics> history;  // every completed epoch, resumed ones included
+  models::LiftingModel model{nullptr};  // the Training variant after the last epoch
+};
+
+// Trains on `dataset` (`source` names it in messages) and writes into options.run_dir:
+// config.toml, last.pt, best.pt, epoch_NNN.pt, metrics.csv and loss.svg. Writes a header
+// and one summary line per epoch to `out`. With options.resume, the model hyper-parameters
+// in `config` must match run_dir/last.pt's. Throws liftkit::Error for bad data or files.
+TrainResult train(const RunConfig& config, const data::Dataset& dataset, const std::string& source,
+                  const TrainOptions& options, std::ostream& out);
+
+// The dataset a config asks for: `path_override`, else config.data.path, else
+// data::synthesize(config.data.synth). Sets `source` to the file name or "synthetic data".
+data::Dataset load_run_data(const DataConfig& config, const std::string& path_override,
+                            std::string& source);
+
+// The config of an existing run: run_dir/last.pt's resolved config with `overrides`
+// ("table.key=value") applied on top.
+RunConfig resume_config(const std::string& run_dir, const std::vector<std::string>& overrides);
+
+// The ModelConfig a run trains: config.model with the joint counts of `dataset`.
+models::ModelConfig model_config_for(const RunConfig& config, const data::Dataset& dataset);
+
+// Mean per-joint position error in mm of the Dense variant `model` (eval mode, no test-time
+// flips) over every sequence of `set`, which must have 3D.
+double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet& set,
+                           torch::Device device);
+
+// Copies every parameter and buffer of `from` into `to` by name (the two variants share
+// names and shapes).
+void copy_weights(models::LiftingModel& from, models::LiftingModel& to);
+
+}  // namespace liftkit::train
