@@ -2,6 +2,7 @@
 # Torch-free; HDF5 is private to this library.
 add_library(liftkit_data
   array.cpp
+  atomic_file.cpp
   dataset_io.cpp
   validate.cpp
   camera.cpp

@@ -2,17 +2,13 @@
 #include "eval/report.h"
 
 #include <fmt/format.h>
-#include <stdlib.h>
-#include <sys/stat.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <limits>
 
+#include "data/atomic_file.h"
 #include "data/error.h"
 #include "data/h36m.h"
 
@@ -205,37 +201,7 @@ std::string to_json(const EvalReport& report) {
 }
 
 void write_json(const EvalReport& report, const std::string& path) {
-  const std::string text = to_json(report);
-  std::string tmp = path + ".tmp-XXXXXX";
-  const int fd = mkstemp(tmp.data());
-  if (fd < 0)
-    throw Error(fmt::format("{}: cannot create a temporary file: {}", path, std::strerror(errno)));
-  size_t written = 0;
-  while (written < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + written, text.size() - written);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const int err = errno;
-      ::close(fd);
-      std::remove(tmp.c_str());
-      throw Error(fmt::format("{}: write failed: {}", tmp, std::strerror(err)));
-    }
-    written += static_cast<size_t>(n);
-  }
-  // mkstemp creates the file 0600; a report is an ordinary file.
-  const bool chmod_ok = ::fchmod(fd, 0644) == 0;
-  int err = errno;
-  const bool close_ok = ::close(fd) == 0;
-  if (!close_ok) err = errno;
-  if (!chmod_ok || !close_ok) {
-    std::remove(tmp.c_str());
-    throw Error(fmt::format("{}: cannot finish writing: {}", tmp, std::strerror(err)));
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    err = errno;
-    std::remove(tmp.c_str());
-    throw Error(fmt::format("{}: cannot rename {} over it: {}", path, tmp, std::strerror(err)));
-  }
+  data::write_text_atomically(path, to_json(report));
 }
 
 }  // namespace liftkit::eval

@@ -4,7 +4,7 @@
 #include "train/checkpoint.h"
 
 #include "data/error.h"
-#include "train/atomic_file.h"
+#include "data/atomic_file.h"
 
 namespace liftkit::train {
 namespace {
@@ -61,7 +61,7 @@ void write_checkpoint(const std::string& path, models::LiftingModel& model,
   meta.write("history", history_tensor(state.history));
   archive.write("liftkit", meta);
 
-  AtomicFile file(path);
+  data::AtomicFile file(path);
   try {
     archive.save_to([&file](const void* data, size_t bytes) -> size_t {
       // Always report success: a short count makes LibTorch throw from a destructor

@@ -10,7 +10,7 @@
 #include <sstream>
 
 #include "data/error.h"
-#include "train/atomic_file.h"
+#include "data/atomic_file.h"
 #include "train/plot_svg.h"
 
 namespace liftkit::train {
@@ -28,14 +28,14 @@ std::string metrics_csv(const std::vector<EpochMetrics>& history) {
 }
 
 void write_run_files(const std::string& run_dir, const std::vector<EpochMetrics>& history) {
-  write_text_atomically(run_dir + "/metrics.csv", metrics_csv(history));
+  data::write_text_atomically(run_dir + "/metrics.csv", metrics_csv(history));
   if (history.empty()) return;
   std::vector<double> train_mm, val_mm;
   for (const auto& m : history) {
     train_mm.push_back(m.train_mpjpe_mm);
     val_mm.push_back(m.val_mpjpe_mm);
   }
-  write_text_atomically(run_dir + "/loss.svg", loss_curve_svg(train_mm, val_mm));
+  data::write_text_atomically(run_dir + "/loss.svg", loss_curve_svg(train_mm, val_mm));
 }
 
 std::string epoch_summary(const EpochMetrics& m, int64_t epochs) {
@@ -60,7 +60,7 @@ void publish_copy(const std::string& src, const std::string& dst) {
   // No hard links here (e.g. some network file systems): copy the bytes.
   std::ifstream in(src, std::ios::binary);
   if (!in) throw Error(src + ": cannot open to copy to " + dst);
-  AtomicFile file(dst);
+  data::AtomicFile file(dst);
   char buffer[1 << 16];
   while (in) {
     in.read(buffer, sizeof buffer);

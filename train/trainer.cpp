@@ -13,7 +13,7 @@
 
 #include "data/error.h"
 #include "data/synth.h"
-#include "train/atomic_file.h"
+#include "data/atomic_file.h"
 #include "train/run_files.h"
 #include "train/schedule.h"
 
@@ -196,7 +196,7 @@ TrainResult train(const RunConfig& config, const data::Dataset& dataset, const s
     state.history = saved_state.history;
     sampler.set_rng_state(saved_state.sampler_rng);
   }
-  write_text_atomically(dir + "/config.toml", state.config_toml);
+  data::write_text_atomically(dir + "/config.toml", state.config_toml);
 
   out << fmt::format("model: {} | receptive field {} frames | {} parameters | {:.4f} GFLOP per training frame\n",
                      describe(model_cfg), model->receptive_field(), models::count_parameters(*model),

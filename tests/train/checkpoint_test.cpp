@@ -8,7 +8,7 @@
 
 #include "data/error.h"
 #include "test_util.h"
-#include "train/atomic_file.h"
+#include "data/atomic_file.h"
 #include "train/checkpoint.h"
 #include "train/run_files.h"
 
@@ -143,9 +143,9 @@ TEST(Checkpoint, ErrorsNameTheFile) {
 
 TEST(Checkpoint, PublishedCopiesSurviveReplacingTheSource) {
   TempDir dir("publish");
-  write_text_atomically(dir.file("last.pt"), "epoch 1");
+  data::write_text_atomically(dir.file("last.pt"), "epoch 1");
   publish_copy(dir.file("last.pt"), dir.file("best.pt"));
-  write_text_atomically(dir.file("last.pt"), "epoch 2");
+  data::write_text_atomically(dir.file("last.pt"), "epoch 2");
   std::ifstream best(dir.file("best.pt"));
   std::string text((std::istreambuf_iterator<char>(best)), std::istreambuf_iterator<char>());
   EXPECT_EQ(text, "epoch 1");

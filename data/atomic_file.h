@@ -5,7 +5,7 @@
 #include <cstddef>
 #include <string>
 
-namespace liftkit::train {
+namespace liftkit::data {
 
 class AtomicFile {
  public:
@@ -35,4 +35,4 @@ class AtomicFile {
 // Writes `text` to `path` through an AtomicFile.
 void write_text_atomically(const std::string& path, const std::string& text);
 
-}  // namespace liftkit::train
+}  // namespace liftkit::data

@@ -1,5 +1,5 @@
 // Temp-file-then-rename writes with fsync of the file and of its directory (see atomic_file.h).
-#include "train/atomic_file.h"
+#include "data/atomic_file.h"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -10,7 +10,7 @@
 
 #include "data/error.h"
 
-namespace liftkit::train {
+namespace liftkit::data {
 
 AtomicFile::AtomicFile(std::string path)
     : path_(std::move(path)), temp_path_(path_ + ".tmp-" + std::to_string(::getpid())) {
@@ -76,4 +76,4 @@ void write_text_atomically(const std::string& path, const std::string& text) {
   file.commit();
 }
 
-}  // namespace liftkit::train
+}  // namespace liftkit::data
