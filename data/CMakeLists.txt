@@ -4,6 +4,7 @@ add_library(liftkit_data
   array.cpp
   atomic_file.cpp
   dataset_io.cpp
+  natural_order.cpp
   validate.cpp
   camera.cpp
   h36m.cpp

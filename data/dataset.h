@@ -48,11 +48,16 @@ struct Subject {
   std::map<std::string, Action> actions;     // by action name, e.g. "Walking 1"
 };
 
+// Orders names with numbers the way people count: "S1" < "S5" < "S9" < "S11".
+struct NaturalLess {
+  bool operator()(const std::string& a, const std::string& b) const;
+};
+
 struct Dataset {
   std::string layout = "h36m17";
   double fps = 50.0;
   Skeleton skeleton;
-  std::map<std::string, Subject> subjects;   // by subject name, e.g. "S1"
+  std::map<std::string, Subject, NaturalLess> subjects;  // by name, e.g. "S1", in natural order
 };
 
 // Checks everything the reader checks (joint counts, ranks, cameras, finite values,

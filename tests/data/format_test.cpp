@@ -939,3 +939,24 @@ TEST_F(FormatTest, SummaryCountsSubjectsActionsSequencesAndFrames) {
 
 }  // namespace
 }  // namespace liftkit::data
+
+namespace {
+
+TEST(NaturalLess, OrdersSubjectsAsPeopleCount) {
+  liftkit::data::NaturalLess less;
+  EXPECT_TRUE(less("S1", "S5"));
+  EXPECT_TRUE(less("S9", "S11"));
+  EXPECT_FALSE(less("S11", "S9"));
+  EXPECT_FALSE(less("S5", "S5"));
+  EXPECT_TRUE(less("S", "S1"));
+  EXPECT_TRUE(less("S1", "T0"));
+  EXPECT_TRUE(less("S01", "S001"));  // equal value: distinct strings still ordered
+  EXPECT_FALSE(less("S001", "S01"));
+  liftkit::data::Dataset d;
+  for (const char* s : {"S11", "S1", "S9", "S5"}) d.subjects[s];
+  std::vector<std::string> order;
+  for (const auto& [name, subject] : d.subjects) order.push_back(name);
+  EXPECT_EQ(order, (std::vector<std::string>{"S1", "S5", "S9", "S11"}));
+}
+
+}  // namespace
