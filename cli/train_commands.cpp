@@ -17,6 +17,7 @@
 #include "data/dataset.h"
 #include "data/error.h"
 #include "eval/bench_eval.h"
+#include "models/model.h"
 #include "train/bench_train.h"
 #include "train/config.h"
 #include "train/model_table.h"
@@ -26,17 +27,6 @@ namespace liftkit::cli {
 namespace {
 
 namespace fs = std::filesystem;
-
-// "cpu", "cuda" or "cuda:N"; CUDA only when this LibTorch build has a usable device.
-torch::Device parse_device(const std::string& name) {
-  if (name == "cpu") return torch::kCPU;
-  if (name == "cuda" || name.rfind("cuda:", 0) == 0) {
-    if (!torch::cuda::is_available())
-      throw UsageError("--device " + name + ": this LibTorch build has no usable CUDA device");
-    return torch::Device(name);
-  }
-  throw UsageError("--device " + name + ": expected cpu, cuda or cuda:N");
-}
 
 // The shipped configs directory, or "" when it cannot be found (bare names then fail
 // with a clear message in resolve_config_path).
@@ -69,14 +59,53 @@ std::string default_run_dir(const std::string& config_path) {
   return "runs/" + fs::path(config_path).stem().string() + "-" + stamp;
 }
 
+// --subjects-train, --subjects-test, --actions, --downsample, --subset: shorthands for the
+// matching data.* --set overrides, so the split can be chosen without editing a config.
+struct SplitShorthands {
+  std::vector<std::string> subjects_train, subjects_test, actions;
+  int downsample = 0;   // 0: not given
+  double subset = 0.0;  // 0: not given
+
+  void add_to(CLI::App* app) {
+    app->add_option("--subjects-train", subjects_train, "Training subjects, e.g. S1,S5,S6,S7,S8")
+        ->delimiter(',');
+    app->add_option("--subjects-test", subjects_test, "Validation subjects, e.g. S9,S11")->delimiter(',');
+    app->add_option("--actions", actions, "Action-name prefixes to keep, e.g. Walk,Sit")->delimiter(',');
+    app->add_option("--downsample", downsample, "Keep every k-th frame")->check(CLI::PositiveNumber);
+    app->add_option("--subset", subset, "Fraction of each training sequence, in (0, 1]")
+        ->check(CLI::Range(1e-9, 1.0));
+  }
+  // Appends the overrides after any --set ones, so these win.
+  void append_sets(std::vector<std::string>& sets) const {
+    auto list = [](const std::vector<std::string>& names) {
+      std::string out = "[";
+      for (size_t i = 0; i < names.size(); ++i) {
+        if (names[i].find_first_of("\"\\") != std::string::npos)
+          throw UsageError("'" + names[i] + "': quotes and backslashes are not allowed in names");
+        out += (i ? ", \"" : "\"") + names[i] + "\"";
+      }
+      return out + "]";
+    };
+    if (!subjects_train.empty()) sets.push_back("data.subjects_train=" + list(subjects_train));
+    if (!subjects_test.empty()) sets.push_back("data.subjects_test=" + list(subjects_test));
+    if (!actions.empty()) sets.push_back("data.actions=" + list(actions));
+    if (downsample > 0) sets.push_back("data.downsample=" + std::to_string(downsample));
+    if (subset > 0) sets.push_back(fmt::format("data.subset={}", subset));
+  }
+};
+
 struct TrainArgs {
   std::string config, data, out, resume, device = "cpu";
   std::vector<std::string> sets;
+  SplitShorthands split;
+  int64_t stop_after = -1;
 };
 
-void run_train(const TrainArgs& a) {
+void run_train(TrainArgs a) {
+  a.split.append_sets(a.sets);
   train::TrainOptions options;
-  options.device = parse_device(a.device);
+  options.device = models::parse_device(a.device);
+  options.stop_after_epochs = a.stop_after;
   train::RunConfig cfg;
   if (!a.resume.empty()) {
     if (!a.config.empty())
@@ -114,6 +143,10 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
   train_app->add_option("--resume", train_args->resume, "Continue the run in RUN_DIR from its last.pt")
       ->check(CLI::ExistingDirectory);
   train_app->add_option("--device", train_args->device, "cpu or cuda")->capture_default_str();
+  train_app->add_option("--stop-after", train_args->stop_after,
+                        "Stop once this many epochs (of the schedule) are done; --resume continues")
+      ->check(CLI::NonNegativeNumber);
+  train_args->split.add_to(train_app);
   out.push_back(Command{train_app, [train_args] { run_train(*train_args); }});
 
   // ---- liftkit models ----
@@ -131,6 +164,7 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
   struct BenchTrainArgs {
     std::string config, data, device = "cpu";
     std::vector<std::string> sets;
+    SplitShorthands split;
     train::BenchTrainOptions options;
   };
   auto bt = std::make_shared<BenchTrainArgs>();
@@ -147,10 +181,13 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
       ->check(CLI::Range(int64_t{0}, int64_t{1000000}));
   bench_train_app->add_option("--set", bt->sets, "Override a config key: table.key=value (repeatable)");
   bench_train_app->add_option("--device", bt->device, "cpu or cuda")->capture_default_str();
+  bt->split.add_to(bench_train_app);
   out.push_back(Command{bench_train_app, [bt] {
-                          const train::RunConfig cfg = load_cli_config(bt->config, bt->sets, bt->data);
+                          std::vector<std::string> sets = bt->sets;
+                          bt->split.append_sets(sets);
+                          const train::RunConfig cfg = load_cli_config(bt->config, sets, bt->data);
                           train::BenchTrainOptions options = bt->options;
-                          options.device = parse_device(bt->device);
+                          options.device = models::parse_device(bt->device);
                           std::string source;
                           const data::Dataset dataset = train::load_run_data(cfg.data, "", source);
                           train::bench_train(cfg, dataset, source, options, std::cout);

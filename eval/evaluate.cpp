@@ -48,20 +48,6 @@ struct PendingRecord {
 
 }  // namespace
 
-torch::Device parse_device(const std::string& name) {
-  if (name == "cpu") return torch::kCPU;
-  if (name == "cuda" || name.rfind("cuda:", 0) == 0) {
-    if (!torch::cuda::is_available())
-      throw UsageError("--device " + name + ": no CUDA device is available to this LibTorch build");
-    try {
-      return torch::Device(name);
-    } catch (const c10::Error&) {
-      throw UsageError("--device " + name + ": expected cuda or cuda:N");
-    }
-  }
-  throw UsageError("--device " + name + ": expected cpu, cuda or cuda:N");
-}
-
 EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
                     const EvalOptions& options, std::vector<data::PredictionRecord>* predictions) {
   const auto& cfg = model->config();
@@ -246,7 +232,7 @@ models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch:
 
 EvalReport evaluate_checkpoint(const std::string& checkpoint_path, const data::Dataset& dataset,
                                const EvalOptions& options, const std::string& source) {
-  auto model = load_dense_model(checkpoint_path, parse_device(options.device));
+  auto model = load_dense_model(checkpoint_path, models::parse_device(options.device));
   return evaluate(model, dataset, options, source);
 }
 

@@ -55,8 +55,5 @@ EvalReport evaluate_checkpoint(const std::string& checkpoint_path, const data::D
 // Loads just the Dense model of a checkpoint onto `device`, in eval mode.
 models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch::Device device);
 
-// "cpu", "cuda", "cuda:N"; throws liftkit::UsageError for anything else or when CUDA is
-// asked for but unavailable.
-torch::Device parse_device(const std::string& name);
 
 }  // namespace liftkit::eval

@@ -4,6 +4,7 @@ add_library(liftkit_models
   temporal_model.cpp
   layers.cpp
   checkpoint.cpp
+  device.cpp
 )
 target_link_libraries(liftkit_models PUBLIC liftkit_data liftkit_include PRIVATE liftkit_warnings fmt::fmt)
 liftkit_use_torch(liftkit_models)

@@ -47,6 +47,10 @@ std::vector<std::string> model_families();
 
 int64_t count_parameters(const torch::nn::Module& module);
 
+// "cpu", "cuda" or "cuda:N" (the --device option); CUDA only when this LibTorch build has a
+// usable device. Throws liftkit::UsageError otherwise.
+torch::Device parse_device(const std::string& name);
+
 // Analytic multiply-add count x2 of one output frame's forward pass for the Training
 // variant (a training sample costs ~3x this: forward + backward).
 double training_flops_per_frame(const ModelConfig& cfg);

@@ -72,11 +72,12 @@ class TrainEvalTest(unittest.TestCase):
 
         # A tiny model on S1 (train) and S9 (validation). One intra-op thread everywhere,
         # so that runs in separate processes can be compared bit for bit.
-        def train(out, epochs, *extra, config="smoke"):
+        def train(out, epochs, *extra, config="smoke", shorthand=False):
+            split = (["--subjects-train", "S1", "--subjects-test", "S9"] if shorthand else
+                     ["--set", 'data.subjects_train=["S1"]', "--set", 'data.subjects_test=["S9"]'])
             return ["--threads", "1", "train", "--config", config, "--data", cls.data,
                     "--out", out, "--set", f"train.epochs={epochs}", "--set", "model.channels=32",
-                    "--set", 'data.subjects_train=["S1"]', "--set", 'data.subjects_test=["S9"]',
-                    *extra]
+                    *split, *extra]
 
         def evaluate(checkpoint, *extra, subjects="S9"):
             return ["--threads", "1", "eval", "--checkpoint", checkpoint, "--data", cls.data,
@@ -116,30 +117,30 @@ class TrainEvalTest(unittest.TestCase):
             "cuda": ["train", "--config", "smoke", "--device", "cuda", "--out", t("cuda_run"),
                      "--set", "train.epochs=1", "--set", "model.channels=8"],
         }))
-        # Phase 1: run A trains 2 epochs; run B stops after epoch 1 of the same recipe.
+        # Phase 1: run A trains 3 epochs; run B stops after epoch 2 of the same recipe (its
+        # split given by the --subjects-* shorthands instead of --set).
         cls.run_a, cls.run_b, cls.run_c = t("run_a"), t("run_b"), t("run_c")
         cls.r.update(run_all({
-            "train_a": train(cls.run_a, 2),
-            "train_b": train(cls.run_b, 1),
+            "train_a": train(cls.run_a, 3),
+            "train_b": train(cls.run_b, 3, "--stop-after", "2", shorthand=True),
             "eval_not_checkpoint": evaluate(cls.not_checkpoint),
             "eval_hdf5_checkpoint": evaluate(cls.data),
         }))
         cls.b_after_1 = read_metrics(cls.run_b) if os.path.exists(
             os.path.join(cls.run_b, "metrics.csv")) else None
-        # Phase 2: B continues to epoch 2; C reuses A's saved config for 1 epoch.
+        # Phase 2: B continues to epoch 3; C reuses A's saved config for 1 epoch.
         a_last = os.path.join(cls.run_a, "last.pt")
         cls.json_a, cls.json_a_no_tta = t("a.json"), t("a_no_tta.json")
         cls.predictions = t("predictions.h5")
         cls.r.update(run_all({
-            "resume_b": ["--threads", "1", "train", "--resume", cls.run_b,
-                         "--set", "train.epochs=2"],
+            "resume_b": ["--threads", "1", "train", "--resume", cls.run_b],
             "train_c": ["--threads", "1", "train", "--config",
                         os.path.join(cls.run_a, "config.toml"), "--out", cls.run_c,
                         "--set", "train.epochs=1"],
             "eval_a": evaluate(a_last, "--json", cls.json_a, "--save-predictions", cls.predictions),
             "eval_a_no_tta": evaluate(a_last, "--json", cls.json_a_no_tta, "--no-tta"),
             "eval_s7": evaluate(a_last, subjects="S7"),
-            "train_into_a": train(cls.run_a, 2),
+            "train_into_a": train(cls.run_a, 3),
         }))
         # Phase 3: B's final weights.
         cls.json_b = t("b.json")
@@ -197,7 +198,7 @@ class TrainEvalTest(unittest.TestCase):
     def test_train_metrics_csv(self):
         rows = read_metrics(self.run_a)
         self.assertEqual(rows[0], CSV_HEADER)
-        self.assertEqual(len(rows), 3, rows)  # header + one row per epoch
+        self.assertEqual(len(rows), 4, rows)  # header + one row per epoch
         for i, row in enumerate(rows[1:]):
             self.assertEqual(int(row[0]), i + 1)
             values = [float(v) for v in row[1:]]
@@ -212,12 +213,12 @@ class TrainEvalTest(unittest.TestCase):
     def test_train_stdout_one_line_per_epoch(self):
         r = self.r["train_a"]
         lines = epoch_lines(r.stdout)
-        self.assertEqual(len(lines), 2, r.stdout)
-        self.assertTrue(lines[0].startswith("epoch 1/2"), lines)
-        self.assertTrue(lines[1].startswith("epoch 2/2"), lines)
+        self.assertEqual(len(lines), 3, r.stdout)
+        for i, line in enumerate(lines):
+            self.assertTrue(line.startswith(f"epoch {i + 1}/3"), lines)
         # The summary's validation figure is the one in metrics.csv.
-        val = re.search(r"val\s+([\d.]+) mm", lines[1]).group(1)
-        self.assertAlmostEqual(float(val), float(read_metrics(self.run_a)[2][2]), delta=0.006)
+        val = re.search(r"val\s+([\d.]+) mm", lines[2]).group(1)
+        self.assertAlmostEqual(float(val), float(read_metrics(self.run_a)[3][2]), delta=0.006)
         self.assertIsNotNone(reported_parameters(r.stdout), r.stdout)
 
     def test_train_loss_svg(self):
@@ -252,13 +253,13 @@ class TrainEvalTest(unittest.TestCase):
 
     def test_resume_equals_uninterrupted_run(self):
         self.assert_exit(self.r["train_b"], 0)
-        self.assertEqual(len(self.b_after_1), 2, self.b_after_1)  # header + epoch 1
+        self.assertEqual(len(self.b_after_1), 3, self.b_after_1)  # header + epochs 1, 2
         r = self.r["resume_b"]
         self.assert_exit(r, 0)
-        self.assertIn("resuming after epoch 1", r.stdout)
+        self.assertIn("resuming after epoch 2", r.stdout)
         lines = epoch_lines(r.stdout)
         self.assertEqual(len(lines), 1, r.stdout)
-        self.assertTrue(lines[0].startswith("epoch 2/2"), lines)
+        self.assertTrue(lines[0].startswith("epoch 3/3"), lines)
         # Same epoch metrics (timings aside) as the uninterrupted run...
         a, b = read_metrics(self.run_a), read_metrics(self.run_b)
         self.assertEqual([row[:5] for row in b], [row[:5] for row in a])

@@ -271,7 +271,6 @@ TEST(Evaluate, RestoresTrainingModeAndChecksJoints) {
   EvalOptions bad;
   bad.window_frames = 0;
   EXPECT_THROW(evaluate(model, set, bad), UsageError);
-  EXPECT_THROW(parse_device("tpu"), UsageError);
 }
 
 // Reads an HDF5 predictions file with h5py and prints one line per action:

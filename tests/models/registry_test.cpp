@@ -40,5 +40,17 @@ TEST(Registry, BuildsTheRequestedVariant) {
   EXPECT_EQ(strided->receptive_field(), 27);
 }
 
+TEST(Device, ParsesTheDeviceOption) {
+  EXPECT_EQ(parse_device("cpu"), torch::Device(torch::kCPU));
+  EXPECT_THROW(parse_device("tpu"), UsageError);
+  EXPECT_THROW(parse_device(""), UsageError);
+  if (torch::cuda::is_available()) {
+    EXPECT_EQ(parse_device("cuda:0"), torch::Device(torch::kCUDA, 0));
+    EXPECT_THROW(parse_device("cuda:x"), UsageError);
+  } else {
+    EXPECT_THROW(parse_device("cuda"), UsageError);  // this build/machine has no CUDA
+  }
+}
+
 }  // namespace
 }  // namespace liftkit::models
