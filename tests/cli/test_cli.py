@@ -14,6 +14,10 @@ import sys
 import tempfile
 import unittest
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from suite_runner import run_suite  # noqa: E402
+
+
 LIFTKIT = None
 SUBJECTS = ["S1", "S5", "S6", "S7", "S8", "S9", "S11"]
 CAMERA_KEYS = {"id", "res_w", "res_h", "focal_length", "center", "radial_distortion",
@@ -194,12 +198,7 @@ def main():
         print(__doc__, file=sys.stderr)
         return 2
     LIFTKIT = os.path.abspath(sys.argv[1])
-    suite = unittest.defaultTestLoader.loadTestsFromTestCase(CliTest)
-    result = unittest.TextTestRunner(verbosity=2, stream=sys.stdout).run(suite)
-    failed = len(result.failures) + len(result.errors)
-    passed = max(result.testsRun - failed - len(result.skipped), 0)  # setUpClass errors run no test
-    print(f"{passed} passed, {failed} failed")
-    return 1 if failed or passed == 0 else 0
+    return run_suite(CliTest)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,10 @@ import tempfile
 import unittest
 import xml.etree.ElementTree as ElementTree
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from suite_runner import run_suite  # noqa: E402
+
+
 LIFTKIT = None
 CONFIGS_DIR = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)),
                                             "..", "..", "configs"))
@@ -426,12 +430,7 @@ def main():
         print(__doc__, file=sys.stderr)
         return 2
     LIFTKIT = os.path.abspath(sys.argv[1])
-    suite = unittest.defaultTestLoader.loadTestsFromTestCase(TrainEvalTest)
-    result = unittest.TextTestRunner(verbosity=2, stream=sys.stdout).run(suite)
-    failed = len(result.failures) + len(result.errors)
-    passed = max(result.testsRun - failed - len(result.skipped), 0)  # setUpClass errors run no test
-    print(f"{passed} passed, {failed} failed")
-    return 1 if failed or passed == 0 else 0
+    return run_suite(TrainEvalTest)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,10 @@ import unittest
 import h5py
 import numpy as np
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from suite_runner import run_suite  # noqa: E402
+
+
 IMPORTER, LIFTKIT = None, None
 
 # Written out here rather than derived, so a wrong derivation in the importer shows.
@@ -221,12 +225,7 @@ def main():
         print(__doc__, file=sys.stderr)
         return 2
     IMPORTER, LIFTKIT = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
-    suite = unittest.defaultTestLoader.loadTestsFromTestCase(ImporterTest)
-    result = unittest.TextTestRunner(verbosity=2, stream=sys.stdout).run(suite)
-    failed = len(result.failures) + len(result.errors)
-    passed = max(result.testsRun - failed - len(result.skipped), 0)  # setUpClass errors run no test
-    print(f"{passed} passed, {failed} failed")
-    return 1 if failed or passed == 0 else 0
+    return run_suite(ImporterTest)
 
 
 if __name__ == "__main__":
