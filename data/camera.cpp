@@ -67,10 +67,12 @@ void project_to_pixels(const Camera& cam, const float* camera, float* pixels, si
     const double x = camera[3 * i] / z, y = camera[3 * i + 1] / z;
     const double r2 = x * x + y * y;
     const double radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-    // Human3.6M's own tangential term (its ProjectPointRadial): p1 pairs with y, p2 with x.
-    const double tan = p1 * y + p2 * x;
-    const double xd = x * (radial + tan) + p2 * r2;
-    const double yd = y * (radial + tan) + p1 * r2;
+    // Tangential term as VideoPose3D's project_to_2d writes Human3.6M's MATLAB formula for
+    // its stored (p1, p2): p1 pairs with x, p2 with y. (VideoPose3D also clamps x and y to
+    // [-1, 1]; that only matters beyond 45 degrees off-axis, far outside the image.)
+    const double tan = p1 * x + p2 * y;
+    const double xd = x * (radial + tan) + p1 * r2;
+    const double yd = y * (radial + tan) + p2 * r2;
     pixels[2 * i] = float(cam.focal_length[0] * xd + cam.center[0]);
     pixels[2 * i + 1] = float(cam.focal_length[1] * yd + cam.center[1]);
   }

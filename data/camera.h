@@ -15,8 +15,9 @@ void world_to_camera(const Camera& cam, const float* world, float* camera, size_
 void camera_to_world(const Camera& cam, const float* camera, float* world, size_t n);
 
 // camera frame [n,3] -> pixels [n,2], with Human3.6M's distortion model
-// (x = X/Z; r2 = |x|^2; radial = 1 + k1 r2 + k2 r2^2 + k3 r2^3; tan = p1 y + p2 x;
-//  x' = x (radial + tan) + [p2, p1] r2; pixel = f x' + c). Requires Z > 0.
+// as VideoPose3D's project_to_2d, in pixels (x = X/Z; r2 = |x|^2;
+// radial = 1 + k1 r2 + k2 r2^2 + k3 r2^3; tan = p1 x + p2 y; x' = x (radial + tan) + [p1, p2] r2;
+// pixel = f x' + c). Requires Z > 0.
 void project_to_pixels(const Camera& cam, const float* camera, float* pixels, size_t n);
 
 // pixels [n,2] -> normalised screen coordinates: x / w * 2 - [1, h / w]; in place.
