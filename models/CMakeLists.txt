@@ -2,7 +2,9 @@
 add_library(liftkit_models
   registry.cpp
   temporal_model.cpp
-  layers.cpp
+  dropout.cpp
+  fused_bn.cpp
+  conv_rows.cpp
   checkpoint.cpp
   device.cpp
 )

@@ -1,0 +1,63 @@
+// Private to models/: the counter-based mask hash and the helpers shared by the dropout
+// and fused batch-norm kernels (dropout.cpp, fused_bn.cpp). Not a public header.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+#include <torch/torch.h>
+
+namespace liftkit::models::detail {
+
+using torch::autograd::AutogradContext;
+using torch::autograd::variable_list;
+
+// Elements per parallel chunk: large enough that thread hand-off (~µs) is noise.
+inline constexpr int64_t kGrain = 1 << 15;
+
+// Two rounds of murmur3's 32-bit finaliser over a Weyl sequence of the index: bijective
+// with full avalanche, so neighbouring elements and neighbouring seeds give unrelated
+// masks. 32-bit multiplies keep it to single vector instructions with AVX2 and AVX-512F
+// (one core, [9216, 1024] floats: 6-10 ms with AVX-512, ~13 ms with AVX2, ~30 ms SSE2).
+__attribute__((always_inline)) inline uint32_t fmix32(uint32_t h) {
+  h ^= h >> 16;
+  h *= 0x85EBCA6Bu;
+  h ^= h >> 13;
+  h *= 0xC2B2AE35u;
+  return h ^ (h >> 16);
+}
+__attribute__((always_inline)) inline uint32_t mask_hash(uint64_t seed, uint64_t i) {
+  const uint32_t lo = static_cast<uint32_t>(i), hi = static_cast<uint32_t>(i >> 32);
+  const uint32_t h = fmix32(lo * 0x9E3779B1u + static_cast<uint32_t>(seed));
+  return fmix32(h ^ static_cast<uint32_t>(seed >> 32) ^ (hi * 0x27D4EB2Fu));
+}
+
+// Drop element i when its hash falls below this: P(drop) = threshold / 2^32 ~ p.
+inline uint32_t drop_threshold(double p) {
+  const double t = std::floor(p * 4294967296.0);
+  return t >= 4294967295.0 ? 0xFFFFFFFFu : static_cast<uint32_t>(t);
+}
+
+// The kernels are compiled for AVX-512, AVX2 and baseline x86-64 (SSE2, no vector 32-bit
+// multiply) and picked at load time by CPU feature. The kernel loops in dropout.cpp and
+// fused_bn.cpp are written without branches (selects only), else GCC will not vectorise them.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define LIFTKIT_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define LIFTKIT_SIMD_CLONES
+#endif
+
+// The hand-written kernels cover CPU float and double; anything else takes ATen's path.
+inline bool fast_path(const torch::Tensor& x) {
+  return x.device().is_cpu() &&
+         (x.scalar_type() == torch::kFloat || x.scalar_type() == torch::kDouble);
+}
+
+// The seed travels through IValue as int64; the bits are what matter.
+inline int64_t seed_bits(uint64_t s) { return static_cast<int64_t>(s); }
+
+inline void check_p(double p) {
+  TORCH_CHECK(p >= 0.0 && p < 1.0, "dropout probability must be in [0, 1), got ", p);
+}
+
+}  // namespace liftkit::models::detail
