@@ -9,7 +9,8 @@ add_library(liftkit_data
   camera.cpp
   h36m.cpp
   synth.cpp synth_motion.cpp synth_blocks.cpp synth_actions.cpp
-  sampler.cpp
+  sequence_set.cpp
+  chunk_sampler.cpp
   bench_data.cpp
   predictions.cpp
 )
