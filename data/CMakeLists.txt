@@ -12,6 +12,7 @@ add_library(liftkit_data
   sequence_set.cpp
   chunk_sampler.cpp
   bench_data.cpp
+  bench_stats.cpp
   predictions.cpp
 )
 target_link_libraries(liftkit_data

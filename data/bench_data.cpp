@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 
+#include "data/bench_stats.h"
 #include "data/error.h"
 #include "data/sampler.h"
 
@@ -51,12 +52,6 @@ Run run_batches(ChunkSampler& sampler, Batch& batch, int64_t batches) {
     run.bytes += static_cast<int64_t>(sizeof(float) * (batch.inputs.size() + batch.targets.size()));
   }
   return run;
-}
-
-double median(std::vector<double> values) {
-  std::sort(values.begin(), values.end());
-  const size_t n = values.size();
-  return n % 2 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
 }
 
 }  // namespace

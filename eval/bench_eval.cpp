@@ -5,11 +5,11 @@
 
 #include <algorithm>
 #include <chrono>
-#include <fstream>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "data/bench_stats.h"
 #include "data/error.h"
 #include "data/sampler.h"
 #include "eval/evaluate.h"
@@ -17,24 +17,6 @@
 
 namespace liftkit::eval {
 namespace {
-
-// A field of /proc/self/status in MiB ("VmHWM", "VmRSS"); 0 when unreadable.
-double proc_status_mb(const std::string& field) {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind(field + ":", 0) == 0) return std::stod(line.substr(field.size() + 1)) / 1024.0;
-  }
-  return 0.0;
-}
-
-// Resets VmHWM to the current RSS (Linux >= 4.0); false when not permitted.
-bool reset_peak_rss() {
-  std::ofstream out("/proc/self/clear_refs");
-  out << "5";
-  out.flush();
-  return static_cast<bool>(out);
-}
 
 // One synthetic sequence: inputs uniform in [-1, 1], targets ~0.2 m around the root.
 data::SequenceSet random_sequence(int64_t frames, int joints, uint64_t seed) {
@@ -66,9 +48,7 @@ std::pair<double, double> median_seconds(int repeats, A&& run_a, B&& run_b) {
     a.push_back(time(run_a));
     b.push_back(time(run_b));
   }
-  std::sort(a.begin(), a.end());
-  std::sort(b.begin(), b.end());
-  return {a[a.size() / 2], b[b.size() / 2]};
+  return {data::median(a), data::median(b)};
 }
 
 }  // namespace
@@ -95,9 +75,9 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
   eval_options.window_frames = options.window_frames;
 
   const auto set = random_sequence(options.frames, J, options.seed);
-  const double baseline_mb = proc_status_mb("VmRSS");
+  const double baseline_mb = data::proc_status_mib("VmRSS");
   BenchEvalResult result;
-  result.peak_reset = reset_peak_rss();
+  result.peak_reset = data::reset_peak_rss();
 
   // (a) The windowed Dense forward alone, on the iterator's padded inputs.
   data::SequenceIterator iterator(set, model->pad(), model->causal_shift());
@@ -118,7 +98,7 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
     LIFTKIT_ASSERT(report.total_frames() == options.frames, "evaluate skipped frames");
   };
   const auto [forward_s, evaluate_s] = median_seconds(options.repeats, forward, evaluation);
-  result.peak_rss_mb = proc_status_mb("VmHWM");
+  result.peak_rss_mb = data::proc_status_mib("VmHWM");
 
   const double flops = models::dense_flops_per_frame(cfg);
   const double frames = static_cast<double>(options.frames);
@@ -129,10 +109,10 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
 
   if (options.long_frames > 0) {
     const auto long_set = random_sequence(options.long_frames, J, options.seed + 1);
-    if (result.peak_reset) result.peak_reset = reset_peak_rss();
+    if (result.peak_reset) result.peak_reset = data::reset_peak_rss();
     const auto report = evaluate(model, long_set, eval_options);
     LIFTKIT_ASSERT(report.total_frames() == options.long_frames, "evaluate skipped frames");
-    result.long_peak_rss_mb = proc_status_mb("VmHWM");
+    result.long_peak_rss_mb = data::proc_status_mib("VmHWM");
   }
 
   out << fmt::format(

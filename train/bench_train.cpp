@@ -7,34 +7,15 @@
 
 #include <algorithm>
 #include <chrono>
-#include <fstream>
 #include <vector>
 
+#include "data/bench_stats.h"
 #include "data/error.h"
 #include "data/sampler.h"
 #include "train/step.h"
 #include "train/trainer.h"
 
 namespace liftkit::train {
-namespace {
-
-double median(std::vector<double> v) {
-  LIFTKIT_ASSERT(!v.empty(), "median of nothing");
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-}  // namespace
-
-double peak_rss_mib() {
-  std::ifstream status("/proc/self/status");
-  std::string line;
-  while (std::getline(status, line)) {
-    if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;  // "  1234 kB"
-  }
-  return 0.0;
-}
 
 BenchTrainResult bench_train(const RunConfig& config, const data::Dataset& dataset,
                              const std::string& source, const BenchTrainOptions& options,
@@ -80,15 +61,15 @@ BenchTrainResult bench_train(const RunConfig& config, const data::Dataset& datas
 
   BenchTrainResult r;
   r.batch_size = config.train.batch_size;
-  r.samples_per_s = median(rate);
-  r.step_ms = median(step_ms);
-  r.sampler_ms = median(sampler_ms);
-  r.forward_ms = median(forward_ms);
-  r.backward_ms = median(backward_ms);
-  r.optimizer_ms = median(optimizer_ms);
+  r.samples_per_s = data::median(rate);
+  r.step_ms = data::median(step_ms);
+  r.sampler_ms = data::median(sampler_ms);
+  r.forward_ms = data::median(forward_ms);
+  r.backward_ms = data::median(backward_ms);
+  r.optimizer_ms = data::median(optimizer_ms);
   const double flops = models::training_flops_per_frame(model_cfg);
   r.gflop_per_s = 3.0 * flops * r.samples_per_s * 1e-9;
-  r.peak_rss_mib = peak_rss_mib();
+  r.peak_rss_mib = data::proc_status_mib("VmHWM");
 
   out << fmt::format("model: {} widths [{}], {} channels, receptive field {}, {} parameters\n",
                      model_cfg.family, fmt::join(model_cfg.filter_widths, ","), model_cfg.channels,

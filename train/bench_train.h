@@ -33,7 +33,4 @@ BenchTrainResult bench_train(const RunConfig& config, const data::Dataset& datas
                              const std::string& source, const BenchTrainOptions& options,
                              std::ostream& out);
 
-// VmHWM (peak resident set) of this process in MiB, from /proc/self/status; 0 if unknown.
-double peak_rss_mib();
-
 }  // namespace liftkit::train
