@@ -13,7 +13,7 @@
 namespace liftkit::data {
 
 AtomicFile::AtomicFile(std::string path)
-    : path_(std::move(path)), temp_path_(path_ + ".tmp-" + std::to_string(::getpid())) {
+    : path_(std::move(path)), temp_path_(temp_path_beside(path_)) {
   fd_ = ::open(temp_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd_ < 0) throw Error(temp_path_ + ": cannot create: " + std::strerror(errno));
 }
@@ -68,6 +68,10 @@ void AtomicFile::commit() {
     ::fsync(dir_fd);
     ::close(dir_fd);
   }
+}
+
+std::string temp_path_beside(const std::string& path) {
+  return path + ".tmp-" + std::to_string(::getpid());
 }
 
 void write_text_atomically(const std::string& path, const std::string& text) {

@@ -32,6 +32,10 @@ class AtomicFile {
   bool committed_ = false;
 };
 
+// The temporary file every liftkit writer fills before renaming it over `path`:
+// "<path>.tmp-<pid>", in the same directory so the rename stays on one file system.
+std::string temp_path_beside(const std::string& path);
+
 // Writes `text` to `path` through an AtomicFile.
 void write_text_atomically(const std::string& path, const std::string& text);
 

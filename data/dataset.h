@@ -69,7 +69,7 @@ void validate(Dataset& dataset, const std::string& source);
 // Reads and validates; throws liftkit::Error naming the file and the HDF5 path.
 Dataset read_dataset(const std::string& path);
 
-// Validates, writes to "<path>.tmp-XXXX" and renames over `path`; nothing is left
+// Validates, writes to "<path>.tmp-<pid>" and renames over `path`; nothing is left
 // behind on failure.
 void write_dataset(const Dataset& dataset, const std::string& path);
 

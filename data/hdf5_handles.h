@@ -5,7 +5,6 @@
 #pragma once
 
 #include <hdf5.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <array>
@@ -20,6 +19,7 @@
 #include <vector>
 
 #include "data/array.h"
+#include "data/atomic_file.h"
 #include "data/dataset.h"
 #include "data/error.h"
 
@@ -430,7 +430,7 @@ inline void write_header(hid_t file, const std::string& format, int version,
 // file is removed, an existing file at `path` is untouched, and the error propagates.
 inline void write_atomically(const std::string& path, const std::function<void(hid_t file)>& body) {
   QuietErrors quiet;
-  const std::string tmp = path + ".tmp-" + std::to_string(static_cast<long>(getpid()));
+  const std::string tmp = temp_path_beside(path);
   File file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT));
   if (!file.valid())
     fail({path, ""},

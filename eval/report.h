@@ -63,7 +63,7 @@ std::string format_table(const EvalReport& report);
 // Groups in group_order(); values not computed are null. Ends with a newline.
 std::string to_json(const EvalReport& report);
 
-// Writes to_json(report) to "<path>.tmp-XXXXXX", then renames it over `path`; throws
+// Writes to_json(report) to "<path>.tmp-<pid>", then renames it over `path`; throws
 // liftkit::Error naming the path on failure, leaving nothing behind.
 void write_json(const EvalReport& report, const std::string& path);
 

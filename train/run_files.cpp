@@ -49,7 +49,7 @@ std::string epoch_summary(const EpochMetrics& m, int64_t epochs) {
 }
 
 void publish_copy(const std::string& src, const std::string& dst) {
-  const std::string temp = dst + ".tmp-" + std::to_string(::getpid());
+  const std::string temp = data::temp_path_beside(dst);
   ::unlink(temp.c_str());
   if (::link(src.c_str(), temp.c_str()) == 0) {
     if (::rename(temp.c_str(), dst.c_str()) == 0) return;
