@@ -17,10 +17,9 @@
 namespace liftkit::data {
 namespace {
 
-std::string join(const std::vector<std::string>& items) {
-  std::string out;
-  for (const auto& item : items) out += (out.empty() ? "" : ", ") + item;
-  return out.empty() ? "(none)" : out;
+// "S1, S5" for messages; "(none)" for an empty list.
+std::string list_or_none(const std::vector<std::string>& items) {
+  return items.empty() ? "(none)" : fmt::format("{}", fmt::join(items, ", "));
 }
 
 // FNV-1a and splitmix64: the same values on every platform and standard library (std::hash
@@ -88,7 +87,7 @@ SequenceSet prepare_sequences(const Dataset& dataset, const SplitOptions& split,
   for (const auto& name : split.subjects) {
     if (!dataset.subjects.count(name))
       throw Error(fmt::format("{}: subject '{}' not found; available subjects: {}", source, name,
-                              join(available)));
+                              list_or_none(available)));
     if (!seen.insert(name).second)
       throw Error(fmt::format("{}: subject '{}' is listed twice in the split", source, name));
   }
@@ -141,8 +140,8 @@ SequenceSet prepare_sequences(const Dataset& dataset, const SplitOptions& split,
   }
   if (picks.empty())
     throw Error(fmt::format("{}: the split selects no sequences (subjects: {}; action prefixes: {})",
-                            source, join(split.subjects),
-                            split.action_prefixes.empty() ? "all" : join(split.action_prefixes)));
+                            source, list_or_none(split.subjects),
+                            split.action_prefixes.empty() ? "all" : list_or_none(split.action_prefixes)));
 
   // Pass 2: fill. Without require_3d, 3D is still prepared when every selected action has it
   // (as fetch() does), so evaluation can use it; otherwise the targets stay empty.

@@ -1,5 +1,7 @@
 // The liftkit-pose consistency checks shared by the reader and the writer: skeleton,
 // cameras, array ranks and sizes, finite values, and the 2D/3D length tolerance.
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <iostream>
@@ -16,12 +18,6 @@ using h5::fail;
 using h5::Where;
 
 std::string quoted(const std::string& s) { return "'" + s + "'"; }
-
-std::string join(const std::vector<std::string>& items) {
-  std::string out;
-  for (const std::string& s : items) out += (out.empty() ? "" : ", ") + s;
-  return out;
-}
 
 std::string number(float v) {
   if (std::isnan(v)) return "nan";  // not "-nan", whatever the sign bit
@@ -121,7 +117,8 @@ void check_action(const std::string& subject_name, const Subject& subject, const
     fail(kp_at, "first axis has " + std::to_string(kp.dim(0)) +
                     " cameras but the action's "
                     "'cameras' attribute lists " +
-                    c_str + " (" + join(action.cameras) + "); expected one entry per camera");
+                    c_str + " (" + fmt::format("{}", fmt::join(action.cameras, ", ")) +
+                    "); expected one entry per camera");
   check_shape(kp, {C, -1, J, 2}, "[C=" + c_str + ", T, J=" + j_str + ", 2]", kp_at);
   const int64_t T2 = kp.dim(1);
   if (T2 < 1) fail(kp_at, "has no frames; expected T >= 1");

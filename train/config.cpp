@@ -3,6 +3,8 @@
 // "unknown key" message can never drift from the code.
 #include "train/config.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <map>
 #include <sstream>
@@ -11,12 +13,6 @@
 
 namespace liftkit::train {
 namespace {
-
-std::string join(const std::vector<std::string>& items) {
-  std::string out;
-  for (size_t i = 0; i < items.size(); ++i) out += (i ? ", " : "") + items[i];
-  return out;
-}
 
 // A bad value typed on the command line is a usage error (exit 2); one in a file is not.
 [[noreturn]] void raise(const std::string& origin, const std::string& message) {
@@ -85,7 +81,7 @@ class TableReader {
     if (!table_) return;
     for (const auto& e : table_->entries) {
       if (std::find(known_.begin(), known_.end(), e.key) == known_.end()) {
-        raise(e.origin, "unknown key '" + e.key + "' in " + table_label() + "; valid keys: " + join(known_));
+        raise(e.origin, "unknown key '" + e.key + "' in " + table_label() + "; valid keys: " + fmt::format("{}", fmt::join(known_, ", ")));
       }
     }
   }
@@ -135,7 +131,7 @@ void check_subjects(const TableReader& r, const char* key, const std::vector<std
 RunConfig config_from_toml(const TomlDocument& doc) {
   for (const auto& t : doc.tables) {
     if (!t.name.empty() && std::find(kTables.begin(), kTables.end(), t.name) == kTables.end())
-      raise(t.origin, "unknown table [" + t.name + "]; valid tables: " + join(kTables));
+      raise(t.origin, "unknown table [" + t.name + "]; valid tables: " + fmt::format("{}", fmt::join(kTables, ", ")));
   }
   RunConfig cfg;
 
@@ -153,7 +149,7 @@ RunConfig config_from_toml(const TomlDocument& doc) {
   model.finish();
   const auto families = models::model_families();
   model.check(std::find(families.begin(), families.end(), m.family) != families.end(), "family",
-              "'" + m.family + "' is not a known family; known: " + join(families));
+              "'" + m.family + "' is not a known family; known: " + fmt::format("{}", fmt::join(families, ", ")));
   model.check(!m.filter_widths.empty(), "filter_widths", "must not be empty");
   for (int64_t w : m.filter_widths)
     model.check(w >= 1 && w % 2 == 1, "filter_widths",
