@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -37,6 +38,20 @@ class LiftingModelImpl : public torch::nn::Module {
   int64_t causal_shift() const { return config().causal ? pad() : 0; }
 };
 TORCH_MODULE(LiftingModel);
+
+// One invalid field of a ModelConfig; `key` is its name in a config's [model] table.
+struct ConfigProblem {
+  std::string key;      // e.g. "filter_widths"
+  std::string message;  // e.g. "must be odd and >= 1 ...; got filter_widths[1] = 4"
+};
+
+// The first problem with cfg under its family's rules (an unknown family included), or
+// nullopt. The one definition of a valid config: make_model throws it, and the config
+// loader reports it at the key's file:line.
+std::optional<ConfigProblem> find_config_problem(const ModelConfig& cfg);
+
+// Throws liftkit::UsageError("model config: <key> <message>").
+[[noreturn]] void raise_config_problem(const ConfigProblem& problem);
 
 // Builds a model of cfg.family; an unknown family throws liftkit::UsageError listing the
 // known ones. Validates cfg (e.g. odd filter widths, channels > 0).

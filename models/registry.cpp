@@ -11,6 +11,7 @@ namespace {
 struct Family {
   const char* name;
   LiftingModel (*make)(const ModelConfig&, Variant);
+  std::optional<ConfigProblem> (*config_problem)(const ModelConfig&);
   double (*training_flops_per_frame)(const ModelConfig&);
   double (*dense_flops_per_frame)(const ModelConfig&);
 };
@@ -18,7 +19,7 @@ struct Family {
 // Later families ("frame_field_attention", "gcn_attention") add one row each.
 const std::vector<Family>& family_table() {
   static const std::vector<Family> table{
-      {"videopose3d", &make_temporal_model, &temporal_training_flops_per_frame,
+      {"videopose3d", &make_temporal_model, &temporal_config_problem, &temporal_training_flops_per_frame,
        &temporal_dense_flops_per_frame},
   };
   return table;
@@ -40,7 +41,20 @@ std::vector<std::string> model_families() {
   return names;
 }
 
+std::optional<ConfigProblem> find_config_problem(const ModelConfig& cfg) {
+  for (const auto& f : family_table()) {
+    if (cfg.family == f.name) return f.config_problem(cfg);
+  }
+  return ConfigProblem{"family", fmt::format("'{}' is not a known family; known: {}", cfg.family,
+                                             fmt::join(model_families(), ", "))};
+}
+
+void raise_config_problem(const ConfigProblem& problem) {
+  throw UsageError("model config: " + problem.key + " " + problem.message);
+}
+
 LiftingModel make_model(const ModelConfig& cfg, Variant variant) {
+  if (auto problem = find_config_problem(cfg)) raise_config_problem(*problem);
   return find_family(cfg.family).make(cfg, variant);
 }
 

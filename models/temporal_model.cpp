@@ -8,29 +8,30 @@
 
 namespace liftkit::models {
 
-void validate_temporal_config(const ModelConfig& cfg) {
+std::optional<ConfigProblem> temporal_config_problem(const ModelConfig& cfg) {
   const auto& fw = cfg.filter_widths;
-  if (fw.empty()) throw UsageError("model config: filter_widths must list at least one width");
+  if (fw.empty())
+    return ConfigProblem{"filter_widths", "must not be empty: list at least one width (e.g. 3,3,3 for 27 frames)"};
   for (size_t i = 0; i < fw.size(); ++i) {
     if (fw[i] < 1 || fw[i] % 2 == 0) {
-      throw UsageError(fmt::format(
-          "model config: filter_widths[{}] = {}; widths must be odd and >= 1 (e.g. 3,3,3 "
-          "for 27 frames) so that every layer has a centre frame",
-          i, fw[i]));
+      return ConfigProblem{"filter_widths",
+                           fmt::format("must be odd and >= 1 so that every layer has a centre frame "
+                                       "(e.g. 3,3,3 for 27 frames); got filter_widths[{}] = {}",
+                                       i, fw[i])};
     }
   }
-  if (cfg.channels < 1) {
-    throw UsageError(fmt::format("model config: channels must be >= 1, got {}", cfg.channels));
-  }
-  if (!(cfg.dropout >= 0.0 && cfg.dropout < 1.0)) {
-    throw UsageError(fmt::format("model config: dropout must be in [0, 1), got {}", cfg.dropout));
-  }
-  if (cfg.num_joints_in < 1 || cfg.num_joints_out < 1) {
-    throw UsageError(
-        fmt::format("model config: num_joints_in and num_joints_out must be >= 1, "
-                    "got {} and {}",
-                    cfg.num_joints_in, cfg.num_joints_out));
-  }
+  if (cfg.channels < 1) return ConfigProblem{"channels", fmt::format("must be >= 1, got {}", cfg.channels)};
+  if (!(cfg.dropout >= 0.0 && cfg.dropout < 1.0))
+    return ConfigProblem{"dropout", fmt::format("must be in [0, 1), got {}", cfg.dropout)};
+  if (cfg.num_joints_in < 1)
+    return ConfigProblem{"num_joints_in", fmt::format("must be >= 1, got {}", cfg.num_joints_in)};
+  if (cfg.num_joints_out < 1)
+    return ConfigProblem{"num_joints_out", fmt::format("must be >= 1, got {}", cfg.num_joints_out)};
+  return std::nullopt;
+}
+
+void validate_temporal_config(const ModelConfig& cfg) {
+  if (auto problem = temporal_config_problem(cfg)) raise_config_problem(*problem);
 }
 
 TemporalModelBaseImpl::TemporalModelBaseImpl(const ModelConfig& cfg, bool strided) : cfg_(cfg) {

@@ -17,9 +17,11 @@
 
 namespace liftkit::models {
 
-// Throws liftkit::UsageError unless cfg is a valid temporal model: at least one width,
+// The first reason cfg is not a valid temporal model, or nullopt: at least one width,
 // every width odd (each layer needs a centre frame), channels > 0, dropout in [0, 1),
 // joint counts > 0.
+std::optional<ConfigProblem> temporal_config_problem(const ModelConfig& cfg);
+// Throws liftkit::UsageError for temporal_config_problem's answer.
 void validate_temporal_config(const ModelConfig& cfg);
 
 // The layers and their derived geometry, shared by both variants.

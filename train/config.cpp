@@ -147,15 +147,8 @@ RunConfig config_from_toml(const TomlDocument& doc) {
   model.read("dropout", m.dropout);
   model.read("causal", m.causal);
   model.finish();
-  const auto families = models::model_families();
-  model.check(std::find(families.begin(), families.end(), m.family) != families.end(), "family",
-              "'" + m.family + "' is not a known family; known: " + fmt::format("{}", fmt::join(families, ", ")));
-  model.check(!m.filter_widths.empty(), "filter_widths", "must not be empty");
-  for (int64_t w : m.filter_widths)
-    model.check(w >= 1 && w % 2 == 1, "filter_widths",
-                "must be odd and >= 1 (the receptive field is their product), got " + std::to_string(w));
-  model.check(m.channels >= 1, "channels", "must be >= 1, got " + std::to_string(m.channels));
-  model.check(m.dropout >= 0.0 && m.dropout < 1.0, "dropout", "must be in [0, 1)");
+  // The model library owns what a valid config is; here it gets the key's file:line.
+  if (auto problem = models::find_config_problem(m)) model.fail(problem->key.c_str(), problem->message);
 
   TableReader data(doc, "data");
   DataConfig& d = cfg.data;
