@@ -15,6 +15,7 @@ namespace liftkit::data {
 struct SplitOptions {
   std::vector<std::string> subjects;         // e.g. {"S1","S5","S6","S7","S8"}; must exist
   std::vector<std::string> action_prefixes;  // empty: every action; else names starting with one
+  std::vector<std::string> action_names;     // empty: no further filter; else exact names only
   int downsample = 1;                        // keep every k-th frame (k >= 1)
   double subset = 1.0;                       // fraction in (0,1] of each sequence, contiguous
   uint64_t seed = 1234;                      // chooses where a subset starts
@@ -40,6 +41,15 @@ struct SequenceSet {
   int64_t total_frames() const;
   bool has_3d() const { return !targets_3d.empty(); }
 };
+
+// Throws liftkit::Error (naming `source` and the available subjects) unless every name is a
+// subject of `dataset`, each listed once.
+void check_split_subjects(const Dataset& dataset, const std::vector<std::string>& subjects,
+                          const std::string& source);
+
+// True when `prefixes` is empty or `action` starts with one of them ("Walk" selects
+// "Walking 1", "WalkDog 2", "WalkTogether 1").
+bool matches_action_prefix(const std::string& action, const std::vector<std::string>& prefixes);
 
 // `source` names the file in error messages (unknown subject, missing 3D, ...).
 SequenceSet prepare_sequences(const Dataset& dataset, const SplitOptions& split,

@@ -55,13 +55,28 @@ FrameRange select_frames(int64_t frames, const SplitOptions& split, const std::s
   return {static_cast<int64_t>(h % static_cast<uint64_t>(frames - span + 1)), m};
 }
 
-bool matches_prefix(const std::string& name, const std::vector<std::string>& prefixes) {
-  if (prefixes.empty()) return true;
-  return std::any_of(prefixes.begin(), prefixes.end(),
-                     [&](const std::string& p) { return name.compare(0, p.size(), p) == 0; });
-}
 
 }  // namespace
+
+bool matches_action_prefix(const std::string& action, const std::vector<std::string>& prefixes) {
+  if (prefixes.empty()) return true;
+  return std::any_of(prefixes.begin(), prefixes.end(),
+                     [&](const std::string& p) { return action.compare(0, p.size(), p) == 0; });
+}
+
+void check_split_subjects(const Dataset& dataset, const std::vector<std::string>& subjects,
+                          const std::string& source) {
+  std::vector<std::string> available;
+  for (const auto& entry : dataset.subjects) available.push_back(entry.first);
+  std::set<std::string> seen;
+  for (const auto& name : subjects) {
+    if (!dataset.subjects.count(name))
+      throw Error(fmt::format("{}: subject '{}' not found; available subjects: {}", source, name,
+                              list_or_none(available)));
+    if (!seen.insert(name).second)
+      throw Error(fmt::format("{}: subject '{}' is listed twice in the split", source, name));
+  }
+}
 
 int64_t SequenceSet::total_frames() const {
   int64_t total = 0;
@@ -81,16 +96,7 @@ SequenceSet prepare_sequences(const Dataset& dataset, const SplitOptions& split,
     throw Error(fmt::format("{}: skeleton has {} left joints but {} right joints", source,
                             skeleton.joints_left.size(), skeleton.joints_right.size()));
 
-  std::vector<std::string> available;
-  for (const auto& entry : dataset.subjects) available.push_back(entry.first);
-  std::set<std::string> seen;
-  for (const auto& name : split.subjects) {
-    if (!dataset.subjects.count(name))
-      throw Error(fmt::format("{}: subject '{}' not found; available subjects: {}", source, name,
-                              list_or_none(available)));
-    if (!seen.insert(name).second)
-      throw Error(fmt::format("{}: subject '{}' is listed twice in the split", source, name));
-  }
+  check_split_subjects(dataset, split.subjects, source);
 
   // Pass 1: pick the sequences and their frames, so the packed arrays are sized once.
   struct Pick {
@@ -106,7 +112,11 @@ SequenceSet prepare_sequences(const Dataset& dataset, const SplitOptions& split,
   for (const auto& subject_name : split.subjects) {
     const Subject& subject = dataset.subjects.at(subject_name);
     for (const auto& [action_name, action] : subject.actions) {
-      if (!matches_prefix(action_name, split.action_prefixes)) continue;
+      if (!matches_action_prefix(action_name, split.action_prefixes)) continue;
+      if (!split.action_names.empty() &&
+          std::find(split.action_names.begin(), split.action_names.end(), action_name) ==
+              split.action_names.end())
+        continue;
       if (!action.positions_3d) {
         if (split.require_3d)
           throw Error(fmt::format("{}: subject '{}', action '{}' has no positions_3d, but 3D "

@@ -7,7 +7,6 @@
 
 #include <algorithm>
 #include <map>
-#include <set>
 #include <utility>
 
 #include "data/error.h"
@@ -144,21 +143,7 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
 
 EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
                     const EvalOptions& options, const std::string& source) {
-  std::vector<std::string> available;
-  for (const auto& entry : dataset.subjects) available.push_back(entry.first);
-  std::set<std::string> seen;
-  for (const auto& name : options.subjects) {
-    if (!dataset.subjects.count(name))
-      throw Error(fmt::format("{}: subject '{}' not found; available subjects: {}", source, name,
-                              fmt::join(available, ", ")));
-    if (!seen.insert(name).second)
-      throw Error(fmt::format("{}: subject '{}' is listed twice", source, name));
-  }
-  auto selected = [&](const std::string& action) {
-    if (options.action_prefixes.empty()) return true;
-    return std::any_of(options.action_prefixes.begin(), options.action_prefixes.end(),
-                       [&](const std::string& p) { return action.compare(0, p.size(), p) == 0; });
-  };
+  data::check_split_subjects(dataset, options.subjects, source);
 
   // One action at a time: the prepared copy (inputs, camera-frame targets) then never holds
   // more than one action's cameras, however large the dataset.
@@ -169,33 +154,21 @@ EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
   for (const auto& subject_name : options.subjects) {
     const data::Subject& subject = dataset.subjects.at(subject_name);
     for (const auto& [action_name, action] : subject.actions) {
-      if (!selected(action_name) || action.num_frames() <= 0) continue;
-      data::Dataset one;
-      one.layout = dataset.layout;
-      one.fps = dataset.fps;
-      one.skeleton = dataset.skeleton;
-      data::Subject& s = one.subjects[subject_name];
-      s.cameras = subject.cameras;
-      s.actions.emplace(action_name, action);
+      if (!data::matches_action_prefix(action_name, options.action_prefixes) ||
+          action.num_frames() <= 0)
+        continue;
       data::SplitOptions split;
       split.subjects = {subject_name};
+      split.action_names = {action_name};
       split.require_3d = true;
-      const auto set = data::prepare_sequences(one, split, source);
+      const auto set = data::prepare_sequences(dataset, split, source);
       const auto part = evaluate(model, set, options, save ? &records : nullptr);
       if (!any) {
         total = part;
         any = true;
         continue;
       }
-      for (const auto& [group, g] : part.groups) {
-        GroupSums& t = total.groups[group];
-        t.frames += g.frames;
-        t.velocity_frames += g.velocity_frames;
-        t.mpjpe_mm += g.mpjpe_mm;
-        t.p_mpjpe_mm += g.p_mpjpe_mm;
-        t.n_mpjpe_mm += g.n_mpjpe_mm;
-        t.mpjve_mm += g.mpjve_mm;
-      }
+      for (const auto& [group, g] : part.groups) total.groups[group] += g;
     }
   }
   if (!any)

@@ -84,14 +84,7 @@ Errors EvalReport::average() const {
 
 Errors EvalReport::frame_weighted() const {
   GroupSums all;
-  for (const auto& [name, g] : groups) {
-    all.frames += g.frames;
-    all.velocity_frames += g.velocity_frames;
-    all.mpjpe_mm += g.mpjpe_mm;
-    all.p_mpjpe_mm += g.p_mpjpe_mm;
-    all.n_mpjpe_mm += g.n_mpjpe_mm;
-    all.mpjve_mm += g.mpjve_mm;
-  }
+  for (const auto& [name, g] : groups) all += g;
   return means(all, full_metrics);
 }
 

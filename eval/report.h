@@ -18,6 +18,16 @@ struct GroupSums {
   double p_mpjpe_mm = 0.0;
   double n_mpjpe_mm = 0.0;
   double mpjve_mm = 0.0;        // sum over velocity_frames
+
+  GroupSums& operator+=(const GroupSums& o) {
+    frames += o.frames;
+    velocity_frames += o.velocity_frames;
+    mpjpe_mm += o.mpjpe_mm;
+    p_mpjpe_mm += o.p_mpjpe_mm;
+    n_mpjpe_mm += o.n_mpjpe_mm;
+    mpjve_mm += o.mpjve_mm;
+    return *this;
+  }
 };
 
 // Mean errors in millimetres; NaN where not computed (full_metrics off, or no velocities).

@@ -497,6 +497,19 @@ std::string error_of(const Dataset& d, const SplitOptions& o) {
   return "";
 }
 
+TEST(PrepareSequences, ActionNamesSelectExactNamesWithinThePrefixes) {
+  SplitOptions o = split({"S1", "S2"});
+  o.action_names = {"Walking 1"};  // not "Walking 2", although it shares the prefix
+  SequenceSet set = prepare_sequences(dataset(), o, "t.h5");
+  ASSERT_EQ(set.sequences.size(), 4u);  // 2 subjects x 2 cameras
+  for (const auto& seq : set.sequences) EXPECT_EQ(seq.action, "Walking 1");
+  o.action_prefixes = {"Eating"};  // both filters apply: nothing left
+  EXPECT_THROW(prepare_sequences(dataset(), o, "t.h5"), Error);
+  EXPECT_TRUE(matches_action_prefix("WalkDog 1", {"Eat", "Walk"}));
+  EXPECT_FALSE(matches_action_prefix("Eating 1", {"Walk"}));
+  EXPECT_TRUE(matches_action_prefix("Eating 1", {}));
+}
+
 TEST(PrepareSequences, ErrorsNameTheFileAndTheProblem) {
   Dataset d = dataset();
   const std::string unknown = error_of(d, split({"S1", "S9"}));
