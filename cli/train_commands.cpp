@@ -16,6 +16,7 @@
 #include "cli/commands.h"
 #include "data/dataset.h"
 #include "data/error.h"
+#include "data/h36m.h"
 #include "eval/bench_eval.h"
 #include "models/model.h"
 #include "train/bench_train.h"
@@ -220,7 +221,7 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
   out.push_back(Command{bench_eval_app, [be] {
                           const train::RunConfig cfg = load_cli_config(be->config, be->sets, "");
                           models::ModelConfig model = cfg.model;
-                          model.num_joints_in = model.num_joints_out = 17;
+                          model.joints = models::joint_layout(data::h36m17_skeleton());
                           if (!be->data.empty()) {
                             const data::Dataset dataset = data::read_dataset(be->data);
                             model = train::model_config_for(cfg, dataset);

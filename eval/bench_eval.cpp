@@ -2,6 +2,7 @@
 #include "eval/bench_eval.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <algorithm>
 #include <chrono>
@@ -66,8 +67,8 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
   auto model = models::make_model(cfg, models::Variant::Dense);
   model->eval();
   const int64_t R = model->receptive_field();
-  const int J = static_cast<int>(cfg.num_joints_in);
-  if (cfg.num_joints_out != cfg.num_joints_in)
+  const int J = static_cast<int>(cfg.joints.num_joints_in);
+  if (cfg.joints.num_joints_out != cfg.joints.num_joints_in)
     throw UsageError("bench eval: needs num_joints_in == num_joints_out (targets are random poses)");
 
   EvalOptions eval_options;
@@ -116,8 +117,9 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
   }
 
   out << fmt::format(
-      "bench eval: {}, {} parameters, {} channels, {} threads, TTA off, window {} frames\n",
-      model_name(cfg.family, R), models::count_parameters(*model), cfg.channels,
+      "bench eval: {} ({}), {} parameters, {} threads, TTA off, window {} frames\n",
+      model_name(cfg.family(), R), fmt::join(models::describe_fields(cfg.options), " "),
+      models::count_parameters(*model),
       at::get_num_threads(), options.window_frames);
   out << fmt::format("  {}-frame sequence, median of {} after a warm-up:\n", options.frames,
                      options.repeats);

@@ -56,13 +56,14 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
     throw UsageError(fmt::format("evaluation window: expected >= 1 output frames, got {}",
                                  options.window_frames));
   if (!set.has_3d()) throw Error("evaluation needs 3D targets, but the sequences have none");
-  if (cfg.num_joints_in != J || cfg.num_joints_out != J)
+  if (cfg.joints.num_joints_in != J || cfg.joints.num_joints_out != J)
     throw Error(fmt::format("model {} maps {} to {} joints, but the data has {} joints",
-                            model_name(cfg.family, R), cfg.num_joints_in, cfg.num_joints_out, J));
+                            model_name(cfg.family(), R), cfg.joints.num_joints_in,
+                            cfg.joints.num_joints_out, J));
   LIFTKIT_ASSERT(R % 2 == 1, "receptive field must be odd, got " + std::to_string(R));
 
   EvalReport report;
-  report.model_name = model_name(cfg.family, R);
+  report.model_name = model_name(cfg.family(), R);
   report.parameters = models::count_parameters(*model);
   report.receptive_field = R;
   report.tta = options.tta;

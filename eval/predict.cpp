@@ -41,7 +41,7 @@ torch::Tensor predict_window(models::LiftingModel& model, const torch::Tensor& i
   TORCH_CHECK(inputs.dim() == 3 && inputs.size(2) == 2 && inputs.size(0) >= R,
               "predict_window: expected inputs [T_in >= R = ", R, ", J, 2], got ", inputs.sizes());
   const int64_t T_out = inputs.size(0) - R + 1;
-  const int64_t J_out = model->config().num_joints_out;
+  const int64_t J_out = model->config().joints.num_joints_out;
 
   auto x = inputs.unsqueeze(0);  // [1, T_in, J, 2]
   const bool tta = perm.defined();

@@ -1,7 +1,11 @@
 # liftkit_models: the model families behind one contract (models/model.h).
 add_library(liftkit_models
+  options.cpp
   registry.cpp
   temporal_model.cpp
+  graph_attention.cpp
+  gcn_attention.cpp
+  node_mixing.cpp
   dropout.cpp
   fused_bn.cpp
   conv_rows.cpp

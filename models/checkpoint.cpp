@@ -1,4 +1,5 @@
-// Model checkpoints: the ModelConfig as IValues under "model/config/...", the weights
+// Model checkpoints: the family, each of its fields (options.h) and the joint layout as
+// IValues under "model/config/...", the weights
 // (parameters and buffers, nested per submodule as Module::save writes them) under
 // "model/weights", so either variant of the same config can be rebuilt.
 #include <fmt/format.h>
@@ -30,6 +31,40 @@ int64_t read_int(torch::serialize::InputArchive& a, const std::string& name) {
   const c10::IValue v = read_value(a, name);
   if (!v.isInt()) wrong_type(name, "an integer", v);
   return v.toInt();
+}
+
+void read_field(torch::serialize::InputArchive& a, const std::string& name, bool& out) {
+  const c10::IValue v = read_value(a, name);
+  if (!v.isBool()) wrong_type(name, "a bool", v);
+  out = v.toBool();
+}
+void read_field(torch::serialize::InputArchive& a, const std::string& name, int64_t& out) {
+  out = read_int(a, name);
+}
+void read_field(torch::serialize::InputArchive& a, const std::string& name, double& out) {
+  const c10::IValue v = read_value(a, name);
+  if (!v.isDouble()) wrong_type(name, "a float", v);
+  out = v.toDouble();
+}
+void read_field(torch::serialize::InputArchive& a, const std::string& name, std::vector<int64_t>& out) {
+  const c10::IValue v = read_value(a, name);
+  if (!v.isIntList()) wrong_type(name, "a list of integers", v);
+  out = v.toIntVector();
+}
+
+std::vector<int64_t> to_int64(const std::vector<int>& v) { return {v.begin(), v.end()}; }
+
+std::vector<int> read_optional_ints(torch::serialize::InputArchive& a, const std::string& name) {
+  c10::IValue v;
+  if (!a.try_read(kConfig + name, v)) return {};
+  if (!v.isIntList()) wrong_type(name, "a list of integers", v);
+  std::vector<int> out;
+  for (int64_t x : v.toIntVector()) {
+    if (x < INT32_MIN || x > INT32_MAX)
+      throw Error(fmt::format("checkpoint: '{}{}' holds {}, not a joint index", kConfig, name, x));
+    out.push_back(static_cast<int>(x));
+  }
+  return out;
 }
 
 // Copies every parameter and buffer of `module` from `in`, recursing into children the
@@ -68,13 +103,16 @@ void load_module(torch::serialize::InputArchive& in, torch::nn::Module& module,
 
 void write_model(torch::serialize::OutputArchive& archive, LiftingModel& model) {
   const ModelConfig& cfg = model->config();
-  archive.write(kConfig + "family", c10::IValue(cfg.family));
-  archive.write(kConfig + "filter_widths", c10::IValue(cfg.filter_widths));
-  archive.write(kConfig + "channels", c10::IValue(cfg.channels));
-  archive.write(kConfig + "dropout", c10::IValue(cfg.dropout));
-  archive.write(kConfig + "causal", c10::IValue(cfg.causal));
-  archive.write(kConfig + "num_joints_in", c10::IValue(cfg.num_joints_in));
-  archive.write(kConfig + "num_joints_out", c10::IValue(cfg.num_joints_out));
+  archive.write(kConfig + "family", c10::IValue(std::string(cfg.family())));
+  for_each_field(cfg.options, [&](const char* key, const auto& value, const char*, auto) {
+    archive.write(kConfig + key, c10::IValue(value));
+  });
+  const JointLayout& j = cfg.joints;
+  archive.write(kConfig + "num_joints_in", c10::IValue(j.num_joints_in));
+  archive.write(kConfig + "num_joints_out", c10::IValue(j.num_joints_out));
+  archive.write(kConfig + "joint_parents", c10::IValue(to_int64(j.parents)));
+  archive.write(kConfig + "joints_left", c10::IValue(to_int64(j.joints_left)));
+  archive.write(kConfig + "joints_right", c10::IValue(to_int64(j.joints_right)));
   torch::serialize::OutputArchive weights;
   model->save(weights);
   archive.write(kWeights, weights);
@@ -84,19 +122,23 @@ ModelConfig read_model_config(torch::serialize::InputArchive& archive) {
   ModelConfig cfg;
   const c10::IValue family = read_value(archive, "family");
   if (!family.isString()) wrong_type("family", "a string", family);
-  cfg.family = family.toStringRef();
-  const c10::IValue widths = read_value(archive, "filter_widths");
-  if (!widths.isIntList()) wrong_type("filter_widths", "a list of integers", widths);
-  cfg.filter_widths = widths.toIntVector();
-  cfg.channels = read_int(archive, "channels");
-  const c10::IValue dropout = read_value(archive, "dropout");
-  if (!dropout.isDouble()) wrong_type("dropout", "a float", dropout);
-  cfg.dropout = dropout.toDouble();
-  const c10::IValue causal = read_value(archive, "causal");
-  if (!causal.isBool()) wrong_type("causal", "a bool", causal);
-  cfg.causal = causal.toBool();
-  cfg.num_joints_in = read_int(archive, "num_joints_in");
-  cfg.num_joints_out = read_int(archive, "num_joints_out");
+  try {
+    cfg.options = default_options(family.toStringRef());
+  } catch (const UsageError& e) {
+    throw Error(fmt::format("checkpoint: '{}family': {}", kConfig, e.what()));
+  }
+  for_each_field(cfg.options, [&](const char* key, auto& value, const char*, auto) {
+    read_field(archive, key, value);
+  });
+  JointLayout& j = cfg.joints;
+  j.num_joints_in = read_int(archive, "num_joints_in");
+  j.num_joints_out = read_int(archive, "num_joints_out");
+  // Checkpoints from before the joint layout was recorded have none (VideoPose3D needs none).
+  j.parents = read_optional_ints(archive, "joint_parents");
+  j.joints_left = read_optional_ints(archive, "joints_left");
+  j.joints_right = read_optional_ints(archive, "joints_right");
+  if (auto problem = find_config_problem(cfg))
+    throw Error(fmt::format("checkpoint: '{}{}' {}", kConfig, problem->key, problem->message));
   return cfg;
 }
 

@@ -40,6 +40,13 @@ torch::Tensor relu_dropout_seeded(const torch::Tensor& x, double p, uint64_t see
 torch::Tensor batch_norm_relu_dropout_rows(const torch::Tensor& x, torch::nn::BatchNorm1d& bn,
                                            double p, bool training);
 
+// ---- Graph mixing ----------------------------------------------------------------
+// out[n] = m[n] x[n] for N small graphs of V nodes with C channels each, as the attention
+// families need it (V = 3..17). A CPU kernel with its own backward (ATen's bmm makes one BLAS
+// call per graph, ~100x slower here); other devices use torch::matmul.
+// m: [N, V, V], or [V, V] shared by all graphs; x: [N, V, C] -> [N, V, C].
+torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x);
+
 // ---- Channels-last convolution and BN folding -------------------------------------
 // A sequence batch [B, T, C] flattened to rows [B*T, C]. Weights stay in Conv1d layout
 // [C_out, C_in, W] so that both model variants share parameter names and shapes.

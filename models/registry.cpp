@@ -1,7 +1,10 @@
-// The family table: one explicit row per model family, keyed by its config name.
+// The family table: one explicit row per model family, keyed by its config name, in the
+// order of the FamilyOptions alternatives (options.h).
 #include <fmt/format.h>
 
 #include "data/error.h"
+#include "models/gcn_attention.h"
+#include "models/graph_attention.h"
 #include "models/model.h"
 #include "models/temporal_model.h"
 
@@ -10,17 +13,22 @@ namespace {
 
 struct Family {
   const char* name;
+  const char* summary;
   LiftingModel (*make)(const ModelConfig&, Variant);
-  std::optional<ConfigProblem> (*config_problem)(const ModelConfig&);
   double (*training_flops_per_frame)(const ModelConfig&);
   double (*dense_flops_per_frame)(const ModelConfig&);
 };
 
-// Later families ("frame_field_attention", "gcn_attention") add one row each.
 const std::vector<Family>& family_table() {
   static const std::vector<Family> table{
-      {"videopose3d", &make_temporal_model, &temporal_config_problem, &temporal_training_flops_per_frame,
-       &temporal_dense_flops_per_frame},
+      {VideoPose3DOptions::kFamily, "temporal dilated convolutions (Pavllo et al. 2019)",
+       &make_temporal_model, &temporal_training_flops_per_frame, &temporal_dense_flops_per_frame},
+      {GraphAttentionOptions::kFamily,
+       "single-frame VideoPose3D with frame-field graph attention; evaluated window by window",
+       &make_graph_attention_model, &graph_attention_flops_per_frame, &graph_attention_flops_per_frame},
+      {GcnAttentionOptions::kFamily,
+       "per-frame graph convolution over the joints + temporal convolution, dense like VideoPose3D",
+       &make_gcn_attention_model, &gcn_training_flops_per_frame, &gcn_dense_flops_per_frame},
   };
   return table;
 }
@@ -35,28 +43,14 @@ const Family& find_family(const std::string& name) {
 
 }  // namespace
 
-std::vector<std::string> model_families() {
-  std::vector<std::string> names;
-  for (const auto& f : family_table()) names.emplace_back(f.name);
-  return names;
-}
-
-std::optional<ConfigProblem> find_config_problem(const ModelConfig& cfg) {
-  for (const auto& f : family_table()) {
-    if (cfg.family == f.name) return f.config_problem(cfg);
-  }
-  return ConfigProblem{"family", fmt::format("'{}' is not a known family; known: {}", cfg.family,
-                                             fmt::join(model_families(), ", "))};
-}
-
-void raise_config_problem(const ConfigProblem& problem) {
-  throw UsageError("model config: " + problem.key + " " + problem.message);
-}
-
 LiftingModel make_model(const ModelConfig& cfg, Variant variant) {
+  LIFTKIT_ASSERT(family_table().size() == model_families().size(),
+                 "every FamilyOptions alternative needs a row in the family table");
   if (auto problem = find_config_problem(cfg)) raise_config_problem(*problem);
-  return find_family(cfg.family).make(cfg, variant);
+  return find_family(cfg.family()).make(cfg, variant);
 }
+
+std::string family_summary(const std::string& family) { return find_family(family).summary; }
 
 // Registered parameters only (weights, BN affine, biases); BN running statistics are
 // buffers and are not counted.
@@ -67,11 +61,22 @@ int64_t count_parameters(const torch::nn::Module& module) {
 }
 
 double training_flops_per_frame(const ModelConfig& cfg) {
-  return find_family(cfg.family).training_flops_per_frame(cfg);
+  if (auto problem = find_config_problem(cfg)) raise_config_problem(*problem);
+  return find_family(cfg.family()).training_flops_per_frame(cfg);
 }
 
 double dense_flops_per_frame(const ModelConfig& cfg) {
-  return find_family(cfg.family).dense_flops_per_frame(cfg);
+  if (auto problem = find_config_problem(cfg)) raise_config_problem(*problem);
+  return find_family(cfg.family()).dense_flops_per_frame(cfg);
+}
+
+JointLayout joint_layout(const data::Skeleton& skeleton) {
+  JointLayout j;
+  j.num_joints_in = j.num_joints_out = skeleton.num_joints();
+  j.parents = skeleton.parents;
+  j.joints_left = skeleton.joints_left;
+  j.joints_right = skeleton.joints_right;
+  return j;
 }
 
 }  // namespace liftkit::models

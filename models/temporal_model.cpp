@@ -8,36 +8,12 @@
 
 namespace liftkit::models {
 
-std::optional<ConfigProblem> temporal_config_problem(const ModelConfig& cfg) {
-  const auto& fw = cfg.filter_widths;
-  if (fw.empty())
-    return ConfigProblem{"filter_widths", "must not be empty: list at least one width (e.g. 3,3,3 for 27 frames)"};
-  for (size_t i = 0; i < fw.size(); ++i) {
-    if (fw[i] < 1 || fw[i] % 2 == 0) {
-      return ConfigProblem{"filter_widths",
-                           fmt::format("must be odd and >= 1 so that every layer has a centre frame "
-                                       "(e.g. 3,3,3 for 27 frames); got filter_widths[{}] = {}",
-                                       i, fw[i])};
-    }
-  }
-  if (cfg.channels < 1) return ConfigProblem{"channels", fmt::format("must be >= 1, got {}", cfg.channels)};
-  if (!(cfg.dropout >= 0.0 && cfg.dropout < 1.0))
-    return ConfigProblem{"dropout", fmt::format("must be in [0, 1), got {}", cfg.dropout)};
-  if (cfg.num_joints_in < 1)
-    return ConfigProblem{"num_joints_in", fmt::format("must be >= 1, got {}", cfg.num_joints_in)};
-  if (cfg.num_joints_out < 1)
-    return ConfigProblem{"num_joints_out", fmt::format("must be >= 1, got {}", cfg.num_joints_out)};
-  return std::nullopt;
-}
-
-void validate_temporal_config(const ModelConfig& cfg) {
-  if (auto problem = temporal_config_problem(cfg)) raise_config_problem(*problem);
-}
-
-TemporalModelBaseImpl::TemporalModelBaseImpl(const ModelConfig& cfg, bool strided) : cfg_(cfg) {
-  validate_temporal_config(cfg);
-  const int64_t c = cfg.channels;
-  const auto& fw = cfg.filter_widths;
+TemporalModelBaseImpl::TemporalModelBaseImpl(const ModelConfig& cfg, const VideoPose3DOptions& layers,
+                                             bool strided)
+    : cfg_(cfg), opts_(layers) {
+  if (auto problem = find_config_problem(cfg)) raise_config_problem(*problem);
+  const int64_t c = opts_.channels;
+  const auto& fw = opts_.filter_widths;
   // Only the forward pass differs between the variants; the options are recorded so the
   // modules print what they compute.
   auto conv = [&](int64_t in, int64_t width, int64_t dilation) {
@@ -46,7 +22,7 @@ TemporalModelBaseImpl::TemporalModelBaseImpl(const ModelConfig& cfg, bool stride
   };
   auto bn = [&] { return torch::nn::BatchNorm1d(torch::nn::BatchNorm1dOptions(c).momentum(0.1)); };
 
-  expand_conv = register_module("expand_conv", conv(2 * cfg.num_joints_in, fw[0], 1));
+  expand_conv = register_module("expand_conv", conv(2 * cfg.joints.num_joints_in, fw[0], 1));
   expand_bn = register_module("expand_bn", bn());
   layers_conv = register_module("layers_conv", torch::nn::ModuleList());
   layers_bn = register_module("layers_bn", torch::nn::ModuleList());
@@ -56,8 +32,8 @@ TemporalModelBaseImpl::TemporalModelBaseImpl(const ModelConfig& cfg, bool stride
     b.width = fw[i];
     b.dilation = receptive_field_;
     b.pad = (fw[i] - 1) * b.dilation / 2;
-    b.dense_shift = cfg.causal ? b.pad : 0;
-    b.strided_shift = cfg.causal ? fw[i] / 2 : 0;
+    b.dense_shift = opts_.causal ? b.pad : 0;
+    b.strided_shift = opts_.causal ? fw[i] / 2 : 0;
     b.conv = conv(c, fw[i], b.dilation);
     b.conv_1x1 = conv(c, 1, 1);
     b.bn = bn();
@@ -70,7 +46,12 @@ TemporalModelBaseImpl::TemporalModelBaseImpl(const ModelConfig& cfg, bool stride
     receptive_field_ *= fw[i];
   }
   shrink = register_module(
-      "shrink", torch::nn::Conv1d(torch::nn::Conv1dOptions(c, 3 * cfg.num_joints_out, 1)));
+      "shrink", torch::nn::Conv1d(torch::nn::Conv1dOptions(c, 3 * cfg.joints.num_joints_out, 1)));
+}
+
+TemporalGeometry TemporalModelBaseImpl::geometry() const {
+  const int64_t half = (receptive_field_ - 1) / 2;
+  return opts_.causal ? TemporalGeometry{2 * half, 0} : TemporalGeometry{half, half};
 }
 
 void TemporalModelBaseImpl::set_bn_momentum(double momentum) {
@@ -82,8 +63,8 @@ void TemporalModelBaseImpl::set_bn_momentum(double momentum) {
 }
 
 void TemporalModelBaseImpl::check_input(const torch::Tensor& x) const {
-  TORCH_CHECK(x.dim() == 4 && x.size(2) == cfg_.num_joints_in && x.size(3) == 2,
-              "temporal model: input must be [B, T, ", cfg_.num_joints_in, ", 2], got ", x.sizes());
+  TORCH_CHECK(x.dim() == 4 && x.size(2) == cfg_.joints.num_joints_in && x.size(3) == 2,
+              "temporal model: input must be [B, T, ", cfg_.joints.num_joints_in, ", 2], got ", x.sizes());
   TORCH_CHECK(x.size(1) >= receptive_field_, "temporal model: T = ", x.size(1),
               " frames is shorter than the receptive field R = ", receptive_field_);
 }
@@ -91,7 +72,7 @@ void TemporalModelBaseImpl::check_input(const torch::Tensor& x) const {
 // ---- Dense ------------------------------------------------------------------------
 
 TemporalModelImpl::TemporalModelImpl(const ModelConfig& cfg)
-    : TemporalModelBaseImpl(cfg, /*strided=*/false) {}
+    : TemporalModelBaseImpl(cfg, cfg.get<VideoPose3DOptions>(), /*strided=*/false) {}
 
 torch::Tensor TemporalModelImpl::forward(torch::Tensor x) {
   check_input(x);
@@ -101,7 +82,7 @@ torch::Tensor TemporalModelImpl::forward(torch::Tensor x) {
 torch::Tensor TemporalModelImpl::forward_reference(const torch::Tensor& x) {
   check_input(x);
   const int64_t b = x.size(0), t = x.size(1);
-  const double p = cfg_.dropout;
+  const double p = opts_.dropout;
   const bool train = is_training();
   torch::Tensor h = x.reshape({b, t, -1}).permute({0, 2, 1});  // [B, 2J, T]
   h = relu_dropout(expand_bn(expand_conv(h)), p, train);       // [B, C, T - w0 + 1]
@@ -112,7 +93,7 @@ torch::Tensor TemporalModelImpl::forward_reference(const torch::Tensor& x) {
     h = res + relu_dropout(blk.bn_1x1(blk.conv_1x1(h)), p, train);  // [B, C, t_out]
   }
   h = shrink(h);  // [B, 3J, T - R + 1]
-  return h.permute({0, 2, 1}).reshape({b, h.size(2), cfg_.num_joints_out, 3});
+  return h.permute({0, 2, 1}).reshape({b, h.size(2), cfg_.joints.num_joints_out, 3});
 }
 
 // Eval mode: BN folded into each conv's weight and bias, so a layer is one conv1d
@@ -143,26 +124,26 @@ torch::Tensor TemporalModelImpl::forward_folded(const torch::Tensor& x) {
   }
   h = shrink(h);  // [B, 3J, T - R + 1]
   LIFTKIT_ASSERT(h.size(2) == t - receptive_field_ + 1, "dense layers must shrink T by R - 1");
-  return h.permute({0, 2, 1}).reshape({b, h.size(2), cfg_.num_joints_out, 3});
+  return h.permute({0, 2, 1}).reshape({b, h.size(2), cfg_.joints.num_joints_out, 3});
 }
 
 // ---- Strided (training) -------------------------------------------------------------
 
 TemporalModelOptimized1fImpl::TemporalModelOptimized1fImpl(const ModelConfig& cfg)
-    : TemporalModelBaseImpl(cfg, /*strided=*/true) {}
+    : TemporalModelBaseImpl(cfg, cfg.get<VideoPose3DOptions>(), /*strided=*/true) {}
 
 // Rows [B*T_i, C]: after a stride-w layer, row (b*T_i + j) holds output frame j of
 // sequence b, and frames j*w .. j*w + w - 1 of the layer input are consecutive rows.
 torch::Tensor TemporalModelOptimized1fImpl::forward(torch::Tensor x) {
   check_input(x);
-  const int64_t b = x.size(0), c = cfg_.channels;
+  const int64_t b = x.size(0), c = opts_.channels;
   TORCH_CHECK(x.size(1) == receptive_field_,
               "temporal model (training variant): input must "
               "have exactly R = ",
               receptive_field_, " frames, got ", x.size(1));
-  const double p = cfg_.dropout;
+  const double p = opts_.dropout;
   const bool train = is_training();
-  torch::Tensor h = x.reshape({b * x.size(1), 2 * cfg_.num_joints_in});  // [B*R, 2J]
+  torch::Tensor h = x.reshape({b * x.size(1), 2 * cfg_.joints.num_joints_in});  // [B*R, 2J]
   h = batch_norm_relu_dropout_rows(strided_conv_rows(h, expand_conv->weight), expand_bn, p,
                                    train);  // [B*R/w0, C]
   for (auto& blk : blocks_) {
@@ -177,7 +158,7 @@ torch::Tensor TemporalModelOptimized1fImpl::forward(torch::Tensor x) {
   }
   LIFTKIT_ASSERT(h.size(0) == b, "strided layers must reduce R frames to one");
   const torch::Tensor y = strided_conv_rows(h, shrink->weight, shrink->bias);  // [B, 3J]
-  return y.view({b, 1, cfg_.num_joints_out, 3});
+  return y.view({b, 1, cfg_.joints.num_joints_out, 3});
 }
 
 // ---- Family-table entries -----------------------------------------------------------
@@ -200,38 +181,41 @@ struct LayerCost {
   double training_frames;  // output frames of this layer in the strided model
 };
 
-std::vector<LayerCost> layer_costs(const ModelConfig& cfg) {
-  validate_temporal_config(cfg);
-  const auto& fw = cfg.filter_widths;
-  const double c = static_cast<double>(cfg.channels);
+std::vector<LayerCost> layer_costs(const VideoPose3DOptions& o, const JointLayout& joints) {
+  const auto& fw = o.filter_widths;
+  const double c = static_cast<double>(o.channels);
   double r = 1;
   for (int64_t w : fw) r *= static_cast<double>(w);
   std::vector<LayerCost> out;
   double frames = r / static_cast<double>(fw[0]);
   out.push_back(
-      {c * 2.0 * static_cast<double>(cfg.num_joints_in) * static_cast<double>(fw[0]), frames});
+      {c * 2.0 * static_cast<double>(joints.num_joints_in) * static_cast<double>(fw[0]), frames});
   for (size_t i = 1; i < fw.size(); ++i) {
     frames /= static_cast<double>(fw[i]);
     out.push_back({c * c * static_cast<double>(fw[i]), frames});
     out.push_back({c * c, frames});
   }
-  out.push_back({3.0 * static_cast<double>(cfg.num_joints_out) * c, 1.0});
+  out.push_back({3.0 * static_cast<double>(joints.num_joints_out) * c, 1.0});
   return out;
 }
 }  // namespace
 
 // Convolutions only: BN, ReLU, dropout and the residual add are O(C) per frame and are
 // left out (under 0.3% of the total at C = 1024).
-double temporal_training_flops_per_frame(const ModelConfig& cfg) {
+double temporal_flops_per_frame(const VideoPose3DOptions& layers, const JointLayout& joints,
+                                bool training) {
   double flops = 0;
-  for (const auto& l : layer_costs(cfg)) flops += 2.0 * l.macs_per_frame * l.training_frames;
+  for (const auto& l : layer_costs(layers, joints))
+    flops += 2.0 * l.macs_per_frame * (training ? l.training_frames : 1.0);
   return flops;
 }
 
+double temporal_training_flops_per_frame(const ModelConfig& cfg) {
+  return temporal_flops_per_frame(cfg.get<VideoPose3DOptions>(), cfg.joints, /*training=*/true);
+}
+
 double temporal_dense_flops_per_frame(const ModelConfig& cfg) {
-  double flops = 0;
-  for (const auto& l : layer_costs(cfg)) flops += 2.0 * l.macs_per_frame;
-  return flops;
+  return temporal_flops_per_frame(cfg.get<VideoPose3DOptions>(), cfg.joints, /*training=*/false);
 }
 
 }  // namespace liftkit::models

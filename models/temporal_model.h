@@ -17,23 +17,18 @@
 
 namespace liftkit::models {
 
-// The first reason cfg is not a valid temporal model, or nullopt: at least one width,
-// every width odd (each layer needs a centre frame), channels > 0, dropout in [0, 1),
-// joint counts > 0.
-std::optional<ConfigProblem> temporal_config_problem(const ModelConfig& cfg);
-// Throws liftkit::UsageError for temporal_config_problem's answer.
-void validate_temporal_config(const ModelConfig& cfg);
-
 // The layers and their derived geometry, shared by both variants.
 class TemporalModelBaseImpl : public LiftingModelImpl {
  public:
-  int64_t receptive_field() const override { return receptive_field_; }
+  TemporalGeometry geometry() const override;
   void set_bn_momentum(double momentum) override;
   const ModelConfig& config() const override { return cfg_; }
 
  protected:
-  // strided: conv stride = kernel width (Training); otherwise dilation (Dense).
-  TemporalModelBaseImpl(const ModelConfig& cfg, bool strided);
+  // strided: conv stride = kernel width (Training); otherwise dilation (Dense). `layers` are
+  // the convolution stack's hyper-parameters: cfg's own for VideoPose3D, derived from them
+  // for families built on it (graph_attention); config() returns cfg.
+  TemporalModelBaseImpl(const ModelConfig& cfg, const VideoPose3DOptions& layers, bool strided);
 
   // One residual block: a W-wide conv then a 1x1 conv, each followed by BN/ReLU/dropout.
   struct Block {
@@ -50,6 +45,7 @@ class TemporalModelBaseImpl : public LiftingModelImpl {
   void check_input(const torch::Tensor& x) const;
 
   ModelConfig cfg_;
+  VideoPose3DOptions opts_;  // the convolution stack's hyper-parameters
   int64_t receptive_field_ = 1;
   torch::nn::Conv1d expand_conv{nullptr};
   torch::nn::BatchNorm1d expand_bn{nullptr};
@@ -87,5 +83,9 @@ TORCH_MODULE(TemporalModelOptimized1f);
 LiftingModel make_temporal_model(const ModelConfig& cfg, Variant variant);
 double temporal_training_flops_per_frame(const ModelConfig& cfg);
 double temporal_dense_flops_per_frame(const ModelConfig& cfg);
+// The convolutions' FLOPs per output frame of a stack with these hyper-parameters, for the
+// strided (training) or the dense layout.
+double temporal_flops_per_frame(const VideoPose3DOptions& layers, const JointLayout& joints,
+                                bool training);
 
 }  // namespace liftkit::models

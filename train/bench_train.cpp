@@ -71,8 +71,7 @@ BenchTrainResult bench_train(const RunConfig& config, const data::Dataset& datas
   r.gflop_per_s = 3.0 * flops * r.samples_per_s * 1e-9;
   r.peak_rss_mib = data::proc_status_mib("VmHWM");
 
-  out << fmt::format("model: {} widths [{}], {} channels, receptive field {}, {} parameters\n",
-                     model_cfg.family, fmt::join(model_cfg.filter_widths, ","), model_cfg.channels,
+  out << fmt::format("model: {}, receptive field {}, {} parameters\n", models::describe(model_cfg),
                      model->receptive_field(), models::count_parameters(*model));
   out << fmt::format("data: {} ({} training frames); batch {} output frames; device {}; {} threads\n",
                      source, set.total_frames(), config.train.batch_size, device.str(),

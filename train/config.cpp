@@ -139,16 +139,23 @@ RunConfig config_from_toml(const TomlDocument& doc) {
   root.read("description", cfg.description);
   root.finish();
 
+  // [model]: the family first, then exactly that family's fields (models/options.h).
   TableReader model(doc, "model");
   models::ModelConfig& m = cfg.model;
-  model.read("family", m.family);
-  model.read("filter_widths", m.filter_widths);
-  model.read("channels", m.channels);
-  model.read("dropout", m.dropout);
-  model.read("causal", m.causal);
+  std::string family = m.family();
+  model.read("family", family);
+  try {
+    m.options = models::default_options(family);
+  } catch (const UsageError& e) {
+    model.fail("family", fmt::format("'{}' is not a known family; known families: {}", family,
+                                     fmt::join(models::model_families(), ", ")));
+  }
+  models::for_each_field(m.options, [&](const char* key, auto& value, const char*, auto) {
+    model.read(key, value);
+  });
   model.finish();
   // The model library owns what a valid config is; here it gets the key's file:line.
-  if (auto problem = models::find_config_problem(m)) model.fail(problem->key.c_str(), problem->message);
+  if (auto problem = models::find_options_problem(m.options)) model.fail(problem->key.c_str(), problem->message);
 
   TableReader data(doc, "data");
   DataConfig& d = cfg.data;
@@ -224,6 +231,11 @@ TomlValue integers(const std::vector<int64_t>& items) {
   return TomlValue::of_array(std::move(out));
 }
 
+TomlValue toml_of(bool v) { return TomlValue::of_boolean(v); }
+TomlValue toml_of(int64_t v) { return TomlValue::of_integer(v); }
+TomlValue toml_of(double v) { return TomlValue::of_float(v); }
+TomlValue toml_of(const std::vector<int64_t>& v) { return integers(v); }
+
 }  // namespace
 
 std::string config_to_toml(const RunConfig& c) {
@@ -241,11 +253,10 @@ std::string config_to_toml(const RunConfig& c) {
   os << "# Resolved liftkit run config: every key, defaults included.\n";
   line("description", str(c.description), "");
   os << "\n[model]\n";
-  line("family", str(c.model.family), "");
-  line("filter_widths", integers(c.model.filter_widths), "receptive field = product");
-  line("channels", i64(c.model.channels), "");
-  line("dropout", f64(c.model.dropout), "");
-  line("causal", boolean(c.model.causal), "");
+  line("family", str(c.model.family()), "see `liftkit models`");
+  models::for_each_field(c.model.options, [&](const char* key, const auto& value, const char* comment, auto) {
+    line(key, toml_of(value), comment);
+  });
   os << "\n[data]\n";
   line("path", str(c.data.path), "\"\" = synthesize from [synth]");
   line("subjects_train", strings(c.data.subjects_train), "");

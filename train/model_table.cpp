@@ -2,6 +2,7 @@
 #include "train/model_table.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -9,6 +10,7 @@
 #include <vector>
 
 #include "data/error.h"
+#include "data/h36m.h"
 #include "train/config.h"
 
 #ifndef LIFTKIT_SOURCE_DIR
@@ -68,20 +70,19 @@ std::string resolve_config_path(const std::string& name, const std::string& conf
 void list_models(const std::string& configs_dir, std::ostream& out) {
   const auto files = config_files(configs_dir);
   if (files.empty()) throw Error(configs_dir + ": no *.toml configs");
-  out << fmt::format("{:<26} {:<12} {:>6} {:>6} {:>8} {:>12} {:>11} {:>11}  {}\n", "config", "family",
-                     "frames", "causal", "channels", "parameters", "train GFLOP", "dense GFLOP",
-                     "description");
+  out << fmt::format("{:<36} {:<16} {:>6} {:>12} {:>11} {:>11}  {}\n", "config", "family", "frames",
+                     "parameters", "train GFLOP", "dense GFLOP", "description");
   for (const auto& file : files) {
     const RunConfig cfg = load_config(file.string(), {});
     models::ModelConfig m = cfg.model;
-    m.num_joints_in = m.num_joints_out = 17;  // the h36m17 layout every shipped config uses
+    m.joints = models::joint_layout(data::h36m17_skeleton());  // what every shipped config trains on
     torch::NoGradGuard no_grad;
     models::LiftingModel model = models::make_model(m, models::Variant::Dense);
-    out << fmt::format("{:<26} {:<12} {:>6} {:>6} {:>8} {:>12} {:>11.4f} {:>11.4f}  {}\n",
-                       file.stem().string(), m.family, model->receptive_field(), m.causal ? "yes" : "no",
-                       m.channels, models::count_parameters(*model),
+    out << fmt::format("{:<36} {:<16} {:>6} {:>12} {:>11.4f} {:>11.4f}  {}\n", file.stem().string(),
+                       m.family(), model->receptive_field(), models::count_parameters(*model),
                        models::training_flops_per_frame(m) * 1e-9, models::dense_flops_per_frame(m) * 1e-9,
                        cfg.description);
+    out << fmt::format("{:<36} {}\n", "", fmt::join(models::describe_fields(m.options), " "));
   }
   out << "frames: receptive field; GFLOP: forward pass per output frame (a training sample costs ~3x)\n";
 }

@@ -21,7 +21,7 @@ data::SplitOptions split_options(const RunConfig& config, bool test) {
 data::ChunkOptions chunk_options(const RunConfig& config, const models::LiftingModelImpl& model) {
   data::ChunkOptions c;
   c.batch_size = config.train.batch_size;
-  c.chunk_length = 1;
+  c.chunk_length = model.training_output_frames();
   c.pad = model.pad();
   c.causal_shift = model.causal_shift();
   c.augment_flip = config.train.augment_flip;
@@ -48,7 +48,8 @@ double train_step(models::LiftingModel& model, torch::optim::Adam& optimizer, da
   auto ms = [](Clock::time_point a, Clock::time_point b) {
     return std::chrono::duration<double, std::milli>(b - a).count();
   };
-  LIFTKIT_ASSERT(batch.output_frames == 1 && !batch.targets.empty(), "1-frame chunks with 3D targets");
+  LIFTKIT_ASSERT(batch.output_frames == model->training_output_frames() && !batch.targets.empty(),
+                 "chunks of the model's training output frames, with 3D targets");
   const int64_t joints = batch.num_joints;
   // inputs: [B, R, J, 2] -> predicted: [B, 1, J, 3]; targets root-relative, root = 0.
   auto inputs = torch::from_blob(batch.inputs.data(), {batch.size, batch.input_frames, joints, 2});

@@ -13,8 +13,8 @@ namespace liftkit::train {
 // The training split (subset, seed) or, with `test`, the validation split (whole sequences).
 data::SplitOptions split_options(const RunConfig& config, bool test);
 
-// 1-frame chunks (the Training variant predicts one frame) padded for `model`'s receptive
-// field, flipped and shuffled as the config says.
+// Chunks of model.training_output_frames() output frames, padded for `model`'s temporal
+// geometry, flipped and shuffled as the config says.
 data::ChunkOptions chunk_options(const RunConfig& config, const models::LiftingModelImpl& model);
 
 // MPJPE loss: mean over B, T, J of the Euclidean distance, in the input unit.
@@ -26,7 +26,7 @@ struct StepTimes {
   double forward_ms = 0, backward_ms = 0, optimizer_ms = 0;
 };
 
-// One step on `batch` (inputs [B, R, J, 2], targets [B, 1, J, 3], wrapped without a copy on
+// One step on `batch` (inputs [B, T_in, J, 2], targets [B, T_out, J, 3], wrapped without a copy on
 // the CPU): gradients set to none, backward, adam_step. Returns the loss in metres.
 // Fills `times` when given.
 double train_step(models::LiftingModel& model, torch::optim::Adam& optimizer, data::Batch& batch,

@@ -37,16 +37,17 @@ uint64_t epoch_seed(uint64_t seed, int64_t epoch) {
   return x ^ (x >> 31);
 }
 
-std::string describe(const models::ModelConfig& m) {
-  return fmt::format("{} widths {} channels {} dropout {} causal {} joints {}->{}", m.family,
-                     fmt::join(m.filter_widths, ","), m.channels, m.dropout, m.causal,
-                     m.num_joints_in, m.num_joints_out);
-}
-
-bool same_model(const models::ModelConfig& a, const models::ModelConfig& b) {
-  return a.family == b.family && a.filter_widths == b.filter_widths && a.channels == b.channels &&
-         a.dropout == b.dropout && a.causal == b.causal && a.num_joints_in == b.num_joints_in &&
-         a.num_joints_out == b.num_joints_out;
+// The checkpoint's model is the config's: same family, fields and joint counts; a
+// checkpoint written before joint layouts were recorded has none and matches any.
+bool same_model(const models::ModelConfig& saved, const models::ModelConfig& wanted) {
+  if (saved.joints.parents.empty()) {
+    models::ModelConfig relaxed = wanted;
+    relaxed.joints.parents.clear();
+    relaxed.joints.joints_left.clear();
+    relaxed.joints.joints_right.clear();
+    return saved == relaxed;
+  }
+  return saved == wanted;
 }
 
 void set_learning_rate(torch::optim::Adam& optimizer, double lr) {
@@ -125,7 +126,7 @@ double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet&
 
 models::ModelConfig model_config_for(const RunConfig& config, const data::Dataset& dataset) {
   models::ModelConfig m = config.model;
-  m.num_joints_in = m.num_joints_out = dataset.skeleton.num_joints();
+  m.joints = models::joint_layout(dataset.skeleton);
   return m;
 }
 
@@ -187,8 +188,8 @@ TrainResult train(const RunConfig& config, const data::Dataset& dataset, const s
     CheckpointReader reader(last_path, device);
     const models::ModelConfig saved = reader.model_config();
     if (!same_model(saved, model_cfg))
-      throw Error(last_path + ": the checkpoint's model (" + describe(saved) +
-                  ") differs from the config's (" + describe(model_cfg) + ")");
+      throw Error(last_path + ": the checkpoint's model (" + models::describe(saved) +
+                  ") differs from the config's (" + models::describe(model_cfg) + ")");
     reader.load_model(model);
     reader.load_optimizer(optimizer);
     const TrainingState saved_state = reader.state();
@@ -199,7 +200,7 @@ TrainResult train(const RunConfig& config, const data::Dataset& dataset, const s
   data::write_text_atomically(dir + "/config.toml", state.config_toml);
 
   out << fmt::format("model: {} | receptive field {} frames | {} parameters | {:.4f} GFLOP per training frame\n",
-                     describe(model_cfg), model->receptive_field(), models::count_parameters(*model),
+                     models::describe(model_cfg), model->receptive_field(), models::count_parameters(*model),
                      models::training_flops_per_frame(model_cfg) * 1e-9);
   out << fmt::format("data: {} | train {} ({} frames, {} sequences) | test {} ({} frames, {} sequences)\n",
                      source, fmt::join(config.data.subjects_train, ","), train_set.total_frames(),

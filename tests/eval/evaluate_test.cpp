@@ -31,9 +31,8 @@ const std::vector<int> kLeft{1, 2}, kRight{3, 4};
 class WindowMeanImpl : public models::LiftingModelImpl {
  public:
   WindowMeanImpl(int64_t R, int64_t J) : R_(R) {
-    cfg_.family = "window-mean";
-    cfg_.filter_widths = {R};
-    cfg_.num_joints_in = cfg_.num_joints_out = J;
+    cfg_.get<models::VideoPose3DOptions>().filter_widths = {R};
+    cfg_.joints.num_joints_in = cfg_.joints.num_joints_out = J;
     gain_ = register_parameter("gain", torch::ones({1}));
   }
   torch::Tensor forward(torch::Tensor x) override {  // [B, T, J, 2] -> [B, T - R + 1, J, 3]
@@ -42,7 +41,7 @@ class WindowMeanImpl : public models::LiftingModelImpl {
     const auto m = torch::avg_pool1d(c, R_, 1).reshape({B, J, 2, T - R_ + 1}).permute({0, 3, 1, 2});
     return torch::cat({m, 0.1 * m.square().sum(-1, true)}, -1) * gain_;
   }
-  int64_t receptive_field() const override { return R_; }
+  models::TemporalGeometry geometry() const override { return {(R_ - 1) / 2, (R_ - 1) / 2}; }
   void set_bn_momentum(double) override {}
   const models::ModelConfig& config() const override { return cfg_; }
 
@@ -58,9 +57,8 @@ class LopsidedImpl : public models::LiftingModelImpl {
  public:
   static constexpr double kGain = 0.5;
   explicit LopsidedImpl(int64_t J) {
-    cfg_.family = "lopsided";
-    cfg_.filter_widths = {1};
-    cfg_.num_joints_in = cfg_.num_joints_out = J;
+    cfg_.get<models::VideoPose3DOptions>().filter_widths = {1};
+    cfg_.joints.num_joints_in = cfg_.joints.num_joints_out = J;
     c_ = register_parameter("c", torch::arange(J * 3, torch::kFloat32).view({J, 3}) * 0.01 +
                                      torch::tensor({0.3f, -0.2f, 0.1f}));
   }
@@ -68,7 +66,7 @@ class LopsidedImpl : public models::LiftingModelImpl {
     const auto lift = torch::cat({x.narrow(-1, 0, 1) * kGain, torch::zeros_like(x)}, -1);
     return c_ + lift;  // [B, T, J, 3]
   }
-  int64_t receptive_field() const override { return 1; }
+  models::TemporalGeometry geometry() const override { return {0, 0}; }
   void set_bn_momentum(double) override {}
   const models::ModelConfig& config() const override { return cfg_; }
   torch::Tensor constants() const { return c_; }
@@ -158,7 +156,7 @@ TEST(Evaluate, KnownErrorsPerGroupThroughTheWholePipeline) {
   EvalOptions options;
   options.tta = false;
   const auto report = evaluate(model, set, options);
-  EXPECT_EQ(report.model_name, "window-mean-1f");
+  EXPECT_EQ(report.model_name, "videopose3d-1f");  // the family its config names
   EXPECT_EQ(report.parameters, 1);
   EXPECT_EQ(report.groups.at("Walking").frames, 40);
   EXPECT_NEAR(report.group_errors("Walking").mpjpe_mm, 17.5, 1e-3);
@@ -231,10 +229,10 @@ TEST(Evaluate, WindowedEqualsSinglePass) {
 TEST(Evaluate, WindowedEqualsSinglePassForTheDenseVideoPose3D) {
   for (const bool causal : {false, true}) {
     models::ModelConfig cfg;
-    cfg.filter_widths = {3, 3, 3};
-    cfg.channels = 16;
-    cfg.causal = causal;
-    cfg.num_joints_in = cfg.num_joints_out = kJ;
+    cfg.get<models::VideoPose3DOptions>().filter_widths = {3, 3, 3};
+    cfg.get<models::VideoPose3DOptions>().channels = 16;
+    cfg.get<models::VideoPose3DOptions>().causal = causal;
+    cfg.joints.num_joints_in = cfg.joints.num_joints_out = kJ;
     torch::manual_seed(11);
     auto model = models::make_model(cfg, models::Variant::Dense);
     const auto set = make_set({{"Greeting 1", "a", 1500}, {"Greeting", "b", 20}}, 4);
@@ -299,8 +297,8 @@ TEST(Evaluate, CheckpointAndSavedPredictionsOnSyntheticData) {
   const auto dataset = data::synthesize(synth);
 
   models::ModelConfig cfg;
-  cfg.filter_widths = {3, 3};
-  cfg.channels = 16;
+  cfg.get<models::VideoPose3DOptions>().filter_widths = {3, 3};
+  cfg.get<models::VideoPose3DOptions>().channels = 16;
   torch::manual_seed(12);
   auto model = models::make_model(cfg, models::Variant::Dense);
 

@@ -7,6 +7,7 @@ add_executable(liftkit_models_tests
   registry_test.cpp
   checkpoint_test.cpp
   overfit_test.cpp
+  family_contract_test.cpp
 )
 target_link_libraries(liftkit_models_tests PRIVATE liftkit_models GTest::gtest liftkit_warnings
                       fmt::fmt)

@@ -38,7 +38,7 @@ std::string error_of(const std::function<void()>& f) {
 
 TEST(Checkpoint, RoundTripGivesIdenticalOutputsInEitherVariant) {
   ModelConfig cfg = small_config({3, 3}, /*causal=*/true, /*dropout=*/0.3);
-  cfg.channels = 24;
+  cfg.get<models::VideoPose3DOptions>().channels = 24;
   auto original = make_model(cfg, Variant::Training);
   test::randomise_batch_norms(*original, 3);
   torch::serialize::OutputArchive out;
@@ -48,13 +48,13 @@ TEST(Checkpoint, RoundTripGivesIdenticalOutputsInEitherVariant) {
   torch::serialize::InputArchive in;
   load_bytes(in, bytes);
   const ModelConfig read = read_model_config(in);
-  EXPECT_EQ(read.family, cfg.family);
-  EXPECT_EQ(read.filter_widths, cfg.filter_widths);
-  EXPECT_EQ(read.channels, cfg.channels);
-  EXPECT_DOUBLE_EQ(read.dropout, cfg.dropout);
-  EXPECT_EQ(read.causal, cfg.causal);
-  EXPECT_EQ(read.num_joints_in, cfg.num_joints_in);
-  EXPECT_EQ(read.num_joints_out, cfg.num_joints_out);
+  EXPECT_STREQ(read.family(), cfg.family());
+  EXPECT_EQ(read.get<models::VideoPose3DOptions>().filter_widths, cfg.get<models::VideoPose3DOptions>().filter_widths);
+  EXPECT_EQ(read.get<models::VideoPose3DOptions>().channels, cfg.get<models::VideoPose3DOptions>().channels);
+  EXPECT_DOUBLE_EQ(read.get<models::VideoPose3DOptions>().dropout, cfg.get<models::VideoPose3DOptions>().dropout);
+  EXPECT_EQ(read.get<models::VideoPose3DOptions>().causal, cfg.get<models::VideoPose3DOptions>().causal);
+  EXPECT_EQ(read.joints.num_joints_in, cfg.joints.num_joints_in);
+  EXPECT_EQ(read.joints.num_joints_out, cfg.joints.num_joints_out);
 
   original->eval();
   torch::NoGradGuard no_grad;
@@ -103,7 +103,7 @@ TEST(Checkpoint, ShapeMismatchNamesTheTensor) {
   write_model(out, m);
   torch::serialize::InputArchive in;
   load_bytes(in, save_bytes(out));
-  cfg.channels = 8;
+  cfg.get<models::VideoPose3DOptions>().channels = 8;
   auto other = make_model(cfg, Variant::Dense);
   const std::string msg = error_of([&] { read_model_weights(in, other); });
   EXPECT_NE(msg.find("expand_conv"), std::string::npos) << msg;

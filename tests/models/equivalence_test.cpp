@@ -121,7 +121,7 @@ TEST(Equivalence, TrainModeWithoutDropoutOnTimeConstantInput) {
     p.dense->train();
     p.strided->train();
     const int64_t r = p.dense->receptive_field();
-    const torch::Tensor x = random_input(6, 1, cfg, 7).expand({6, r, cfg.num_joints_in, 2});
+    const torch::Tensor x = random_input(6, 1, cfg, 7).expand({6, r, cfg.joints.num_joints_in, 2});
     const torch::Tensor yd = p.dense->forward(x), ys = p.strided->forward(x);
     EXPECT_TRUE(close(yd, ys));
     backward_projected(yd);

@@ -14,12 +14,12 @@ namespace liftkit::models::test {
 inline ModelConfig small_config(std::vector<int64_t> widths = {3, 3, 3}, bool causal = false,
                                 double dropout = 0.0) {
   ModelConfig cfg;
-  cfg.filter_widths = std::move(widths);
-  cfg.channels = 16;
-  cfg.dropout = dropout;
-  cfg.causal = causal;
-  cfg.num_joints_in = 5;
-  cfg.num_joints_out = 4;
+  cfg.get<models::VideoPose3DOptions>().filter_widths = std::move(widths);
+  cfg.get<models::VideoPose3DOptions>().channels = 16;
+  cfg.get<models::VideoPose3DOptions>().dropout = dropout;
+  cfg.get<models::VideoPose3DOptions>().causal = causal;
+  cfg.joints.num_joints_in = 5;
+  cfg.joints.num_joints_out = 4;
   return cfg;
 }
 
@@ -70,7 +70,7 @@ inline std::map<std::string, torch::Tensor> grads_by_name(const torch::nn::Modul
 // [B, T, J, 2] inputs in roughly the normalised-screen range.
 inline torch::Tensor random_input(int64_t b, int64_t t, const ModelConfig& cfg, uint64_t seed) {
   torch::manual_seed(seed);
-  return torch::randn({b, t, cfg.num_joints_in, 2}) * 0.5;
+  return torch::randn({b, t, cfg.joints.num_joints_in, 2}) * 0.5;
 }
 
 }  // namespace liftkit::models::test

@@ -15,15 +15,15 @@ torch::Tensor mpjpe(const torch::Tensor& pred, const torch::Tensor& target) {
 
 TEST(Overfit, TinyModelMemorisesAFixedBatch) {
   ModelConfig cfg = test::small_config({3, 3}, /*causal=*/false, /*dropout=*/0.0);
-  cfg.channels = 32;
+  cfg.get<models::VideoPose3DOptions>().channels = 32;
   torch::manual_seed(0);
   auto model = make_model(cfg, Variant::Training);
   model->train();
   const torch::Tensor x = test::random_input(32, model->receptive_field(), cfg, 1);
   // Targets are a fixed smooth function of the centre frame, so there is something to fit.
-  const torch::Tensor lift = torch::randn({2 * cfg.num_joints_in, 3 * cfg.num_joints_out}) * 0.3;
+  const torch::Tensor lift = torch::randn({2 * cfg.joints.num_joints_in, 3 * cfg.joints.num_joints_out}) * 0.3;
   const torch::Tensor centre = x.select(1, model->pad()).reshape({32, -1});
-  const torch::Tensor target = torch::tanh(centre.mm(lift)).view({32, 1, cfg.num_joints_out, 3});
+  const torch::Tensor target = torch::tanh(centre.mm(lift)).view({32, 1, cfg.joints.num_joints_out, 3});
 
   torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(3e-3));
   double first = 0, last = 0;

@@ -16,18 +16,25 @@ TEST(Registry, ListsVideoPose3dFirst) {
 }
 
 TEST(Registry, UnknownFamilyListsTheKnownOnes) {
-  ModelConfig cfg = test::small_config();
-  cfg.family = "transformer9000";
   try {
-    make_model(cfg, Variant::Dense);
+    default_options("transformer9000");
     FAIL() << "expected UsageError";
   } catch (const UsageError& e) {
     const std::string msg = e.what();
     EXPECT_NE(msg.find("transformer9000"), std::string::npos) << msg;
     for (const auto& name : model_families()) EXPECT_NE(msg.find(name), std::string::npos) << msg;
   }
-  EXPECT_THROW(training_flops_per_frame(cfg), UsageError);
-  EXPECT_THROW(dense_flops_per_frame(cfg), UsageError);
+}
+
+TEST(Registry, EveryFamilyHasDefaultsThatBuild) {
+  const std::vector<std::string> expected{"videopose3d", "graph_attention", "gcn_attention"};
+  EXPECT_EQ(model_families(), expected);
+  for (const auto& name : model_families()) {
+    ModelConfig cfg;
+    cfg.options = default_options(name);
+    EXPECT_STREQ(cfg.family(), name.c_str());
+    EXPECT_FALSE(find_options_problem(cfg.options).has_value()) << name;
+  }
 }
 
 TEST(Registry, BuildsTheRequestedVariant) {
@@ -36,7 +43,7 @@ TEST(Registry, BuildsTheRequestedVariant) {
   auto strided = make_model(cfg, Variant::Training);
   EXPECT_NE(dense->as<TemporalModelImpl>(), nullptr);
   EXPECT_NE(strided->as<TemporalModelOptimized1fImpl>(), nullptr);
-  EXPECT_EQ(dense->config().channels, cfg.channels);
+  EXPECT_EQ(dense->config().get<models::VideoPose3DOptions>().channels, cfg.get<models::VideoPose3DOptions>().channels);
   EXPECT_EQ(strided->receptive_field(), 27);
 }
 

@@ -17,7 +17,7 @@ using test::small_config;
 
 ModelConfig paper_config(std::vector<int64_t> widths) {
   ModelConfig cfg;  // 17 joints in and out, 1024 channels
-  cfg.filter_widths = std::move(widths);
+  cfg.get<models::VideoPose3DOptions>().filter_widths = std::move(widths);
   return cfg;
 }
 
@@ -42,13 +42,13 @@ TEST(TemporalModel, DenseOutputShapes) {
   const ModelConfig cfg = small_config({3, 3, 3});
   for (bool causal : {false, true}) {
     ModelConfig c = cfg;
-    c.causal = causal;
+    c.get<models::VideoPose3DOptions>().causal = causal;
     auto m = make_model(c, Variant::Dense);
     for (bool train : {true, false}) {
       m->train(train);
       for (int64_t t : {27, 28, 40, 101}) {
         const torch::Tensor y = m->forward(random_input(2, t, c, 1));
-        EXPECT_EQ(y.sizes(), (std::vector<int64_t>{2, t - 26, c.num_joints_out, 3}))
+        EXPECT_EQ(y.sizes(), (std::vector<int64_t>{2, t - 26, c.joints.num_joints_out, 3}))
             << "T " << t << " train " << train << " causal " << causal;
       }
     }
@@ -59,11 +59,11 @@ TEST(TemporalModel, TrainingOutputShapeAndInputChecks) {
   const ModelConfig cfg = small_config({3, 3});
   auto m = make_model(cfg, Variant::Training);
   EXPECT_EQ(m->forward(random_input(5, 9, cfg, 1)).sizes(),
-            (std::vector<int64_t>{5, 1, cfg.num_joints_out, 3}));
+            (std::vector<int64_t>{5, 1, cfg.joints.num_joints_out, 3}));
   EXPECT_THROW(m->forward(random_input(5, 10, cfg, 1)), c10::Error);  // T must equal R
   auto d = make_model(cfg, Variant::Dense);
   EXPECT_THROW(d->forward(random_input(1, 8, cfg, 1)), c10::Error);  // T < R
-  EXPECT_THROW(d->forward(torch::zeros({1, 9, cfg.num_joints_in, 3})), c10::Error);
+  EXPECT_THROW(d->forward(torch::zeros({1, 9, cfg.joints.num_joints_in, 3})), c10::Error);
 }
 
 TEST(TemporalModel, StateDictNamesAndShapesAreTheSameInBothVariants) {
@@ -128,13 +128,13 @@ TEST(TemporalModel, InvalidConfigsAreRejected) {
   EXPECT_NE(message_of(small_config({3, -1})).find("filter_widths[1]"), std::string::npos);
   EXPECT_NE(message_of(small_config({})).find("at least one"), std::string::npos);
   ModelConfig c = small_config();
-  c.channels = 0;
+  c.get<models::VideoPose3DOptions>().channels = 0;
   EXPECT_NE(message_of(c).find("channels"), std::string::npos);
   c = small_config();
-  c.dropout = 1.0;
+  c.get<models::VideoPose3DOptions>().dropout = 1.0;
   EXPECT_NE(message_of(c).find("dropout"), std::string::npos);
   c = small_config();
-  c.num_joints_in = 0;
+  c.joints.num_joints_in = 0;
   EXPECT_NE(message_of(c).find("num_joints_in"), std::string::npos);
   // Width 1 is odd and allowed: a per-frame layer.
   EXPECT_EQ(make_model(small_config({1, 3}), Variant::Dense)->receptive_field(), 3);

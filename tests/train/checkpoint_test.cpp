@@ -19,8 +19,8 @@ using testing::TempDir;
 
 models::ModelConfig tiny_model() {
   models::ModelConfig m;
-  m.filter_widths = {3, 3};
-  m.channels = 8;
+  m.get<models::VideoPose3DOptions>().filter_widths = {3, 3};
+  m.get<models::VideoPose3DOptions>().channels = 8;
   return m;
 }
 
@@ -59,8 +59,8 @@ TEST(Checkpoint, RoundTripsWeightsOptimizerAndState) {
 
   CheckpointReader reader(dir.file("last.pt"));
   const models::ModelConfig cfg = reader.model_config();
-  EXPECT_EQ(cfg.filter_widths, tiny_model().filter_widths);
-  EXPECT_EQ(cfg.channels, 8);
+  EXPECT_EQ(cfg.get<models::VideoPose3DOptions>().filter_widths, tiny_model().get<models::VideoPose3DOptions>().filter_widths);
+  EXPECT_EQ(cfg.get<models::VideoPose3DOptions>().channels, 8);
   torch::manual_seed(2);  // different init: loading must overwrite every tensor
   auto loaded = models::make_model(cfg, models::Variant::Training);
   reader.load_model(loaded);

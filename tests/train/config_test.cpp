@@ -26,10 +26,10 @@ RunConfig parse(const std::string& text) { return config_from_toml(parse_toml(te
 
 TEST(Config, DefaultsAreThePublishedRecipe) {
   const RunConfig c = parse("");
-  EXPECT_EQ(c.model.family, "videopose3d");
-  EXPECT_EQ(c.model.filter_widths, (std::vector<int64_t>{3, 3, 3}));
-  EXPECT_EQ(c.model.channels, 1024);
-  EXPECT_DOUBLE_EQ(c.model.dropout, 0.25);
+  EXPECT_STREQ(c.model.family(), "videopose3d");
+  EXPECT_EQ(c.model.get<models::VideoPose3DOptions>().filter_widths, (std::vector<int64_t>{3, 3, 3}));
+  EXPECT_EQ(c.model.get<models::VideoPose3DOptions>().channels, 1024);
+  EXPECT_DOUBLE_EQ(c.model.get<models::VideoPose3DOptions>().dropout, 0.25);
   EXPECT_EQ(c.train.epochs, 60);
   EXPECT_EQ(c.train.batch_size, 1024);
   EXPECT_DOUBLE_EQ(c.train.lr, 1e-3);
@@ -54,10 +54,10 @@ TEST(Config, ReadsEveryTable) {
       "bn_momentum_start = 0.2\nbn_momentum_end = 0.01\naugment_flip = false\nseed = 99\n"
       "checkpoint_every = 2\n");
   EXPECT_EQ(c.description, "tiny");
-  EXPECT_EQ(c.model.filter_widths, (std::vector<int64_t>{3, 5}));
-  EXPECT_EQ(c.model.channels, 64);
-  EXPECT_DOUBLE_EQ(c.model.dropout, 0.0);  // an integer where a float is expected
-  EXPECT_TRUE(c.model.causal);
+  EXPECT_EQ(c.model.get<models::VideoPose3DOptions>().filter_widths, (std::vector<int64_t>{3, 5}));
+  EXPECT_EQ(c.model.get<models::VideoPose3DOptions>().channels, 64);
+  EXPECT_DOUBLE_EQ(c.model.get<models::VideoPose3DOptions>().dropout, 0.0);  // an integer where a float is expected
+  EXPECT_TRUE(c.model.get<models::VideoPose3DOptions>().causal);
   EXPECT_EQ(c.data.path, "h36m.h5");
   EXPECT_EQ(c.data.actions, (std::vector<std::string>{"Walk"}));
   EXPECT_EQ(c.data.downsample, 2);
@@ -122,7 +122,7 @@ TEST(Config, TypeAndRangeErrorsNameTheLine) {
       {"[train]\nlr_decay = 1.5\n", "train.lr_decay must be in (0, 1]"},
       {"[train]\nseed = -1\n", "run.toml:2: train.seed must be >= 0"},
       {"[train]\namsgrad = 1\n", "train.amsgrad must be a boolean, got integer 1"},
-      {"[model]\nfilter_widths = [3, 4]\n", "run.toml:2: model.filter_widths must be odd and >= 1"},
+      {"[model]\nfilter_widths = [3, 4]\n", "run.toml:2: model.filter_widths must be odd and in [1, 243]"},
       {"[model]\nfilter_widths = []\n", "model.filter_widths must not be empty"},
       {"[model]\nfilter_widths = [3, \"5\"]\n", "run.toml:2: model.filter_widths must be an integer in each item, got string \"5\""},
       {"[model]\nfamily = \"transformer\"\n", "run.toml:2: model.family 'transformer' is not a known family"},
@@ -154,17 +154,17 @@ TEST(Config, OverridesWin) {
   const RunConfig c = config_from_toml(doc);
   EXPECT_EQ(c.train.epochs, 5);
   EXPECT_DOUBLE_EQ(c.train.lr, 1e-3);
-  EXPECT_EQ(c.model.channels, 128);
+  EXPECT_EQ(c.model.get<models::VideoPose3DOptions>().channels, 128);
   EXPECT_EQ(c.data.subjects_test, (std::vector<std::string>{"S11"}));
 }
 
 TEST(Config, ResolvedTomlRoundTrips) {
   RunConfig c = parse("");
   c.description = "round \"trip\"";
-  c.model.filter_widths = {3, 3, 5};
-  c.model.channels = 96;
-  c.model.dropout = 0.1;
-  c.model.causal = true;
+  c.model.get<models::VideoPose3DOptions>().filter_widths = {3, 3, 5};
+  c.model.get<models::VideoPose3DOptions>().channels = 96;
+  c.model.get<models::VideoPose3DOptions>().dropout = 0.1;
+  c.model.get<models::VideoPose3DOptions>().causal = true;
   c.data.path = "dir/h36m.h5";
   c.data.actions = {"Walking", "Eating"};
   c.data.subset = 1.0 / 3.0;
@@ -178,8 +178,8 @@ TEST(Config, ResolvedTomlRoundTrips) {
   const RunConfig back = config_from_toml(parse_toml(text, "resolved.toml"));
   EXPECT_EQ(config_to_toml(back), text);
   EXPECT_EQ(back.description, c.description);
-  EXPECT_EQ(back.model.filter_widths, c.model.filter_widths);
-  EXPECT_EQ(back.model.causal, true);
+  EXPECT_EQ(back.model.get<models::VideoPose3DOptions>().filter_widths, c.model.get<models::VideoPose3DOptions>().filter_widths);
+  EXPECT_EQ(back.model.get<models::VideoPose3DOptions>().causal, true);
   EXPECT_EQ(back.data.subset, c.data.subset);  // exact: floats are written to round-trip
   EXPECT_EQ(back.data.actions, c.data.actions);
   EXPECT_EQ(back.data.synth.subjects, c.data.synth.subjects);
@@ -198,11 +198,11 @@ TEST(Config, ShippedConfigsLoad) {
   }
   EXPECT_GE(count, 5);
   const RunConfig r243 = load_config((dir / "videopose3d_243f.toml").string(), {});
-  EXPECT_EQ(r243.model.filter_widths, (std::vector<int64_t>{3, 3, 3, 3, 3}));
+  EXPECT_EQ(r243.model.get<models::VideoPose3DOptions>().filter_widths, (std::vector<int64_t>{3, 3, 3, 3, 3}));
   const RunConfig causal = load_config((dir / "videopose3d_243f_causal.toml").string(), {});
-  EXPECT_TRUE(causal.model.causal);
+  EXPECT_TRUE(causal.model.get<models::VideoPose3DOptions>().causal);
   const RunConfig r81 = load_config((dir / "videopose3d_81f.toml").string(), {});
-  EXPECT_EQ(r81.model.filter_widths, (std::vector<int64_t>{3, 3, 3, 3}));
+  EXPECT_EQ(r81.model.get<models::VideoPose3DOptions>().filter_widths, (std::vector<int64_t>{3, 3, 3, 3}));
 }
 
 }  // namespace

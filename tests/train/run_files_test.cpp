@@ -42,11 +42,10 @@ TEST(RunFiles, BareConfigNamesResolveToShippedFiles) {
     resolve_config_path("videopose3d_28f", dir);
     FAIL() << "expected an error";
   } catch (const UsageError& e) {
-    EXPECT_NE(std::string(e.what()).find("videopose3d_28f: no such config file; shipped configs: smoke, "
-                                         "videopose3d_243f, videopose3d_243f_causal, videopose3d_27f, "
-                                         "videopose3d_81f"),
-              std::string::npos)
-        << e.what();
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("videopose3d_28f: no such config file; shipped configs: "), std::string::npos) << msg;
+    for (const char* name : {"gcn_attention_27f,", "graph_attention_27f,", "smoke,", "videopose3d_27f,"})
+      EXPECT_NE(msg.find(name), std::string::npos) << name << " in " << msg;
   }
 }
 

@@ -56,9 +56,9 @@ inline data::Dataset tiny_dataset(int64_t frames = 40) {
 // A 9-frame, 16-channel model trained on tiny_dataset's S1, validated on S9.
 inline RunConfig tiny_config() {
   RunConfig c;
-  c.model.filter_widths = {3, 3};
-  c.model.channels = 16;
-  c.model.dropout = 0.25;
+  c.model.get<models::VideoPose3DOptions>().filter_widths = {3, 3};
+  c.model.get<models::VideoPose3DOptions>().channels = 16;
+  c.model.get<models::VideoPose3DOptions>().dropout = 0.25;
   c.data.subjects_train = {"S1"};
   c.data.subjects_test = {"S9"};
   c.data.actions = {"Walking", "Directions"};

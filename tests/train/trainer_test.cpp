@@ -41,8 +41,8 @@ TEST(Trainer, MpjpeLossKnownAnswers) {
 
 TEST(Trainer, CopiedWeightsGiveTheSameOutputsInBothVariants) {
   models::ModelConfig cfg;
-  cfg.filter_widths = {3, 3};
-  cfg.channels = 16;
+  cfg.get<models::VideoPose3DOptions>().filter_widths = {3, 3};
+  cfg.get<models::VideoPose3DOptions>().channels = 16;
   torch::manual_seed(1);
   auto training = models::make_model(cfg, models::Variant::Training);
   torch::manual_seed(2);
@@ -67,9 +67,9 @@ TEST(Trainer, TinyModelOverfitsAndValidationFollows) {
   const data::SequenceSet set = data::prepare_sequences(ds, split, "tiny");
 
   models::ModelConfig cfg;
-  cfg.filter_widths = {3};
-  cfg.channels = 64;
-  cfg.dropout = 0.0;
+  cfg.get<models::VideoPose3DOptions>().filter_widths = {3};
+  cfg.get<models::VideoPose3DOptions>().channels = 64;
+  cfg.get<models::VideoPose3DOptions>().dropout = 0.0;
   torch::manual_seed(5);
   auto model = models::make_model(cfg, models::Variant::Training);
   auto dense = models::make_model(cfg, models::Variant::Dense);
@@ -170,7 +170,7 @@ TEST(Trainer, WritesEpochCheckpointsAndSummaries) {
   RunConfig cfg = testing::tiny_config();
   cfg.train.epochs = 2;
   cfg.train.checkpoint_every = 1;
-  cfg.model.channels = 8;
+  cfg.model.get<models::VideoPose3DOptions>().channels = 8;
   TempDir dir("epochs");
   std::ostringstream log;
   train(cfg, ds, "tiny", quiet(dir.str()), log);
@@ -185,7 +185,7 @@ TEST(Trainer, WritesEpochCheckpointsAndSummaries) {
   TrainOptions resume = quiet(dir.str());
   resume.resume = true;
   RunConfig wider = cfg;
-  wider.model.channels = 16;
+  wider.model.get<models::VideoPose3DOptions>().channels = 16;
   wider.train.epochs = 3;
   try {
     train(wider, ds, "tiny", resume, log);

@@ -1,0 +1,151 @@
+// mix_nodes: out[n] = M[n] x[n] for many tiny graphs (V = 3..17 nodes, C = 64..1024
+// channels). ATen's bmm makes one BLAS call per graph here: measured ~0.5 s per training
+// step of a 64-channel gcn_attention (6,912 graphs x 8 layers), against a few ms for these
+// loops, which are axpys and dots over the contiguous channel axis.
+#include <ATen/Parallel.h>
+
+#include "models/layers.h"
+#include "models/mask_hash.h"
+
+namespace liftkit::models {
+namespace {
+
+using torch::autograd::AutogradContext;
+using torch::autograd::variable_list;
+
+// m: [V, V] for graph n at m + n * m_stride (m_stride 0: one matrix for all).
+template <typename T>
+void mix_forward(const T* m, int64_t m_stride, const T* x, T* out, int64_t n0, int64_t n1, int64_t v,
+                 int64_t c) {
+  for (int64_t n = n0; n < n1; ++n) {
+    const T* mn = m + n * m_stride;
+    const T* xn = x + n * v * c;
+    T* on = out + n * v * c;
+    for (int64_t i = 0; i < v; ++i) {
+      T* o = on + i * c;
+      for (int64_t k = 0; k < c; ++k) o[k] = T(0);
+      for (int64_t j = 0; j < v; ++j) {
+        const T w = mn[i * v + j];
+        const T* xj = xn + j * c;
+        for (int64_t k = 0; k < c; ++k) o[k] += w * xj[k];
+      }
+    }
+  }
+}
+
+// grad_x[n, j] = sum_i M[n, i, j] g[n, i]; grad_m[n, i, j] = g[n, i] . x[n, j].
+template <typename T>
+void mix_backward(const T* m, int64_t m_stride, const T* x, const T* g, T* gx, T* gm, int64_t n0,
+                  int64_t n1, int64_t v, int64_t c) {
+  for (int64_t n = n0; n < n1; ++n) {
+    const T* mn = m + n * m_stride;
+    const T* xn = x + n * v * c;
+    const T* gn = g + n * v * c;
+    T* gxn = gx + n * v * c;
+    T* gmn = gm + n * v * v;
+    for (int64_t k = 0; k < v * c; ++k) gxn[k] = T(0);
+    for (int64_t i = 0; i < v; ++i) {
+      const T* gi = gn + i * c;
+      for (int64_t j = 0; j < v; ++j) {
+        const T w = mn[i * v + j];
+        const T* xj = xn + j * c;
+        T* gxj = gxn + j * c;
+        T dot = T(0);
+        for (int64_t k = 0; k < c; ++k) {
+          dot += gi[k] * xj[k];
+          gxj[k] += w * gi[k];
+        }
+        gmn[i * v + j] = dot;
+      }
+    }
+  }
+}
+
+// float: compiled per instruction set (AVX-512 / AVX2 / baseline); double (tests) as is.
+LIFTKIT_SIMD_CLONES void mix_forward_f(const float* m, int64_t ms, const float* x, float* o, int64_t n0,
+                                       int64_t n1, int64_t v, int64_t c) {
+  mix_forward<float>(m, ms, x, o, n0, n1, v, c);
+}
+LIFTKIT_SIMD_CLONES void mix_backward_f(const float* m, int64_t ms, const float* x, const float* g,
+                                        float* gx, float* gm, int64_t n0, int64_t n1, int64_t v,
+                                        int64_t c) {
+  mix_backward<float>(m, ms, x, g, gx, gm, n0, n1, v, c);
+}
+void mix_forward_any(const float* m, int64_t ms, const float* x, float* o, int64_t n0, int64_t n1,
+                     int64_t v, int64_t c) {
+  mix_forward_f(m, ms, x, o, n0, n1, v, c);
+}
+void mix_forward_any(const double* m, int64_t ms, const double* x, double* o, int64_t n0, int64_t n1,
+                     int64_t v, int64_t c) {
+  mix_forward<double>(m, ms, x, o, n0, n1, v, c);
+}
+void mix_backward_any(const float* m, int64_t ms, const float* x, const float* g, float* gx, float* gm,
+                      int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  mix_backward_f(m, ms, x, g, gx, gm, n0, n1, v, c);
+}
+void mix_backward_any(const double* m, int64_t ms, const double* x, const double* g, double* gx,
+                      double* gm, int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  mix_backward<double>(m, ms, x, g, gx, gm, n0, n1, v, c);
+}
+
+// Graphs per parallel task: enough work (~V^2 C each) to amortise the task.
+int64_t grain(int64_t v, int64_t c) { return std::max<int64_t>(1, 32768 / std::max<int64_t>(1, v * v * c)); }
+
+torch::Tensor forward_cpu(const torch::Tensor& m, const torch::Tensor& x) {
+  const int64_t n = x.size(0), v = x.size(1), c = x.size(2);
+  const int64_t ms = m.dim() == 2 ? 0 : v * v;
+  torch::Tensor out = torch::empty_like(x);
+  AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "mix_nodes", [&] {
+    const scalar_t* mp = m.data_ptr<scalar_t>();
+    const scalar_t* xp = x.data_ptr<scalar_t>();
+    scalar_t* op = out.data_ptr<scalar_t>();
+    at::parallel_for(0, n, grain(v, c), [&](int64_t n0, int64_t n1) {
+      mix_forward_any(mp, ms, xp, op, n0, n1, v, c);
+    });
+  });
+  return out;
+}
+
+struct MixNodesFn : public torch::autograd::Function<MixNodesFn> {
+  static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& m, const torch::Tensor& x) {
+    ctx->save_for_backward({m, x});
+    return forward_cpu(m, x);
+  }
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor& m = saved[0];
+    const torch::Tensor& x = saved[1];
+    const torch::Tensor g = grads[0].contiguous();
+    const int64_t n = x.size(0), v = x.size(1), c = x.size(2);
+    const int64_t ms = m.dim() == 2 ? 0 : v * v;
+    torch::Tensor gx = torch::empty_like(x);
+    torch::Tensor gm = torch::empty({n, v, v}, x.options());
+    AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "mix_nodes_backward", [&] {
+      const scalar_t* mp = m.data_ptr<scalar_t>();
+      const scalar_t* xp = x.data_ptr<scalar_t>();
+      const scalar_t* gp = g.data_ptr<scalar_t>();
+      scalar_t* gxp = gx.data_ptr<scalar_t>();
+      scalar_t* gmp = gm.data_ptr<scalar_t>();
+      at::parallel_for(0, n, grain(v, c), [&](int64_t n0, int64_t n1) {
+        mix_backward_any(mp, ms, xp, gp, gxp, gmp, n0, n1, v, c);
+      });
+    });
+    return {m.dim() == 2 ? gm.sum(0) : gm, gx};
+  }
+};
+
+}  // namespace
+
+torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x) {
+  TORCH_CHECK(x.dim() == 3, "mix_nodes: x must be [N, V, C], got ", x.sizes());
+  const int64_t n = x.size(0), v = x.size(1);
+  TORCH_CHECK((m.dim() == 2 && m.size(0) == v && m.size(1) == v) ||
+                  (m.dim() == 3 && m.size(0) == n && m.size(1) == v && m.size(2) == v),
+              "mix_nodes: m must be [", v, ", ", v, "] or [", n, ", ", v, ", ", v, "], got ", m.sizes());
+  const bool kernel = x.device().is_cpu() && m.device().is_cpu() && x.scalar_type() == m.scalar_type() &&
+                      (x.scalar_type() == torch::kFloat || x.scalar_type() == torch::kDouble);
+  if (!kernel) return torch::matmul(m, x);  // CUDA and other dtypes: ATen's batched matmul
+  return MixNodesFn::apply(m.contiguous(), x.contiguous());
+}
+
+}  // namespace liftkit::models

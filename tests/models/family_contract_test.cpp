@@ -1,0 +1,311 @@
+// The model contract, run over every row of the family table with a tiny config of each:
+// shapes for several T and B, too-short input rejected, Dense == Training on every window,
+// checkpoint round trip, a seconds-long overfit. Then each family's own maths: published
+// parameter counts, attention rows summing to 1, finite-difference gradients.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <sstream>
+
+#include "data/error.h"
+#include "data/h36m.h"
+#include "models/gcn_attention.h"
+#include "models/graph_attention.h"
+#include "models/layers.h"
+#include "models/model.h"
+#include "tests/models/gradcheck.h"
+#include "tests/models/model_test_util.h"
+
+namespace liftkit::models {
+namespace {
+
+// 5 joints: a root, two chains of two; 1/2 mirror 3/4.
+JointLayout tiny_joints() {
+  JointLayout j;
+  j.num_joints_in = j.num_joints_out = 5;
+  j.parents = {-1, 0, 1, 0, 3};
+  j.joints_left = {1, 2};
+  j.joints_right = {3, 4};
+  return j;
+}
+
+ModelConfig tiny(const std::string& family) {
+  ModelConfig cfg;
+  cfg.options = default_options(family);
+  cfg.joints = tiny_joints();
+  std::visit(
+      [](auto& o) {
+        using T = std::decay_t<decltype(o)>;
+        o.dropout = 0.0;
+        if constexpr (std::is_same_v<T, GcnAttentionOptions>) {
+          o.channels = 32;  // the narrowest block has channels / 8
+        } else {
+          o.channels = 16;
+          o.filter_widths = {3, 3, 3};
+        }
+      },
+      cfg.options);
+  return cfg;
+}
+
+class FamilyContract : public ::testing::TestWithParam<std::string> {};
+
+INSTANTIATE_TEST_SUITE_P(EveryFamily, FamilyContract, ::testing::ValuesIn(model_families()),
+                         [](const auto& info) { return info.param; });
+
+TEST_P(FamilyContract, ShapesForSeveralLengthsAndBatches) {
+  const ModelConfig cfg = tiny(GetParam());
+  auto dense = make_model(cfg, Variant::Dense);
+  dense->eval();
+  torch::NoGradGuard no_grad;
+  const int64_t R = dense->receptive_field();
+  EXPECT_EQ(R, 27);
+  EXPECT_EQ(dense->geometry().past + dense->geometry().future + 1, R);
+  for (int64_t b : {1, 3}) {
+    for (int64_t t : {R, R + 1, R + 13}) {
+      const auto y = dense->forward(test::random_input(b, t, cfg, 1));
+      EXPECT_EQ(y.sizes(), (std::vector<int64_t>{b, t - R + 1, 5, 3})) << "B " << b << " T " << t;
+    }
+  }
+  EXPECT_THROW(dense->forward(test::random_input(2, R - 1, cfg, 1)), c10::Error);
+  EXPECT_THROW(dense->forward(torch::zeros({1, R, 4, 2})), c10::Error);  // wrong joint count
+
+  auto training = make_model(cfg, Variant::Training);
+  training->train();
+  const auto y = training->forward(test::random_input(4, R, cfg, 2));
+  EXPECT_EQ(y.sizes(), (std::vector<int64_t>{4, training->training_output_frames(), 5, 3}));
+  EXPECT_THROW(training->forward(test::random_input(4, R + 1, cfg, 2)), c10::Error);
+}
+
+// Frame t of the Dense model equals the Training model on input frames [t, t + R): for
+// graph_attention this is the window evaluation against the training-time forward.
+TEST_P(FamilyContract, DenseEqualsTrainingOnEveryWindow) {
+  const ModelConfig cfg = tiny(GetParam());
+  torch::manual_seed(3);
+  auto training = make_model(cfg, Variant::Training);
+  auto dense = make_model(cfg, Variant::Dense);
+  test::randomise_batch_norms(*training, 4);
+  ASSERT_TRUE(test::copy_state(*training, *dense)) << "the variants' names or shapes differ";
+  training->eval();
+  dense->eval();
+  torch::NoGradGuard no_grad;
+  const int64_t R = training->receptive_field(), T = R + 20;
+  const auto x = test::random_input(2, T, cfg, 5);
+  const auto all = dense->forward(x);  // [2, T - R + 1, J, 3]
+  double worst = 0;
+  for (int64_t t = 0; t < T - R + 1; ++t) {
+    const auto one = training->forward(x.narrow(1, t, R));  // [2, 1, J, 3]
+    worst = std::max(worst, (one.squeeze(1) - all.select(1, t)).abs().max().item<double>());
+  }
+  EXPECT_LT(worst, 2e-5) << "largest difference over all windows";
+  EXPECT_GT(all.abs().max().item<double>(), 1e-3) << "a zero output would pass trivially";
+}
+
+TEST_P(FamilyContract, CheckpointRoundTripGivesIdenticalOutputs) {
+  const ModelConfig cfg = tiny(GetParam());
+  torch::manual_seed(6);
+  auto original = make_model(cfg, Variant::Training);
+  test::randomise_batch_norms(*original, 7);
+  torch::serialize::OutputArchive out;
+  write_model(out, original);
+  std::ostringstream bytes;
+  out.save_to(bytes);
+
+  torch::serialize::InputArchive in;
+  std::istringstream is(bytes.str());
+  in.load_from(is);
+  const ModelConfig read = read_model_config(in);
+  EXPECT_TRUE(read == cfg) << describe(read) << " vs " << describe(cfg);
+  auto restored = make_model(read, Variant::Dense);
+  read_model_weights(in, restored);
+  auto dense = make_model(cfg, Variant::Dense);
+  ASSERT_TRUE(test::copy_state(*original, *dense));
+  dense->eval();
+  restored->eval();
+  torch::NoGradGuard no_grad;
+  const auto x = test::random_input(1, 40, cfg, 8);
+  EXPECT_TRUE(torch::equal(dense->forward(x), restored->forward(x)));
+}
+
+TEST_P(FamilyContract, TinyModelOverfitsAFewSamples) {
+  ModelConfig cfg = tiny(GetParam());
+  torch::manual_seed(9);
+  auto model = make_model(cfg, Variant::Training);
+  model->train();
+  const int64_t R = model->receptive_field(), n = 16;
+  const auto x = test::random_input(n, R, cfg, 10);
+  const auto lift = torch::randn({10, 15}) * 0.3;
+  const auto target = torch::tanh(x.select(1, R / 2).reshape({n, 10}).mm(lift)).view({n, 1, 5, 3});
+  torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(3e-3));
+  double first = 0, last = 0;
+  for (int step = 0; step < 150; ++step) {
+    opt.zero_grad();
+    const auto loss = (model->forward(x) - target).norm(2, -1).mean();
+    loss.backward();
+    opt.step();
+    if (step == 0) first = loss.item<double>();
+    last = loss.item<double>();
+  }
+  EXPECT_LT(last, first / 8) << "first " << first << " last " << last;
+}
+
+TEST_P(FamilyContract, UnknownKeysAndBadValuesAreRejected) {
+  ModelConfig cfg = tiny(GetParam());
+  std::visit([](auto& o) { o.dropout = 1.5; }, cfg.options);
+  const auto problem = find_config_problem(cfg);
+  ASSERT_TRUE(problem.has_value());
+  EXPECT_EQ(problem->key, "dropout");
+  EXPECT_THROW(make_model(cfg, Variant::Dense), UsageError);
+}
+
+// ---- Published configurations -------------------------------------------------------
+
+ModelConfig published(const std::string& family) {
+  ModelConfig cfg;
+  cfg.options = default_options(family);
+  cfg.joints = joint_layout(data::h36m17_skeleton());
+  return cfg;
+}
+
+int64_t parameters_of(const ModelConfig& cfg) {
+  torch::NoGradGuard no_grad;
+  return count_parameters(*make_model(cfg, Variant::Dense));
+}
+
+TEST(PublishedConfigs, ParameterCounts) {
+  ModelConfig vp = published("videopose3d");
+  EXPECT_EQ(parameters_of(vp), 8555571);
+  // graph_attention adds IntrinA (9x9 + 3x3) and a (2 x 1024, twice): 4,186.
+  ModelConfig ga = published("graph_attention");
+  EXPECT_EQ(parameters_of(ga), 8555571 + 81 + 9 + 2 * 2048);
+  ga.get<GraphAttentionOptions>().attention = false;
+  EXPECT_EQ(parameters_of(ga), 8555571 + 81 + 9);
+  ga.get<GraphAttentionOptions>().attention = true;
+  ga.get<GraphAttentionOptions>().intrinsic = false;
+  EXPECT_EQ(parameters_of(ga), 8555571 + 2 * 2048);
+  ga.get<GraphAttentionOptions>().attention = false;
+  EXPECT_EQ(parameters_of(ga), 8555571) << "neither term: exactly the single-frame VideoPose3D";
+
+  ModelConfig gcn = published("gcn_attention");
+  const int64_t n = parameters_of(gcn);
+  EXPECT_EQ(n, 2908171);
+  EXPECT_NEAR(static_cast<double>(n), 2.90e6, 0.05 * 2.90e6);
+  gcn.get<GcnAttentionOptions>().skeleton = false;  // A is a constant: no parameters
+  EXPECT_EQ(parameters_of(gcn), 2908171);
+  gcn.get<GcnAttentionOptions>().intrinsic = false;
+  EXPECT_EQ(parameters_of(gcn), 2908171 - 8 * 17 * 17);
+  gcn.get<GcnAttentionOptions>().attention = false;
+  EXPECT_EQ(parameters_of(gcn), 2908171 - 8 * 17 * 17 - 2 * (64 + 128 + 256 + 256 + 4 * 512));
+  gcn.get<GcnAttentionOptions>().channels = 128;
+  EXPECT_LT(parameters_of(gcn), 300000) << "channels scales every block";
+}
+
+TEST(PublishedConfigs, GcnNeedsTheSkeletonUnlessAIsOff) {
+  ModelConfig gcn = published("gcn_attention");
+  gcn.joints.parents.clear();
+  ASSERT_TRUE(find_config_problem(gcn).has_value());
+  EXPECT_EQ(find_config_problem(gcn)->key, "skeleton");
+  gcn.get<GcnAttentionOptions>().skeleton = false;
+  EXPECT_FALSE(find_config_problem(gcn).has_value());
+}
+
+TEST(PublishedConfigs, GraphAttentionRejectsSingleFrameFields) {
+  ModelConfig ga = published("graph_attention");
+  ga.get<GraphAttentionOptions>().attention_layers = {2};  // after the last layer T' = 1
+  ASSERT_TRUE(find_config_problem(ga).has_value());
+  EXPECT_EQ(find_config_problem(ga)->key, "attention_layers");
+  ga.get<GraphAttentionOptions>().attention_layers = {3};
+  EXPECT_TRUE(find_config_problem(ga).has_value());
+}
+
+// ---- The attention maths --------------------------------------------------------------
+
+TEST(Attention, RowsSumToOne) {
+  torch::manual_seed(11);
+  const auto x = torch::randn({6, 9, 8});
+  const auto intrinsic = torch::randn({9, 9});
+  const auto a = torch::randn({16});
+  for (const auto& m : {frame_field_mixing(x, intrinsic, a, 0.2), frame_field_mixing(x, {}, a, 0.2),
+                        frame_field_mixing(x, intrinsic, {}, 0.2)}) {
+    EXPECT_TRUE(torch::allclose(m.sum(-1), torch::ones_like(m.sum(-1)), 1e-5, 1e-6));
+    EXPECT_GE(m.min().item<double>(), 0.0);
+  }
+  const auto adjacency = skeleton_adjacency({-1, 0, 1, 0, 3});
+  const auto z = torch::randn({7, 5, 8});
+  const auto m = graph_conv_mixing(z, torch::randn({5, 5}), a, adjacency, 0.2);
+  EXPECT_EQ(m.sizes(), (std::vector<int64_t>{7, 5, 5}));
+  EXPECT_TRUE(torch::allclose(m.sum(-1), torch::ones({7, 5}), 1e-5, 1e-6));
+  // No term: every joint averages all joints.
+  const auto uniform = graph_conv_mixing(z, {}, {}, {}, 0.2);
+  EXPECT_TRUE(torch::allclose(uniform, torch::full({5, 5}, 0.2)));
+}
+
+TEST(Attention, SkeletonAdjacencyHasSelfLoopsAndBones) {
+  const auto a = skeleton_adjacency({-1, 0, 1, 0, 3});
+  const auto expected = torch::tensor({1, 1, 0, 1, 0,  //
+                                       1, 1, 1, 0, 0,  //
+                                       0, 1, 1, 0, 0,  //
+                                       1, 0, 0, 1, 1,  //
+                                       0, 0, 0, 1, 1},
+                                      torch::kFloat32)
+                            .view({5, 5});
+  EXPECT_TRUE(torch::equal(a, expected));
+}
+
+// The attention score: e_ij = LeakyReLU(a_left . h_i + a_right . h_j), checked element-wise.
+TEST(Attention, PairLogitsMatchTheDefinition) {
+  torch::manual_seed(12);
+  const auto h = torch::randn({2, 4, 3}, torch::kDouble);
+  const auto a = torch::randn({6}, torch::kDouble);
+  const auto e = pair_attention_logits(h, a, 0.2);
+  for (int64_t n = 0; n < 2; ++n)
+    for (int64_t i = 0; i < 4; ++i)
+      for (int64_t j = 0; j < 4; ++j) {
+        const double s = (a.narrow(0, 0, 3) * h[n][i]).sum().item<double>() +
+                         (a.narrow(0, 3, 3) * h[n][j]).sum().item<double>();
+        EXPECT_NEAR(e[n][i][j].item<double>(), s > 0 ? s : 0.2 * s, 1e-12);
+      }
+}
+
+TEST(Gradients, MixNodesSharedAndPerGraph) {
+  torch::manual_seed(13);
+  auto x = torch::randn({5, 4, 7}, torch::kDouble).requires_grad_();
+  auto m = torch::softmax(torch::randn({5, 4, 4}, torch::kDouble), -1).requires_grad_();
+  auto shared = torch::randn({4, 4}, torch::kDouble).requires_grad_();
+  EXPECT_TRUE(testing::gradcheck([](const auto& in) { return mix_nodes(in[0], in[1]); }, {m, x}));
+  EXPECT_TRUE(testing::gradcheck([](const auto& in) { return mix_nodes(in[0], in[1]); }, {shared, x}));
+  // Against ATen's batched matmul.
+  EXPECT_TRUE(torch::allclose(mix_nodes(m, x), torch::matmul(m, x), 1e-12, 1e-12));
+  EXPECT_TRUE(torch::allclose(mix_nodes(shared, x), torch::matmul(shared, x), 1e-12, 1e-12));
+}
+
+TEST(Gradients, FrameFieldAttentionBlock) {
+  torch::manual_seed(14);
+  auto x = torch::randn({3, 9, 4}, torch::kDouble).requires_grad_();
+  auto intrinsic = (torch::eye(9, torch::kDouble) + 0.3 * torch::randn({9, 9}, torch::kDouble)).requires_grad_();
+  auto a = torch::randn({8}, torch::kDouble).requires_grad_();
+  auto block = [](const std::vector<torch::Tensor>& in) {
+    return mix_nodes(frame_field_mixing(in[0], in[1], in[2], 0.2), in[0]);
+  };
+  EXPECT_TRUE(testing::gradcheck(block, {x, intrinsic, a}));
+  auto attention_only = [](const std::vector<torch::Tensor>& in) {
+    return mix_nodes(frame_field_mixing(in[0], {}, in[1], 0.2), in[0]);
+  };
+  EXPECT_TRUE(testing::gradcheck(attention_only, {x, a}));
+}
+
+TEST(Gradients, GraphConvolution) {
+  torch::manual_seed(15);
+  auto x = torch::randn({4, 5, 3}, torch::kDouble).requires_grad_();
+  auto w = torch::randn({6, 3}, torch::kDouble).requires_grad_();
+  auto intrinsic = (0.5 * torch::randn({5, 5}, torch::kDouble)).requires_grad_();
+  auto a = torch::randn({12}, torch::kDouble).requires_grad_();
+  const auto adjacency = skeleton_adjacency({-1, 0, 1, 0, 3}).to(torch::kDouble);
+  auto conv = [&](const std::vector<torch::Tensor>& in) {
+    return graph_conv(in[0], in[1], in[2], in[3], adjacency, 0.2);
+  };
+  EXPECT_TRUE(testing::gradcheck(conv, {x, w, intrinsic, a}));
+}
+
+}  // namespace
+}  // namespace liftkit::models
