@@ -31,6 +31,8 @@ find_package(HDF5 REQUIRED COMPONENTS C CXX)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
+find_package(tomlplusplus 3 REQUIRED)     # compiled mode: tomlplusplus::tomlplusplus
+find_package(nlohmann_json 3 REQUIRED)
 
 # Warnings for our own code; third-party headers come in as system includes.
 add_library(liftkit_warnings INTERFACE)

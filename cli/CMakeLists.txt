@@ -5,7 +5,7 @@ add_executable(liftkit
   eval_commands.cpp
 )
 target_link_libraries(liftkit PRIVATE liftkit_data liftkit_models CLI11::CLI11 fmt::fmt
-                      liftkit_warnings liftkit_include)
+                      nlohmann_json::nlohmann_json liftkit_warnings liftkit_include)
 if(TARGET liftkit_train)
   target_link_libraries(liftkit PRIVATE liftkit_train)
 endif()

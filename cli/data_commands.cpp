@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -59,37 +60,32 @@ std::string dataset_counts(const data::Dataset& dataset) {
                      dataset.subjects.size(), actions, max_cameras, frames);
 }
 
-// ---- JSON for `data cameras --json` (numbers only, ids and names are plain ASCII) ----
+// ---- JSON for `data cameras --json` ----
 
-std::string json_string(const std::string& s) {
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    out += c;
-  }
-  return out + "\"";
-}
+// Keys in the order written, and float numbers: each camera figure prints as the shortest
+// text that reads back as the same float ("1145.0499", not its double "1145.0498046875").
+using CameraJson = nlohmann::basic_json<nlohmann::ordered_map, std::vector, std::string, bool,
+                                        std::int64_t, std::uint64_t, float>;
 
-// fmt's "{}" prints the shortest text that reads back as the same float.
 template <size_t N>
-std::string json_floats(const std::array<float, N>& values) {
-  std::string out = "[";
-  for (size_t i = 0; i < N; ++i) {
-    LIFTKIT_ASSERT(std::isfinite(values[i]), "camera parameters must be finite for JSON");
-    out += fmt::format("{}{}", i ? ", " : "", values[i]);
-  }
-  return out + "]";
+CameraJson json_floats(const std::array<float, N>& values) {
+  for (const float v : values)
+    LIFTKIT_ASSERT(std::isfinite(v), "camera parameters must be finite for JSON");
+  return CameraJson(values);
 }
 
-std::string camera_json(const data::Camera& cam) {
-  return fmt::format(
-      "{{\"id\": {}, \"res_w\": {}, \"res_h\": {}, \"focal_length\": {}, \"center\": {}, "
-      "\"radial_distortion\": {}, \"tangential_distortion\": {}, \"orientation\": {}, "
-      "\"translation\": {}}}",
-      json_string(cam.id), cam.res_w, cam.res_h, json_floats(cam.focal_length),
-      json_floats(cam.center), json_floats(cam.radial_distortion),
-      json_floats(cam.tangential_distortion), json_floats(cam.orientation),
-      json_floats(cam.translation));
+CameraJson camera_json(const data::Camera& cam) {
+  CameraJson j;
+  j["id"] = cam.id;
+  j["res_w"] = cam.res_w;
+  j["res_h"] = cam.res_h;
+  j["focal_length"] = json_floats(cam.focal_length);
+  j["center"] = json_floats(cam.center);
+  j["radial_distortion"] = json_floats(cam.radial_distortion);
+  j["tangential_distortion"] = json_floats(cam.tangential_distortion);
+  j["orientation"] = json_floats(cam.orientation);
+  j["translation"] = json_floats(cam.translation);
+  return j;
 }
 
 template <size_t N>
@@ -101,15 +97,13 @@ std::string text_floats(const std::array<float, N>& values) {
 
 void print_cameras(const std::vector<std::string>& subjects, bool json) {
   if (json) {
-    std::string out = "{\n";
-    for (size_t s = 0; s < subjects.size(); ++s) {
-      out += fmt::format("  {}: [\n", json_string(subjects[s]));
-      const auto cameras = data::h36m_cameras(subjects[s]);
-      for (size_t c = 0; c < cameras.size(); ++c)
-        out += fmt::format("    {}{}\n", camera_json(cameras[c]), c + 1 < cameras.size() ? "," : "");
-      out += fmt::format("  ]{}\n", s + 1 < subjects.size() ? "," : "");
+    CameraJson out = CameraJson::object();
+    for (const auto& subject : subjects) {
+      CameraJson cameras = CameraJson::array();
+      for (const auto& cam : data::h36m_cameras(subject)) cameras.push_back(camera_json(cam));
+      out[subject] = std::move(cameras);
     }
-    std::cout << out << "}\n";
+    std::cout << out.dump(2) << "\n";
     return;
   }
   for (const auto& subject : subjects) {

@@ -3,9 +3,10 @@
 
 #include <fmt/format.h>
 
+#include <nlohmann/json.hpp>
+
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <limits>
 
 #include "data/atomic_file.h"
@@ -40,14 +41,24 @@ std::string thousands(int64_t n) {
   return n < 0 ? "-" + out : out;
 }
 
-std::string json_number(double v) {
-  return std::isfinite(v) ? fmt::format("{}", v) : "null";
+// Keys in the order written, as report.h documents them.
+using Json = nlohmann::ordered_json;
+
+// Not computed (NaN) is null: JSON has no NaN.
+Json number_or_null(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
+
+// `out` with the four protocols added.
+Json with_errors(Json out, const Errors& e) {
+  out["mpjpe"] = number_or_null(e.mpjpe_mm);
+  out["p_mpjpe"] = number_or_null(e.p_mpjpe_mm);
+  out["n_mpjpe"] = number_or_null(e.n_mpjpe_mm);
+  out["mpjve"] = number_or_null(e.mpjve_mm);
+  return out;
 }
 
-std::string json_errors(const Errors& e) {
-  return fmt::format("\"mpjpe\": {}, \"p_mpjpe\": {}, \"n_mpjpe\": {}, \"mpjve\": {}",
-                     json_number(e.mpjpe_mm), json_number(e.p_mpjpe_mm),
-                     json_number(e.n_mpjpe_mm), json_number(e.mpjve_mm));
+// Names come from data files: bytes that are not UTF-8 become U+FFFD rather than an error.
+std::string dump(const Json& j, int indent) {
+  return j.dump(indent, ' ', /*ensure_ascii=*/false, Json::error_handler_t::replace);
 }
 
 }  // namespace
@@ -151,46 +162,22 @@ std::string format_table(const EvalReport& report) {
   return out;
 }
 
-std::string json_string(const std::string& text) {
-  std::string out = "\"";
-  for (const char c : text) {
-    const auto u = static_cast<unsigned char>(c);
-    switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\b': out += "\\b"; break;
-      case '\f': out += "\\f"; break;
-      case '\n': out += "\\n"; break;
-      case '\r': out += "\\r"; break;
-      case '\t': out += "\\t"; break;
-      default:
-        if (u < 0x20) {
-          out += fmt::format("\\u{:04x}", u);
-        } else {
-          out += c;
-        }
-    }
-  }
-  return out + "\"";
-}
+std::string json_string(const std::string& text) { return dump(Json(text), -1); }
 
 std::string to_json(const EvalReport& report) {
-  std::string out = "{\n";
-  out += fmt::format("  \"model\": {},\n", json_string(report.model_name));
-  out += fmt::format("  \"parameters\": {},\n", report.parameters);
-  out += fmt::format("  \"receptive_field\": {},\n", report.receptive_field);
-  out += fmt::format("  \"tta\": {},\n", report.tta ? "true" : "false");
-  out += "  \"actions\": {";
-  const auto order = report.group_order();
-  for (size_t i = 0; i < order.size(); ++i) {
-    out += fmt::format("{}\n    {}: {{\"frames\": {}, {}}}", i == 0 ? "" : ",",
-                       json_string(order[i]), report.groups.at(order[i]).frames,
-                       json_errors(report.group_errors(order[i])));
+  Json actions = Json::object();
+  for (const auto& group : report.group_order()) {
+    actions[group] = with_errors(Json{{"frames", report.groups.at(group).frames}},
+                                 report.group_errors(group));
   }
-  out += order.empty() ? "},\n" : "\n  },\n";
-  out += fmt::format("  \"average\": {{{}}}\n", json_errors(report.average()));
-  out += "}\n";
-  return out;
+  Json j;
+  j["model"] = report.model_name;
+  j["parameters"] = report.parameters;
+  j["receptive_field"] = report.receptive_field;
+  j["tta"] = report.tta;
+  j["actions"] = std::move(actions);
+  j["average"] = with_errors(Json::object(), report.average());
+  return dump(j, 2) + "\n";
 }
 
 void write_json(const EvalReport& report, const std::string& path) {

@@ -70,7 +70,8 @@ std::string format_table(const EvalReport& report);
 // {"model": ..., "parameters": N, "receptive_field": R, "tta": bool,
 //  "actions": {"<group>": {"frames": n, "mpjpe": mm, "p_mpjpe": mm, "n_mpjpe": mm,
 //  "mpjve": mm}}, "average": {"mpjpe": ..., "p_mpjpe": ..., "n_mpjpe": ..., "mpjve": ...}}
-// Groups in group_order(); values not computed are null. Ends with a newline.
+// Groups in group_order(); values not computed are null; keys in the order shown, indented
+// by two spaces per level. Ends with a newline.
 std::string to_json(const EvalReport& report);
 
 // Writes to_json(report) to "<path>.tmp-<pid>", then renames it over `path`; throws
@@ -78,7 +79,7 @@ std::string to_json(const EvalReport& report);
 void write_json(const EvalReport& report, const std::string& path);
 
 // A JSON string literal, quotes included, with quotes, backslashes and control characters
-// escaped (UTF-8 passes through).
+// escaped (UTF-8 passes through; bytes that are not UTF-8 become U+FFFD).
 std::string json_string(const std::string& text);
 
 }  // namespace liftkit::eval

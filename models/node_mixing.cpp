@@ -15,7 +15,7 @@ using torch::autograd::variable_list;
 
 // m: [V, V] for graph n at m + n * m_stride (m_stride 0: one matrix for all).
 template <typename T>
-void mix_forward(const T* m, int64_t m_stride, const T* x, T* out, int64_t n0, int64_t n1, int64_t v,
+__attribute__((always_inline)) inline void mix_forward(const T* m, int64_t m_stride, const T* x, T* out, int64_t n0, int64_t n1, int64_t v,
                  int64_t c) {
   for (int64_t n = n0; n < n1; ++n) {
     const T* mn = m + n * m_stride;
@@ -33,10 +33,26 @@ void mix_forward(const T* m, int64_t m_stride, const T* x, T* out, int64_t n0, i
   }
 }
 
+// a . b over c elements with 16 independent partial sums, so that the compiler vectorises it
+// without reassociating one float sum (which it may not do without -ffast-math).
+template <typename T>
+__attribute__((always_inline)) inline T dot(const T* a, const T* b, int64_t c) {
+  constexpr int kLanes = 16;
+  T acc[kLanes] = {};
+  int64_t k = 0;
+  for (; k + kLanes <= c; k += kLanes)
+    for (int l = 0; l < kLanes; ++l) acc[l] += a[k + l] * b[k + l];
+  T sum = T(0);
+  for (int l = 0; l < kLanes; ++l) sum += acc[l];
+  for (; k < c; ++k) sum += a[k] * b[k];
+  return sum;
+}
+
 // grad_x[n, j] = sum_i M[n, i, j] g[n, i]; grad_m[n, i, j] = g[n, i] . x[n, j].
 template <typename T>
-void mix_backward(const T* m, int64_t m_stride, const T* x, const T* g, T* gx, T* gm, int64_t n0,
-                  int64_t n1, int64_t v, int64_t c) {
+__attribute__((always_inline)) inline void mix_backward(const T* m, int64_t m_stride, const T* x,
+                                                        const T* g, T* gx, T* gm, int64_t n0,
+                                                        int64_t n1, int64_t v, int64_t c) {
   for (int64_t n = n0; n < n1; ++n) {
     const T* mn = m + n * m_stride;
     const T* xn = x + n * v * c;
@@ -48,14 +64,9 @@ void mix_backward(const T* m, int64_t m_stride, const T* x, const T* g, T* gx, T
       const T* gi = gn + i * c;
       for (int64_t j = 0; j < v; ++j) {
         const T w = mn[i * v + j];
-        const T* xj = xn + j * c;
         T* gxj = gxn + j * c;
-        T dot = T(0);
-        for (int64_t k = 0; k < c; ++k) {
-          dot += gi[k] * xj[k];
-          gxj[k] += w * gi[k];
-        }
-        gmn[i * v + j] = dot;
+        for (int64_t k = 0; k < c; ++k) gxj[k] += w * gi[k];
+        gmn[i * v + j] = dot(gi, xn + j * c, c);
       }
     }
   }

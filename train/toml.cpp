@@ -1,13 +1,17 @@
-// Recursive-descent parser for the TOML subset described in toml.h; values, overrides and
-// formatting are in toml_values.cpp. Strict on purpose: a config that parses here means
-// what it says, and anything unusual is an error with a line.
+// Run configs are parsed by toml++ and converted into the TomlDocument model (toml.h): tables
+// one level deep holding strings, integers, floats, booleans and arrays. Whatever toml++
+// accepts beyond that model is a liftkit::Error at the key's file:line.
 #include "train/toml.h"
 
-#include <cerrno>
+#include <fmt/format.h>
+
+#include <toml++/toml.h>
+
+#include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <fstream>
 #include <sstream>
+#include <string_view>
 
 #include "data/error.h"
 
@@ -15,337 +19,263 @@ namespace liftkit::train {
 
 namespace {
 
-bool is_bare_key_char(char c) {
-  return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' ||
-         c == '-';
-}
+// Deepest array nesting, and most dotted parts in one key or table name, before toml++ sees
+// the text. toml++ 3.3 recurses once per dotted part and overflows an 8 MB stack at ~35,000
+// parts; it caps nested arrays itself at 256, but 64 is already far past any config.
+constexpr int kMaxNesting = 64;
 
-void append_utf8(std::string& out, uint32_t cp) {
-  if (cp < 0x80) {
-    out += static_cast<char>(cp);
-  } else if (cp < 0x800) {
-    out += static_cast<char>(0xC0 | (cp >> 6));
-    out += static_cast<char>(0x80 | (cp & 0x3F));
-  } else if (cp < 0x10000) {
-    out += static_cast<char>(0xE0 | (cp >> 12));
-    out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
-    out += static_cast<char>(0x80 | (cp & 0x3F));
-  } else {
-    out += static_cast<char>(0xF0 | (cp >> 18));
-    out += static_cast<char>(0x80 | ((cp >> 12) & 0x3F));
-    out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
-    out += static_cast<char>(0x80 | (cp & 0x3F));
+// Names messages: "file:line" for a document, or one fixed origin ("--set a.b=x") for a value.
+struct Where {
+  std::string source;
+  bool fixed = false;  // true: `source` is the whole origin, lines are not meaningful
+  std::string operator()(uint32_t line) const {
+    return fixed ? source : source + ":" + std::to_string(line);
   }
-}
+};
 
-// Digits with single underscores between them ("1_000"); returns false otherwise.
-bool valid_digit_run(const std::string& s) {
-  if (s.empty() || s.front() == '_' || s.back() == '_') return false;
-  for (size_t i = 0; i < s.size(); ++i) {
-    if (s[i] == '_') {
-      if (s[i + 1] == '_') return false;
-    } else if (s[i] < '0' || s[i] > '9') {
-      return false;
-    }
-  }
-  return true;
-}
-
-std::string without_underscores(const std::string& s) {
-  std::string out;
-  for (char c : s)
-    if (c != '_') out += c;
-  return out;
-}
-
-class Parser {
- public:
-  // `origin` replaces "source:line" in messages when set (for --set values).
-  Parser(const std::string& text, std::string source, std::string origin = "")
-      : text_(text), source_(std::move(source)), fixed_origin_(std::move(origin)) {}
-
-  TomlDocument document() {
-    TomlDocument doc;
-    doc.source = source_;
-    doc.tables.push_back(TomlTable{"", where(), {}});
-    TomlTable* table = &doc.tables.front();
-    std::vector<int> table_lines{1};  // header line of each table, for duplicate messages
-    while (true) {
-      skip_spaces();
-      if (at_end()) break;
-      if (at_line_end()) {
-        consume_line_end();
-        continue;
-      }
-      if (peek() == '[') {
-        const int header_line = line_;
-        ++pos_;
-        if (peek() == '[') fail("arrays of tables ([[...]]) are not supported");
-        skip_spaces();
-        const std::string name = key("table name");
-        skip_spaces();
-        if (peek() == '.') fail("dotted table names are not supported; use a plain [name]");
-        if (peek() != ']') fail("expected ']' to close the table header [" + name);
-        ++pos_;
-        for (size_t i = 0; i < doc.tables.size(); ++i) {
-          if (doc.tables[i].name == name) {
-            fail("table [" + name + "] is defined twice (first at line " +
-                 std::to_string(table_lines[i]) + ")");
-          }
+// Rejects pathological nesting before toml++ parses the text. Tracks strings and comments so
+// that only structural '[', '{' and '.' count; the '.' of a float or a date is alone between
+// separators, so only a dotted key (which the model rejects anyway) can reach the limit.
+void check_nesting(std::string_view text, const Where& where) {
+  enum class State { Normal, Comment, Basic, Literal, MultiBasic, MultiLiteral };
+  State state = State::Normal;
+  uint32_t line = 1;
+  int depth = 0;  // open '[' and '{'
+  int dots = 0;   // '.' since the last '=', ',', bracket or line end
+  auto starts = [&](size_t i, std::string_view s) { return text.substr(i, s.size()) == s; };
+  for (size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (c == '\n') ++line;
+    switch (state) {
+      case State::Normal:
+        switch (c) {
+          case '#': state = State::Comment; break;
+          case '"':
+            state = starts(i, "\"\"\"") ? State::MultiBasic : State::Basic;
+            if (state == State::MultiBasic) i += 2;
+            break;
+          case '\'':
+            state = starts(i, "'''") ? State::MultiLiteral : State::Literal;
+            if (state == State::MultiLiteral) i += 2;
+            break;
+          case '[':
+          case '{':
+            if (++depth > kMaxNesting)
+              throw Error(fmt::format("{}: arrays and inline tables nested more than {} levels "
+                                      "deep", where(line), kMaxNesting));
+            dots = 0;
+            break;
+          case ']':
+          case '}':
+            depth = std::max(0, depth - 1);
+            dots = 0;
+            break;
+          case '.':
+            if (++dots > kMaxNesting)
+              throw Error(fmt::format("{}: a key or table name with more than {} dotted parts",
+                                      where(line), kMaxNesting));
+            break;
+          case '=':
+          case ',':
+          case '\n': dots = 0; break;
+          default: break;
         }
-        expect_line_end("after the table header");
-        doc.tables.push_back(TomlTable{name, where(header_line), {}});
-        table_lines.push_back(header_line);
-        table = &doc.tables.back();
-        continue;
-      }
-      const int key_line = line_;
-      const std::string k = key("key");
-      skip_spaces();
-      if (peek() == '.') fail("dotted keys are not supported; put '" + k + "' under a [table]");
-      if (peek() != '=') fail("expected '=' after key '" + k + "'");
-      ++pos_;
-      skip_spaces();
-      TomlValue v = value();
-      expect_line_end("after the value of '" + k + "'");
-      if (const TomlEntry* previous = table->find(k)) {
-        fail_at(key_line, "duplicate key '" + k + "' (first defined at " + previous->origin + ")");
-      }
-      table->entries.push_back(TomlEntry{k, std::move(v), where(key_line)});
+        break;
+      case State::Comment:
+        if (c == '\n') {
+          state = State::Normal;
+          dots = 0;
+        }
+        break;
+      case State::Basic:
+      case State::MultiBasic:
+        if (c == '\\' && i + 1 < text.size()) {
+          if (text[++i] == '\n') ++line;
+        } else if (state == State::Basic && (c == '"' || c == '\n')) {
+          state = State::Normal;  // an unterminated string is toml++'s error to report
+        } else if (state == State::MultiBasic && starts(i, "\"\"\"")) {
+          i += 2;
+          while (i + 1 < text.size() && text[i + 1] == '"') ++i;  // """a"""" ends in a quote
+          state = State::Normal;
+        }
+        break;
+      case State::Literal:
+        if (c == '\'' || c == '\n') state = State::Normal;
+        break;
+      case State::MultiLiteral:
+        if (starts(i, "'''")) {
+          i += 2;
+          while (i + 1 < text.size() && text[i + 1] == '\'') ++i;
+          state = State::Normal;
+        }
+        break;
     }
+  }
+}
+
+// Line `line` (1-based) of `text` and a caret under `column`, for parse errors; nothing for
+// a line too long to show.
+std::string quoted_line(std::string_view text, uint32_t line, uint32_t column) {
+  size_t begin = 0;
+  for (uint32_t l = 1; l < line && begin != std::string_view::npos; ++l) {
+    begin = text.find('\n', begin);
+    if (begin != std::string_view::npos) ++begin;
+  }
+  if (begin == std::string_view::npos || begin > text.size()) return "";
+  std::string_view shown = text.substr(begin, text.find('\n', begin) - begin);
+  if (!shown.empty() && shown.back() == '\r') shown.remove_suffix(1);
+  constexpr size_t kMaxShown = 160;
+  if (shown.size() > kMaxShown) return "";
+  // toml++ counts columns in code points; a tab under a tab keeps the caret aligned.
+  std::string pad;
+  uint32_t code_points = 0;
+  for (const char c : shown) {
+    if ((static_cast<unsigned char>(c) & 0xC0) == 0x80) continue;  // UTF-8 continuation byte
+    if (++code_points >= column) break;
+    pad += c == '\t' ? '\t' : ' ';
+  }
+  return fmt::format("\n  {}\n  {}^", shown, pad);
+}
+
+bool is_bare_key(std::string_view s) {
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](char c) {
+    return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
+           c == '_' || c == '-';
+  });
+}
+
+// toml++'s tree -> our model, rejecting what the model cannot hold.
+class Converter {
+ public:
+  explicit Converter(Where where) : where_(std::move(where)) {}
+
+  TomlDocument document(const toml::table& root) {
+    TomlDocument doc;
+    doc.source = where_.source;
+    doc.tables.push_back(TomlTable{"", where_(1), {}});
+    std::vector<std::pair<toml::source_position, TomlTable>> tables;
+    for (const auto& [key, node] : root) {
+      if (const toml::table* t = node.as_table(); t && !t->is_inline()) {
+        check_header_table(key, *t);
+        TomlTable table{std::string(key.str()), where_(t->source().begin.line),
+                        entries(*t, key.str())};
+        tables.emplace_back(t->source().begin, std::move(table));
+      } else {
+        doc.tables.front().entries.push_back(entry(key, node, ""));
+      }
+    }
+    sort_by_position(doc.tables.front().entries, root);
+    // toml++ keeps keys sorted; the model keeps file order.
+    std::stable_sort(tables.begin(), tables.end(),
+                     [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (auto& [position, table] : tables) doc.tables.push_back(std::move(table));
     return doc;
   }
 
-  TomlValue single_value() {
-    skip_spaces();
-    TomlValue v = value();
-    skip_spaces();
-    skip_comment();
-    if (!at_end()) fail("unexpected text after the value");
-    return v;
+  TomlValue value(const toml::node& node, int depth = 0) {
+    LIFTKIT_ASSERT(depth <= kMaxNesting, "check_nesting bounds the array depth");
+    const uint32_t line = node.source().begin.line;
+    switch (node.type()) {
+      case toml::node_type::string: return TomlValue::of_string(node.as_string()->get());
+      case toml::node_type::integer: return TomlValue::of_integer(node.as_integer()->get());
+      case toml::node_type::floating_point: {
+        const double d = node.as_floating_point()->get();
+        if (!std::isfinite(d)) fail(line, "inf and nan are not allowed in configs");
+        return TomlValue::of_float(d);
+      }
+      case toml::node_type::boolean: return TomlValue::of_boolean(node.as_boolean()->get());
+      case toml::node_type::array: {
+        std::vector<TomlValue> items;
+        for (const toml::node& item : *node.as_array()) items.push_back(value(item, depth + 1));
+        return TomlValue::of_array(std::move(items));
+      }
+      case toml::node_type::table:
+        if (node.as_table()->is_inline())
+          fail(line, "inline tables ({...}) are not supported; use a [table] header");
+        fail(line, "arrays of tables ([[...]]) are not supported");
+      case toml::node_type::date:
+      case toml::node_type::time:
+      case toml::node_type::date_time:
+        fail(line, "dates and times are not supported; write them as a \"string\"");
+      case toml::node_type::none: break;
+    }
+    LIFTKIT_ASSERT(false, "toml++ gave a node of no type");
+    return {};
   }
 
  private:
-  const std::string& text_;
-  std::string source_;
-  std::string fixed_origin_;
-  size_t pos_ = 0;
-  int line_ = 1;
+  Where where_;
 
-  std::string where(int line = -1) const {
-    if (!fixed_origin_.empty()) return fixed_origin_;
-    return source_ + ":" + std::to_string(line < 0 ? line_ : line);
+  [[noreturn]] void fail(uint32_t line, const std::string& what) const {
+    throw Error(where_(line) + ": " + what);
   }
-  [[noreturn]] void fail_at(int line, const std::string& what) const {
-    throw Error(where(line) + ": " + what);
-  }
-  [[noreturn]] void fail(const std::string& what) const { fail_at(line_, what); }
 
-  bool at_end() const { return pos_ >= text_.size(); }
-  char peek() const { return at_end() ? '\0' : text_[pos_]; }
-  void skip_spaces() {
-    while (!at_end() && (text_[pos_] == ' ' || text_[pos_] == '\t')) ++pos_;
-  }
-  void skip_comment() {
-    if (peek() != '#') return;
-    while (!at_end() && text_[pos_] != '\n') {
-      const auto c = static_cast<unsigned char>(text_[pos_]);
-      if (c < 0x20 && c != '\t' && !(c == '\r' && pos_ + 1 < text_.size() && text_[pos_ + 1] == '\n'))
-        fail("control character in a comment");
-      ++pos_;
-    }
-  }
-  bool at_line_end() const {
-    return at_end() || peek() == '\n' || peek() == '#' ||
-           (peek() == '\r' && pos_ + 1 < text_.size() && text_[pos_ + 1] == '\n');
-  }
-  void consume_line_end() {
-    skip_comment();
-    if (peek() == '\r') ++pos_;
-    if (peek() == '\n') {
-      ++pos_;
-      ++line_;
-    }
-  }
-  void expect_line_end(const std::string& context) {
-    skip_spaces();
-    if (!at_line_end()) fail("expected the end of the line " + context);
-    consume_line_end();
-  }
-  // Spaces, comments and newlines, as allowed inside arrays.
-  void skip_whitespace_and_newlines() {
-    while (true) {
-      skip_spaces();
-      if (!at_end() && at_line_end()) {
-        consume_line_end();
-        continue;
-      }
-      return;
+  void check_key(const toml::key& key, const char* what) const {
+    if (!is_bare_key(key.str())) {
+      fail(key.source().begin.line, fmt::format("{} '{}' must be a bare key (letters, digits, '_' "
+                                                "or '-')", what, key.str()));
     }
   }
 
-  std::string key(const char* what) {
-    if (peek() == '"' || peek() == '\'') fail(std::string("quoted ") + what + "s are not supported");
-    const size_t start = pos_;
-    while (!at_end() && is_bare_key_char(text_[pos_])) ++pos_;
-    if (pos_ == start) {
-      fail(std::string("expected a ") + what + " (letters, digits, '_' or '-')" +
-           (at_end() ? "" : std::string(", got '") + peek() + "'"));
-    }
-    return text_.substr(start, pos_ - start);
+  // A sub-table that toml++ built from a dotted key starts where its key does; one from a
+  // [header] starts at the '['.
+  static bool from_dotted_key(const toml::key& key, const toml::table& table) {
+    return table.source().begin == key.source().begin;
   }
 
-  TomlValue value() {
-    const char c = peek();
-    if (c == '"') return string_value();
-    if (c == '\'') fail("literal strings ('...') are not supported; use \"...\"");
-    if (c == '[') return array_value();
-    if (c == '{') fail("inline tables ({...}) are not supported");
-    return scalar_value();
+  void check_header_table(const toml::key& key, const toml::table& table) const {
+    check_key(key, "table name");
+    if (from_dotted_key(key, table)) {
+      fail(key.source().begin.line,
+           fmt::format("dotted keys are not supported; put the key under a [{}] header",
+                       key.str()));
+    }
   }
 
-  TomlValue string_value() {
-    if (text_.compare(pos_, 3, "\"\"\"") == 0) fail("multi-line strings (\"\"\") are not supported");
-    ++pos_;  // opening quote
-    std::string out;
-    while (true) {
-      if (at_end() || peek() == '\n') fail("unterminated string (missing closing '\"')");
-      const char c = text_[pos_++];
-      if (c == '"') break;
-      if (c == '\\') {
-        if (at_end()) fail("unterminated string (missing closing '\"')");
-        const char e = text_[pos_++];
-        switch (e) {
-          case 'b': out += '\b'; break;
-          case 't': out += '\t'; break;
-          case 'n': out += '\n'; break;
-          case 'f': out += '\f'; break;
-          case 'r': out += '\r'; break;
-          case '"': out += '"'; break;
-          case '\\': out += '\\'; break;
-          case 'u':
-          case 'U': {
-            const size_t n = e == 'u' ? 4 : 8;
-            if (pos_ + n > text_.size()) fail("truncated \\" + std::string(1, e) + " escape");
-            uint32_t cp = 0;
-            for (size_t i = 0; i < n; ++i) {
-              const char h = text_[pos_ + i];
-              cp <<= 4;
-              if (h >= '0' && h <= '9') cp |= h - '0';
-              else if (h >= 'a' && h <= 'f') cp |= h - 'a' + 10;
-              else if (h >= 'A' && h <= 'F') cp |= h - 'A' + 10;
-              else fail(std::string("expected ") + std::to_string(n) + " hex digits after \\" + e);
-            }
-            if (cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF))
-              fail("\\" + std::string(1, e) + " escape is not a Unicode scalar value");
-            pos_ += n;
-            append_utf8(out, cp);
-            break;
-          }
-          default:
-            fail(std::string("unknown escape '\\") + e +
-                 "' in a string (known: \\b \\t \\n \\f \\r \\\" \\\\ \\uXXXX \\UXXXXXXXX)");
-        }
-        continue;
-      }
-      const auto u = static_cast<unsigned char>(c);
-      if ((u < 0x20 && c != '\t') || u == 0x7F) fail("control character in a string; use an escape");
-      out += c;
+  // One `key = value` of the table named `table_name` ("" for the root).
+  TomlEntry entry(const toml::key& key, const toml::node& node, std::string_view table_name) {
+    check_key(key, "key");
+    if (const toml::table* t = node.as_table(); t && !t->is_inline()) {
+      LIFTKIT_ASSERT(!table_name.empty(), "the root's sub-tables are [tables]");
+      fail(key.source().begin.line,
+           from_dotted_key(key, *t)
+               ? std::string("dotted keys are not supported; tables are one level deep")
+               : fmt::format("nested tables ([{}.{}]) are not supported; tables are one level deep",
+                             table_name, key.str()));
     }
-    return TomlValue::of_string(std::move(out));
+    return TomlEntry{std::string(key.str()), value(node), where_(key.source().begin.line)};
   }
 
-  TomlValue array_value() {
-    ++pos_;  // '['
-    std::vector<TomlValue> items;
-    while (true) {
-      skip_whitespace_and_newlines();
-      if (at_end()) fail("unterminated array (missing ']')");
-      if (peek() == ']') {
-        ++pos_;
-        break;
-      }
-      items.push_back(value());
-      skip_whitespace_and_newlines();
-      if (at_end()) fail("unterminated array (missing ']')");
-      if (peek() == ',') {
-        ++pos_;
-        continue;
-      }
-      if (peek() == ']') {
-        ++pos_;
-        break;
-      }
-      fail("expected ',' or ']' in an array");
-    }
-    return TomlValue::of_array(std::move(items));
+  std::vector<TomlEntry> entries(const toml::table& table, std::string_view table_name) {
+    std::vector<TomlEntry> out;
+    for (const auto& [key, node] : table) out.push_back(entry(key, node, table_name));
+    sort_by_position(out, table);
+    return out;
   }
 
-  TomlValue scalar_value() {
-    const size_t start = pos_;
-    while (!at_end()) {
-      const char c = text_[pos_];
-      if (is_bare_key_char(c) || c == '+' || c == '.') ++pos_;
-      else break;
-    }
-    const std::string token = text_.substr(start, pos_ - start);
-    if (token.empty()) {
-      fail("expected a value (\"string\", integer, float, true/false or [array])" +
-           (at_end() || peek() == '\n' ? std::string() : std::string(", got '") + peek() + "'"));
-    }
-    if (token == "true") return TomlValue::of_boolean(true);
-    if (token == "false") return TomlValue::of_boolean(false);
-    return number(token);
-  }
-
-  TomlValue number(const std::string& token) {
-    std::string body = token;
-    std::string sign;
-    if (body[0] == '+' || body[0] == '-') {
-      sign = body.substr(0, 1);
-      body = body.substr(1);
-    }
-    if (body == "inf" || body == "nan") fail("inf and nan are not allowed in configs");
-    if (body.size() > 1 && body[0] == '0' && (body[1] == 'x' || body[1] == 'o' || body[1] == 'b'))
-      fail("hexadecimal, octal and binary integers are not supported: '" + token + "'");
-    const std::string bad = "expected a value (\"string\", integer, float, true/false or [array]), got '" +
-                            token + "'";
-    // Split into integer part, optional fraction, optional exponent.
-    const size_t e_pos = body.find_first_of("eE");
-    const std::string mantissa = body.substr(0, e_pos);
-    const size_t dot = mantissa.find('.');
-    const std::string int_part = mantissa.substr(0, dot);
-    if (!valid_digit_run(int_part)) fail(bad);
-    if (int_part.size() > 1 && int_part[0] == '0') fail("leading zeros are not allowed: '" + token + "'");
-    bool is_float = false;
-    if (dot != std::string::npos) {
-      if (!valid_digit_run(mantissa.substr(dot + 1))) fail(bad);
-      is_float = true;
-    }
-    if (e_pos != std::string::npos) {
-      std::string exponent = body.substr(e_pos + 1);
-      if (!exponent.empty() && (exponent[0] == '+' || exponent[0] == '-')) exponent = exponent.substr(1);
-      if (!valid_digit_run(exponent)) fail(bad);
-      is_float = true;
-    }
-    const std::string clean = sign + without_underscores(body);
-    errno = 0;
-    char* end = nullptr;
-    if (is_float) {
-      const double d = std::strtod(clean.c_str(), &end);
-      if (errno == ERANGE && std::isinf(d)) fail("float out of range: '" + token + "'");
-      return TomlValue::of_float(d);
-    }
-    const long long i = std::strtoll(clean.c_str(), &end, 10);
-    if (errno == ERANGE) fail("integer out of the 64-bit range: '" + token + "'");
-    return TomlValue::of_integer(static_cast<int64_t>(i));
+  // Orders entries as their keys appear in the file.
+  static void sort_by_position(std::vector<TomlEntry>& entries, const toml::table& table) {
+    auto position = [&](const TomlEntry& e) { return table.find(e.key)->first.source().begin; };
+    std::stable_sort(entries.begin(), entries.end(), [&](const TomlEntry& a, const TomlEntry& b) {
+      return position(a) < position(b);
+    });
   }
 };
 
 }  // namespace
 
 TomlDocument parse_toml(const std::string& text, const std::string& source) {
-  return Parser(text, source).document();
+  const Where where{source};
+  check_nesting(text, where);
+  toml::table root;
+  try {
+    root = toml::parse(std::string_view(text));
+  } catch (const toml::parse_error& e) {
+    const toml::source_position& p = e.source().begin;
+    throw Error(fmt::format("{}:{}: {}{}", where(p.line), p.column, e.description(),
+                            quoted_line(text, p.line, p.column)));
+  }
+  return Converter(where).document(root);
 }
 
 TomlDocument read_toml_file(const std::string& path) {
@@ -358,7 +288,19 @@ TomlDocument read_toml_file(const std::string& path) {
 }
 
 TomlValue parse_toml_value(const std::string& text, const std::string& origin) {
-  return Parser(text, origin, origin).single_value();
+  const Where where{origin, /*fixed=*/true};
+  const std::string document = "v = " + text;
+  check_nesting(document, where);
+  toml::table root;
+  try {
+    root = toml::parse(std::string_view(document));
+  } catch (const toml::parse_error& e) {
+    throw Error(origin + ": " + std::string(e.description()));
+  }
+  // More lines of text could have added keys or tables beside `v`.
+  if (root.size() != 1 || !root.contains("v"))
+    throw Error(origin + ": unexpected text after the value");
+  return Converter(where).value(*root.get("v"));
 }
 
 }  // namespace liftkit::train

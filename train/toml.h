@@ -1,6 +1,7 @@
-// A small, strict subset of TOML for run configs: [table] headers, key = value lines with
-// basic strings ("..." with escapes), integers, floats, booleans and arrays of those, and #
-// comments. Anything else is a liftkit::Error naming the file and line.
+// Run configs in TOML (parsed by toml++), as a document of [tables] one level deep whose
+// keys hold strings, integers, finite floats, booleans and arrays of those (arrays nest up
+// to 64 deep). TOML beyond that (nested or inline tables, dotted keys, arrays of tables,
+// dates and times, inf/nan) and syntax errors are a liftkit::Error naming the file and line.
 #pragma once
 
 #include <cstdint>

@@ -174,20 +174,33 @@ class TrainEvalTest(unittest.TestCase):
     def test_models_lists_every_config(self):
         r = self.r["models"]
         self.assert_exit(r, 0)
-        rows = {}
+        # Two lines per config: name family frames parameters GFLOPs description, then
+        # every [model] key=value of its family.
+        rows, fields_of = {}, {}
+        last = None
         for line in r.stdout.splitlines():
             fields = line.split()
-            if len(fields) >= 8 and fields[5].isdigit():
+            if len(fields) >= 6 and fields[3].isdigit():
                 rows[fields[0]] = fields
+                last = fields[0]
+            elif last and line.startswith(" ") and "=" in line:
+                fields_of[last] = dict(kv.split("=", 1) for kv in fields)
         names = sorted(os.path.splitext(os.path.basename(p))[0]
                        for p in glob.glob(os.path.join(CONFIGS_DIR, "*.toml")))
-        self.assertGreaterEqual(len(names), 5)
+        self.assertGreaterEqual(len(names), 12)
         self.assertEqual(sorted(rows), names, r.stdout)
-        self.assertEqual(int(rows["videopose3d_27f"][5]), 8555571)
-        self.assertEqual(int(rows["videopose3d_243f"][5]), 16952371)
+        self.assertEqual(sorted(fields_of), names, r.stdout)
+        self.assertEqual(int(rows["videopose3d_27f"][3]), 8555571)
+        self.assertEqual(int(rows["videopose3d_243f"][3]), 16952371)
+        self.assertEqual(int(rows["graph_attention_27f"][3]), 8559757)
+        self.assertEqual(int(rows["gcn_attention_27f"][3]), 2908171)
         self.assertEqual(rows["videopose3d_27f"][2], "27")
         self.assertEqual(rows["videopose3d_243f"][2], "243")
-        self.assertEqual(rows["smoke"][4], "128")
+        self.assertEqual(rows["gcn_attention_27f"][1], "gcn_attention")
+        self.assertEqual(fields_of["smoke"]["channels"], "128")
+        self.assertEqual(fields_of["graph_attention_27f_attention_only"]["intrinsic"], "false")
+        self.assertEqual(fields_of["gcn_attention_27f_no_skeleton"]["skeleton"], "false")
+        self.assertNotIn("filter_widths", fields_of["gcn_attention_27f"])
 
     # ---- train ----
 

@@ -195,18 +195,39 @@ TEST(Report, JsonHasTheDocumentedStructure) {
       "  \"receptive_field\": 27,\n"
       "  \"tta\": true,\n"
       "  \"actions\": {\n"
-      "    \"Eating\": {\"frames\": 21, \"mpjpe\": 20, \"p_mpjpe\": 16, \"n_mpjpe\": 18, "
-      "\"mpjve\": 1},\n"
-      "    \"Walking\": {\"frames\": 100, \"mpjpe\": 30, \"p_mpjpe\": 20, \"n_mpjpe\": 28, "
-      "\"mpjve\": 2}\n"
+      "    \"Eating\": {\n"
+      "      \"frames\": 21,\n"
+      "      \"mpjpe\": 20.0,\n"
+      "      \"p_mpjpe\": 16.0,\n"
+      "      \"n_mpjpe\": 18.0,\n"
+      "      \"mpjve\": 1.0\n"
+      "    },\n"
+      "    \"Walking\": {\n"
+      "      \"frames\": 100,\n"
+      "      \"mpjpe\": 30.0,\n"
+      "      \"p_mpjpe\": 20.0,\n"
+      "      \"n_mpjpe\": 28.0,\n"
+      "      \"mpjve\": 2.0\n"
+      "    }\n"
       "  },\n"
-      "  \"average\": {\"mpjpe\": 25, \"p_mpjpe\": 18, \"n_mpjpe\": 23, \"mpjve\": 1.5}\n"
+      "  \"average\": {\n"
+      "    \"mpjpe\": 25.0,\n"
+      "    \"p_mpjpe\": 18.0,\n"
+      "    \"n_mpjpe\": 23.0,\n"
+      "    \"mpjve\": 1.5\n"
+      "  }\n"
       "}\n";
   EXPECT_EQ(to_json(r), expected);
 }
 
 TEST(Report, JsonEscapesNamesAndWritesNullForSkippedMetrics) {
   EXPECT_EQ(json_string("a\"b\\c\n\t\x01"), "\"a\\\"b\\\\c\\n\\t\\u0001\"");
+  // UTF-8 passes through; a byte that is not UTF-8 becomes U+FFFD instead of an exception.
+  EXPECT_EQ(json_string("S\xC3\xA9 \xFF"), "\"S\xC3\xA9 \xEF\xBF\xBD\"");
+  EvalReport empty;
+  empty.model_name = "m-\xFF";
+  EXPECT_NE(to_json(empty).find("\"m-\xEF\xBF\xBD\""), std::string::npos);
+  EXPECT_NE(to_json(empty).find("\"actions\": {},\n"), std::string::npos);
   EvalReport r = sample_report();
   r.full_metrics = false;
   r.tta = false;

@@ -85,49 +85,172 @@ TEST(Toml, AcceptsCrlfAndIntegerEdgeCases) {
   EXPECT_EQ(doc.tables[0].find("c")->value.integer, std::numeric_limits<int64_t>::max());
 }
 
-TEST(Toml, ErrorsNameFileAndLine) {
+// Syntax errors are toml++'s: "file:line:column: " and its description.
+TEST(Toml, SyntaxErrorsNameFileLineAndColumn) {
+  struct Case {
+    std::string text, where, what;  // `what`: a fragment of toml++'s description
+  };
+  const std::vector<Case> cases{
+      {"a = 1\nb = \n", "x.toml:2:5: ", "expected value"},
+      {"a = 1\n\nb = \"open\n", "x.toml:3:10: ", "control characters"},
+      {"a = 1 2\n", "x.toml:1:7: ", "saw '2'"},
+      {"a = 1\na = 2\n", "x.toml:2:5: ", "cannot redefine existing integer 'a'"},
+      {"[t]\n[u]\n[t]\n", "x.toml:3:1: ", "cannot redefine existing table 't'"},
+      {"a.b = 1\n[a]\n", "x.toml:2:1: ", "cannot redefine existing table 'a'"},
+      {"[t\n", "x.toml:1:3: ", "expected ']'"},
+      {"a = 012\n", "x.toml:1:", "leading zero"},
+      {"a = 1__0\n", "x.toml:1:", "underscores"},
+      {"a = 1.\n", "x.toml:1:", "expected decimal digit"},
+      {"a = .5\n", "x.toml:1:", "expected decimal digit"},
+      {"a = 1e\n", "x.toml:1:", "expected decimal digit"},
+      {"a = 9223372036854775808\n", "x.toml:1:", "not representable in 64 bits"},
+      {"a = 1e999\n", "x.toml:1:", "'1e999'"},
+      {"a = True\n", "x.toml:1:5: ", "saw 'T'"},
+      {"a = \"\\q\"\n", "x.toml:1:", "unknown escape sequence '\\q'"},
+      {"a = \"\\u12\"\n", "x.toml:1:", "expected hex digit"},
+      {"a = \"\\uD800\"\n", "x.toml:1:", "surrogates"},
+      {"a = \"\xff\"\n", "x.toml:1:", "utf-8"},
+      {"a = [1, 2\n", "x.toml:1:", "end-of-file"},
+      {"a = [1 2]\n", "x.toml:1:8: ", "expected comma or closing ']'"},
+      {"a = \"x\ty\x01\"\n", "x.toml:1:", "control characters"},
+      {"= 3\n", "x.toml:1:1: ", "saw '='"},
+      {"a 3\n", "x.toml:1:3: ", "expected '='"},
+      {"\n\n\nzzz\n", "x.toml:4:4: ", "expected '='"},
+  };
+  for (const auto& c : cases) {
+    const std::string message = parse_error(c.text);
+    EXPECT_EQ(message.rfind(c.where, 0), 0u)
+        << "input: " << c.text << "\nmessage: " << message << "\nexpected to start: " << c.where;
+    EXPECT_NE(message.find(c.what), std::string::npos)
+        << "input: " << c.text << "\nmessage: " << message << "\nexpected to contain: " << c.what;
+  }
+  // The line itself follows, with a caret under the column (a tab stays a tab).
+  EXPECT_NE(parse_error("a = 1\n[train]\nepochs = 3x\n").find("\n  epochs = 3x\n            ^"),
+            std::string::npos);
+  EXPECT_NE(parse_error("\tx = tru\n").find("\n  \tx = tru\n  \t       ^"), std::string::npos);
+  // ... unless it is too long to read.
+  EXPECT_EQ(parse_error("a = [" + std::string(200, ' ') + "1 2]\n").find('\n'), std::string::npos);
+}
+
+// Valid TOML that the document model (tables one level deep, no dates) cannot hold.
+TEST(Toml, WhatTheModelCannotHoldIsAnErrorAtItsLine) {
   struct Case {
     std::string text, expected;
   };
   const std::vector<Case> cases{
-      {"a = 1\nb = \n", "x.toml:2: expected a value"},
-      {"a = 1\n\nb = \"open\n", "x.toml:3: unterminated string"},
-      {"a = 1 2\n", "x.toml:1: expected the end of the line"},
-      {"a = 1\na = 2\n", "x.toml:2: duplicate key 'a' (first defined at x.toml:1)"},
-      {"[t]\n[u]\n[t]\n", "x.toml:3: table [t] is defined twice (first at line 1)"},
-      {"[t\n", "x.toml:1: expected ']'"},
-      {"[[t]]\n", "arrays of tables"},
-      {"a.b = 1\n", "x.toml:1: dotted keys are not supported"},
-      {"\"a\" = 1\n", "quoted keys are not supported"},
-      {"a = 'lit'\n", "literal strings"},
-      {"a = {x = 1}\n", "inline tables"},
-      {"a = 0x1F\n", "hexadecimal"},
-      {"a = 012\n", "leading zeros"},
-      {"a = 1__0\n", "got '1__0'"},
-      {"a = 1.\n", "got '1.'"},
-      {"a = .5\n", "got '.5'"},
-      {"a = 1e\n", "got '1e'"},
-      {"a = inf\n", "inf and nan"},
+      {"[[t]]\n", "x.toml:1: arrays of tables ([[...]]) are not supported"},
+      {"a = 1\n[[t]]\nx = 1\n", "x.toml:2: arrays of tables"},
+      {"a.b = 1\n", "x.toml:1: dotted keys are not supported; put the key under a [a] header"},
+      {"[t]\n\nb.c = 1\n", "x.toml:3: dotted keys are not supported"},
+      {"[a.b]\nx = 1\n", "x.toml:1: nested tables ([a.b]) are not supported"},
+      {"[a]\nx = 1\n[a.b]\n", "x.toml:3: nested tables ([a.b])"},
+      {"a = {x = 1}\n", "x.toml:1: inline tables ({...}) are not supported"},
+      {"[t]\na = [1,\n  {x = 1}]\n", "x.toml:3: inline tables"},
+      {"a = 1979-05-27\n", "x.toml:1: dates and times are not supported"},
+      {"a = 07:32:00\n", "x.toml:1: dates and times"},
+      {"a = [\"x\",\n  1979-05-27T07:32:00Z]\n", "x.toml:2: dates and times"},
+      {"a = inf\n", "x.toml:1: inf and nan are not allowed"},
+      {"a = -inf\n", "inf and nan"},
       {"a = nan\n", "inf and nan"},
-      {"a = 9223372036854775808\n", "64-bit range"},
-      {"a = 1e999\n", "float out of range"},
-      {"a = True\n", "got 'True'"},
-      {"a = \"\\q\"\n", "unknown escape '\\q'"},
-      {"a = \"\\u12\"\n", "hex digits"},
-      {"a = \"\\uD800\"\n", "Unicode scalar"},
-      {"a = [1, 2\n", "unterminated array"},
-      {"a = [1 2]\n", "expected ',' or ']'"},
-      {"a = \"\"\"x\"\"\"\n", "multi-line strings"},
-      {"a = \"x\ty\x01\"\n", "control character"},
-      {"= 3\n", "x.toml:1: expected a key"},
-      {"a 3\n", "expected '=' after key 'a'"},
-      {"\n\n\nzzz\n", "x.toml:4: expected '=' after key 'zzz'"},
+      {"\"a b\" = 1\n", "x.toml:1: key 'a b' must be a bare key"},
+      {"\n[\"a.b\"]\n", "x.toml:2: table name 'a.b' must be a bare key"},
   };
   for (const auto& c : cases) {
     const std::string message = parse_error(c.text);
     EXPECT_NE(message.find(c.expected), std::string::npos)
-        << "input: " << c.text << "\nmessage: " << message << "\nexpected to contain: " << c.expected;
+        << "input: " << c.text << "\nmessage: " << message
+        << "\nexpected to contain: " << c.expected;
   }
+}
+
+// Deep nesting is refused before toml++ parses it: toml++ 3.3 itself overflows the stack on
+// a key of ~35,000 dotted parts.
+TEST(Toml, PathologicalNestingIsRefusedNotACrash) {
+  auto nested = [](int n) { return std::string(n, '[') + std::string(n, ']'); };
+  auto dotted = [](int n) {
+    std::string k = "a";
+    for (int i = 1; i < n; ++i) k += ".a";
+    return k;
+  };
+  // 64 levels of arrays are a value; 65 are not.
+  const TomlDocument doc = parse_toml("a = " + nested(64) + "\n", "x.toml");
+  const TomlValue* v = &doc.tables[0].find("a")->value;
+  for (int depth = 1; depth < 64; ++depth) {
+    ASSERT_EQ(v->array.size(), 1u) << depth;
+    v = &v->array[0];
+  }
+  EXPECT_EQ(v->kind, TomlValue::Kind::Array);
+  EXPECT_TRUE(v->array.empty());
+  const std::string too_deep = "arrays and inline tables nested more than 64 levels deep";
+  EXPECT_NE(parse_error("a = 1\nb = " + nested(65) + "\n").find("x.toml:2: " + too_deep),
+            std::string::npos);
+  EXPECT_NE(parse_error("a = " + nested(30000) + "\n").find("x.toml:1: " + too_deep),
+            std::string::npos);
+  EXPECT_NE(parse_error("a = " + std::string(30000, '{')).find("nested more than 64"),
+            std::string::npos);
+  const std::string key = dotted(100000);
+  for (const std::string& text :
+       {key + " = 1\n", "[" + key + "]\n", "[[" + key + "]]\n", "a = {" + key + " = 1}\n"}) {
+    EXPECT_NE(parse_error(text).find("x.toml:1: a key or table name with more than 64 dotted "
+                                     "parts"),
+              std::string::npos)
+        << text.substr(0, 20);
+  }
+  EXPECT_THROW(parse_toml_value(nested(100), "--set a.b=..."), Error);
+  // Brackets, dots and quotes inside strings and comments are text, not structure.
+  const std::string brackets = std::string(100, '[') + std::string(100, '.');
+  const TomlDocument quoted = parse_toml(
+      "a = \"" + brackets + "\\\"\"  # " + brackets + "\n" +    // a = "...\""  # ...
+      "b = '" + brackets + "'\n" +                            // b = '...'
+      "c = \"\"\"\n" + brackets + "\"\"\"\"\"\n" +            // c = """\n...""""" (ends in "")
+      "d = '''" + brackets + "''''\n" +                       // d = '''...'''' (ends in ')
+      "e = [1.5, 2.5, 3.5]\n",
+      "x.toml");
+  EXPECT_EQ(quoted.tables[0].find("a")->value.string, brackets + "\"");
+  EXPECT_EQ(quoted.tables[0].find("b")->value.string, brackets);
+  EXPECT_EQ(quoted.tables[0].find("c")->value.string, brackets + "\"\"");
+  EXPECT_EQ(quoted.tables[0].find("d")->value.string, brackets + "'");
+  EXPECT_EQ(quoted.tables[0].find("e")->origin, "x.toml:6");
+}
+
+// TOML that the hand-written subset refused and toml++ reads; each means what TOML says.
+TEST(Toml, AcceptsTheRestOfTomlsScalars) {
+  const TomlDocument doc = parse_toml(
+      "\"quoted\" = 1\n"
+      "lit = 'C:\\no\\escapes'\n"
+      "multi = \"\"\"\nline 1\nline 2\"\"\"\n"
+      "hex = 0x1F\n"
+      "oct = 0o17\n"
+      "bin = 0b101\n"
+      "neg_zero = -0.0\n"
+      "mixed = [1, \"x\", [true]]\n",
+      "x.toml");
+  const TomlTable& root = doc.tables[0];
+  EXPECT_EQ(root.find("quoted")->value.integer, 1);
+  EXPECT_EQ(root.find("lit")->value.string, "C:\\no\\escapes");
+  EXPECT_EQ(root.find("multi")->value.string, "line 1\nline 2");
+  EXPECT_EQ(root.find("hex")->value.integer, 31);
+  EXPECT_EQ(root.find("oct")->value.integer, 15);
+  EXPECT_EQ(root.find("bin")->value.integer, 5);
+  EXPECT_EQ(root.find("neg_zero")->value.kind, TomlValue::Kind::Float);
+  EXPECT_TRUE(root.find("mixed")->value.array[2].array[0].boolean);
+  // The line of the key, also after a multi-line value.
+  EXPECT_EQ(root.find("hex")->origin, "x.toml:6");
+}
+
+// toml++ keeps keys sorted; the document keeps the file's order.
+TEST(Toml, TablesAndKeysKeepFileOrder) {
+  const TomlDocument doc =
+      parse_toml("z = 1\nb = 2\n[train]\nlr = 1.0\nepochs = 3\n[data]\nx = 1\n", "x.toml");
+  ASSERT_EQ(doc.tables.size(), 3u);
+  EXPECT_EQ(doc.tables[0].origin, "x.toml:1");
+  EXPECT_EQ(doc.tables[1].name, "train");
+  EXPECT_EQ(doc.tables[1].origin, "x.toml:3");
+  EXPECT_EQ(doc.tables[2].name, "data");
+  EXPECT_EQ(doc.tables[0].entries[0].key, "z");
+  EXPECT_EQ(doc.tables[0].entries[1].key, "b");
+  EXPECT_EQ(doc.tables[1].entries[0].key, "lr");
+  EXPECT_EQ(doc.tables[1].entries[1].key, "epochs");
 }
 
 TEST(Toml, MissingFileIsAnError) {
@@ -153,7 +276,8 @@ TEST(Toml, OverridesReplaceOrAdd) {
 TEST(Toml, MalformedOverridesAreUsageErrors) {
   TomlDocument doc = parse_toml("", "x.toml");
   for (const std::string bad : {"train.epochs", "=5", "train.=5", "a.b.c=1", "train.epochs=five",
-                                "train.epochs=5 6"}) {
+                                "train.epochs=5 6", "train.epochs=5\nx = 6", "train.epochs=5\n[t]",
+                                "train.epochs={a = 1}", "train.epochs=1979-05-27"}) {
     EXPECT_THROW(apply_toml_override(doc, bad), UsageError) << bad;
   }
   try {
