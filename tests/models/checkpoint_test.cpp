@@ -71,6 +71,51 @@ TEST(Checkpoint, RoundTripGivesIdenticalOutputsInEitherVariant) {
   }
 }
 
+// The layout write_model had before family options and joint layouts (liftkit 0.1, commit
+// 3ca1251): family, the four VideoPose3D keys, the joint counts and the weights. Such
+// checkpoints must keep loading, for eval and for --resume.
+TEST(Checkpoint, ReadsCheckpointsWrittenBeforeFamilyOptions) {
+  const ModelConfig cfg = small_config({3, 3}, /*causal=*/true, /*dropout=*/0.3);
+  auto original = make_model(cfg, Variant::Training);
+  test::randomise_batch_norms(*original, 5);
+  torch::serialize::OutputArchive out;
+  out.write("model/config/family", c10::IValue(std::string("videopose3d")));
+  out.write("model/config/filter_widths", c10::IValue(std::vector<int64_t>{3, 3}));
+  out.write("model/config/channels", c10::IValue(int64_t{16}));
+  out.write("model/config/dropout", c10::IValue(0.3));
+  out.write("model/config/causal", c10::IValue(true));
+  out.write("model/config/num_joints_in", c10::IValue(int64_t{5}));
+  out.write("model/config/num_joints_out", c10::IValue(int64_t{4}));
+  torch::serialize::OutputArchive weights;
+  original->save(weights);
+  out.write("model/weights", weights);
+
+  torch::serialize::InputArchive in;
+  load_bytes(in, save_bytes(out));
+  const ModelConfig read = read_model_config(in);
+  EXPECT_TRUE(read == cfg) << describe(read) << " vs " << describe(cfg);
+  EXPECT_TRUE(read.joints.parents.empty());
+  auto restored = make_model(read, Variant::Dense);
+  read_model_weights(in, restored);
+  auto dense = make_model(cfg, Variant::Dense);
+  ASSERT_TRUE(test::copy_state(*original, *dense));
+  restored->eval();
+  dense->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor x = random_input(2, 30, cfg, 6);
+  EXPECT_TRUE(torch::equal(restored->forward(x), dense->forward(x)));
+}
+
+TEST(Checkpoint, UnknownFamilyIsAClearError) {
+  torch::serialize::OutputArchive out;
+  out.write("model/config/family", c10::IValue(std::string("transformer9000")));
+  torch::serialize::InputArchive in;
+  load_bytes(in, save_bytes(out));
+  const std::string msg = error_of([&] { read_model_config(in); });
+  EXPECT_NE(msg.find("transformer9000"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("gcn_attention"), std::string::npos) << msg;
+}
+
 TEST(Checkpoint, MissingConfigKeyIsAClearError) {
   torch::serialize::OutputArchive out;
   out.write("model/config/family", c10::IValue(std::string("videopose3d")));

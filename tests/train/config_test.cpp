@@ -3,6 +3,9 @@
 // loads every shipped config in configs/.
 #include <gtest/gtest.h>
 
+#include <fmt/format.h>
+
+#include <algorithm>
 #include <filesystem>
 
 #include "data/error.h"
@@ -185,6 +188,49 @@ TEST(Config, ResolvedTomlRoundTrips) {
   EXPECT_EQ(back.data.synth.subjects, c.data.synth.subjects);
   EXPECT_EQ(back.train.lr, c.train.lr);
   EXPECT_EQ(back.train.seed, c.train.seed);
+}
+
+// [model] holds exactly its family's keys (models/options.h): the valid-key list is the
+// family's, and every key can be set from a file or with --set.
+TEST(Config, ModelKeysAreTheFamilysOwn) {
+  const std::string wrong = config_error("[model]\nfamily = \"gcn_attention\"\nfilter_widths = [3, 3]\n");
+  EXPECT_NE(wrong.find("run.toml:3: unknown key 'filter_widths' in [model]; valid keys: family, channels, "
+                       "dropout, skeleton, intrinsic, attention, negative_slope, intrinsic_init"),
+            std::string::npos)
+      << wrong;
+  const std::string unknown = config_error("[model]\nfamily = \"gcn\"\n");
+  EXPECT_NE(unknown.find("run.toml:2: model.family 'gcn' is not a known family; known families: "
+                         "videopose3d, graph_attention, gcn_attention"),
+            std::string::npos)
+      << unknown;
+  for (const std::string& family : models::model_families()) {
+    // Flip every field away from its default through --set, read it back, write it out.
+    TomlDocument doc = parse_toml("[model]\nfamily = \"" + family + "\"\n", "run.toml");
+    RunConfig defaults = config_from_toml(doc);
+    std::vector<std::string> changed;
+    models::for_each_field(defaults.model.options, [&](const char* key, const auto& value, const char*, auto) {
+      using T = std::decay_t<decltype(value)>;
+      std::string v;
+      if constexpr (std::is_same_v<T, bool>) v = value ? "false" : "true";
+      else if constexpr (std::is_same_v<T, int64_t>) v = std::to_string(value * 2);
+      else if constexpr (std::is_same_v<T, double>) v = fmt::format("{}", value / 2 + 0.01);
+      else v = "[3, 5, 3]";
+      if (std::string(key) == "attention_layers") v = "[1]";
+      changed.push_back(std::string(key) + "=" + v);
+      apply_toml_override(doc, "model." + changed.back());
+    });
+    const RunConfig c = config_from_toml(doc);
+    const auto fields = models::describe_fields(c.model.options);
+    ASSERT_EQ(fields.size(), changed.size()) << family;
+    for (size_t i = 0; i < fields.size(); ++i) {
+      std::string want = changed[i];
+      want.erase(std::remove(want.begin(), want.end(), ' '), want.end());
+      EXPECT_EQ(fields[i], want) << family;
+    }
+    EXPECT_TRUE(c.model != defaults.model) << family;
+    const RunConfig back = config_from_toml(parse_toml(config_to_toml(c), "resolved.toml"));
+    EXPECT_TRUE(back.model == c.model) << family;
+  }
 }
 
 TEST(Config, ShippedConfigsLoad) {
