@@ -76,11 +76,12 @@ class TrainEvalTest(unittest.TestCase):
 
         # A tiny model on S1 (train) and S9 (validation). One intra-op thread everywhere,
         # so that runs in separate processes can be compared bit for bit.
-        def train(out, epochs, *extra, config="smoke", shorthand=False):
+        def train(out, epochs, *extra, config="smoke", shorthand=False, channels=32):
             split = (["--subjects-train", "S1", "--subjects-test", "S9"] if shorthand else
                      ["--set", 'data.subjects_train=["S1"]', "--set", 'data.subjects_test=["S9"]'])
             return ["--threads", "1", "train", "--config", config, "--data", cls.data,
-                    "--out", out, "--set", f"train.epochs={epochs}", "--set", "model.channels=32",
+                    "--out", out, "--set", f"train.epochs={epochs}",
+                    "--set", f"model.channels={channels}", "--set", "train.batch_size=256",
                     *split, *extra]
 
         def evaluate(checkpoint, *extra, subjects="S9"):
@@ -129,6 +130,13 @@ class TrainEvalTest(unittest.TestCase):
             "train_b": train(cls.run_b, 3, "--stop-after", "2", shorthand=True),
             "eval_not_checkpoint": evaluate(cls.not_checkpoint),
             "eval_hdf5_checkpoint": evaluate(cls.data),
+            # The two attention families, tiny, on two actions: one epoch each.
+            "train_ga": train(cls.path("run_ga"), 1, "--set", 'data.actions=["Walking","Sitting"]',
+                              config="graph_attention_27f", channels=16),
+            "train_gcn": train(cls.path("run_gcn"), 1, "--set", 'data.actions=["Walking","Sitting"]',
+                               config="gcn_attention_27f", channels=16),
+            "gcn_bad_key": train(cls.path("never6"), 1, "--set", "model.filter_widths=[3,3]",
+                                 config="gcn_attention_27f"),
         }))
         cls.b_after_1 = read_metrics(cls.run_b) if os.path.exists(
             os.path.join(cls.run_b, "metrics.csv")) else None
@@ -150,6 +158,11 @@ class TrainEvalTest(unittest.TestCase):
         cls.json_b = t("b.json")
         cls.r.update(run_all({
             "eval_b": evaluate(os.path.join(cls.run_b, "last.pt"), "--json", cls.json_b),
+            "eval_ga": evaluate(os.path.join(cls.path("run_ga"), "best.pt"), "--json",
+                                cls.path("ga.json"), "--save-predictions", cls.path("ga.h5"),
+                                "--actions", "Walking,Sitting"),
+            "eval_gcn": evaluate(os.path.join(cls.path("run_gcn"), "best.pt"), "--json",
+                                 cls.path("gcn.json"), "--actions", "Walking,Sitting"),
         }))
 
     @classmethod
@@ -201,6 +214,30 @@ class TrainEvalTest(unittest.TestCase):
         self.assertEqual(fields_of["graph_attention_27f_attention_only"]["intrinsic"], "false")
         self.assertEqual(fields_of["gcn_attention_27f_no_skeleton"]["skeleton"], "false")
         self.assertNotIn("filter_widths", fields_of["gcn_attention_27f"])
+
+    # ---- the attention families ----
+
+    def test_attention_families_train_and_evaluate(self):
+        for family, name in [("graph_attention", "ga"), ("gcn_attention", "gcn")]:
+            with self.subTest(family=family):
+                t, e = self.r["train_" + name], self.r["eval_" + name]
+                self.assert_exit(t, 0)
+                self.assert_exit(e, 0)
+                self.assertIn(family + " ", t.stdout)
+                self.assertEqual(set(os.listdir(self.path("run_" + name))), RUN_FILES)
+                report = self.load_json(self.path(name + ".json"))
+                self.assertEqual(report["model"], family + "-27f")
+                self.assertEqual(report["parameters"], reported_parameters(t.stdout))
+                self.assertEqual(sorted(report["actions"]), ["Sitting", "SittingDown", "Walking"])  # prefixes
+                for group in report["actions"].values():
+                    self.assertTrue(math.isfinite(group["mpjpe"]) and group["mpjpe"] > 0)
+                self.assertIn("MPJPE", e.stdout)
+        self.assertTrue(os.path.getsize(self.path("ga.h5")) > 0)
+
+    def test_family_keys_are_checked(self):
+        r = self.r["gcn_bad_key"]
+        self.assert_exit(r, 2)
+        self.assertIn("unknown key 'filter_widths' in [model]; valid keys: family, channels", r.stderr)
 
     # ---- train ----
 
