@@ -3,6 +3,7 @@ add_executable(liftkit
   data_commands.cpp
   train_commands.cpp
   eval_commands.cpp
+  experiment_commands.cpp
 )
 target_link_libraries(liftkit PRIVATE liftkit_data liftkit_models CLI11::CLI11 fmt::fmt
                       nlohmann_json::nlohmann_json liftkit_warnings liftkit_include)
@@ -12,4 +13,5 @@ endif()
 if(TARGET liftkit_eval)
   target_link_libraries(liftkit PRIVATE liftkit_eval)
 endif()
+target_link_libraries(liftkit PRIVATE liftkit_experiments)
 liftkit_use_torch(liftkit)

@@ -22,5 +22,7 @@ void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command
 void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
 // `liftkit eval`.
 void register_eval_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
+// `liftkit experiment run`.
+void register_experiment_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
 
 }  // namespace liftkit::cli

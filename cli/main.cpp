@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
   liftkit::cli::register_data_commands(app, *bench, commands);
   liftkit::cli::register_train_commands(app, *bench, commands);
   liftkit::cli::register_eval_commands(app, *bench, commands);
+  liftkit::cli::register_experiment_commands(app, *bench, commands);
 
   try {
     app.parse(argc, argv);

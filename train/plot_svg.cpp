@@ -141,9 +141,9 @@ std::string line_plot_svg(const LinePlot& plot) {
     flush();
   }
   // Legend, top right inside the plot area.
-  const double lx = kLeft + pw - 170, ly = kTop + 10;
-  os << "<rect x=\"" << num(lx) << "\" y=\"" << num(ly) << "\" width=\"160\" height=\""
-     << num(8 + 18.0 * plot.series.size()) << "\" fill=\"white\" stroke=\"#999999\"/>\n";
+  const double lx = kLeft + pw - plot.legend_width - 10, ly = kTop + 10;
+  os << "<rect x=\"" << num(lx) << "\" y=\"" << num(ly) << "\" width=\"" << plot.legend_width
+     << "\" height=\"" << num(8 + 18.0 * plot.series.size()) << "\" fill=\"white\" stroke=\"#999999\"/>\n";
   for (size_t i = 0; i < plot.series.size(); ++i) {
     const auto& s = plot.series[i];
     const double y = ly + 16 + 18.0 * i;
@@ -166,6 +166,36 @@ std::string loss_curve_svg(const std::vector<double>& train_mm, const std::vecto
   for (size_t i = 0; i < train_mm.size(); ++i) plot.x.push_back(static_cast<double>(i + 1));
   plot.series.push_back(PlotSeries{"train (MPJPE loss)", train_mm, "#1f77b4", true});
   plot.series.push_back(PlotSeries{"validation MPJPE", val_mm, "#ff7f0e", false});
+  return line_plot_svg(plot);
+}
+
+std::string loss_curves_svg(const std::vector<LossCurve>& runs) {
+  // Matplotlib's "tab10" colours: distinct, and readable on white.
+  static const char* const kColors[] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
+                                        "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"};
+  size_t epochs = 0, longest_label = 0;
+  for (const auto& r : runs) {
+    LIFTKIT_ASSERT(r.train_mm.size() == r.val_mm.size(), "one value per epoch: " + r.label);
+    epochs = std::max(epochs, r.train_mm.size());
+    longest_label = std::max(longest_label, r.label.size());
+  }
+  LIFTKIT_ASSERT(epochs > 0, "loss curves need at least one epoch");
+  LinePlot plot;
+  plot.title = "Loss curves";
+  plot.x_label = "epoch";
+  plot.y_label = "MPJPE (mm)";
+  // About 7 px per character at 12 px sans-serif, after the 44 px of line sample.
+  plot.legend_width = std::max(160.0, 52 + 7.0 * static_cast<double>(longest_label + 6));
+  for (size_t i = 0; i < epochs; ++i) plot.x.push_back(static_cast<double>(i + 1));
+  for (size_t i = 0; i < runs.size(); ++i) {
+    const std::string color = kColors[i % (sizeof kColors / sizeof kColors[0])];
+    auto padded = [&](std::vector<double> y) {  // shorter runs leave a gap at the end
+      y.resize(epochs, NAN);
+      return y;
+    };
+    plot.series.push_back(PlotSeries{runs[i].label + " train", padded(runs[i].train_mm), color, true});
+    plot.series.push_back(PlotSeries{runs[i].label + " val", padded(runs[i].val_mm), color, false});
+  }
   return line_plot_svg(plot);
 }
 

@@ -1,4 +1,5 @@
-// Hand-written SVG line plots (axes, ticks, labels, legend), for the loss curve of a run.
+// Hand-written SVG line plots (axes, ticks, labels, legend), for the loss curve of a run
+// and the overlaid curves of an experiment's runs.
 #pragma once
 
 #include <string>
@@ -18,6 +19,7 @@ struct LinePlot {
   std::string x_label, y_label;
   std::vector<double> x;           // shared by every series, increasing
   std::vector<PlotSeries> series;  // each with x.size() values
+  double legend_width = 160;       // px; wide enough for ~18 characters
 };
 
 // "Nice" tick positions (steps of 1, 2 or 5 x 10^k) covering [lo, hi], about `target` of
@@ -29,5 +31,17 @@ std::string line_plot_svg(const LinePlot& plot);
 
 // The run's loss curve: training MPJPE and validation MPJPE per epoch, mm.
 std::string loss_curve_svg(const std::vector<double>& train_mm, const std::vector<double>& val_mm);
+
+// One run's curves, per epoch from epoch 1, mm.
+struct LossCurve {
+  std::string label;              // the run, e.g. "VideoPose3D"
+  std::vector<double> train_mm;   // training MPJPE (the loss)
+  std::vector<double> val_mm;     // validation MPJPE, as many values as train_mm
+};
+
+// Several runs' curves overlaid: one colour per run, training dashed and validation solid,
+// legend entries "<label> train" and "<label> val". Runs may differ in length (x runs to
+// the longest). Needs at least one run with at least one epoch.
+std::string loss_curves_svg(const std::vector<LossCurve>& runs);
 
 }  // namespace liftkit::train

@@ -3,3 +3,5 @@ add_test(NAME cli COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.
                           $<TARGET_FILE:liftkit>)
 add_test(NAME train_eval COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_train_eval.py
                                  $<TARGET_FILE:liftkit>)
+add_test(NAME experiment COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_experiment.py
+                                 $<TARGET_FILE:liftkit>)

@@ -55,5 +55,21 @@ TEST(Plot, OneEpochStillDraws) {
   EXPECT_EQ(svg.find("inf"), std::string::npos);
 }
 
+TEST(Plot, LossCurvesOverlayOneColourPerRun) {
+  const std::string svg = loss_curves_svg({{"VideoPose3D", {100, 80, 60}, {110, 90, 70}},
+                                           {"+ graph attention", {90, 70}, {95, 75}}});
+  for (const char* label : {">VideoPose3D train</text>", ">VideoPose3D val</text>",
+                            ">+ graph attention train</text>", ">+ graph attention val</text>"})
+    EXPECT_NE(svg.find(label), std::string::npos) << label;
+  // Train dashed and validation solid per run; the shorter run just ends early.
+  EXPECT_EQ(count(svg, "<polyline"), 4);
+  EXPECT_EQ(count(svg, "<circle"), 10);
+  EXPECT_EQ(count(svg, "stroke-dasharray"), 4);  // two polylines, two legend samples
+  EXPECT_EQ(count(svg, "fill=\"#1f77b4\""), 6);  // run 1's dots
+  EXPECT_EQ(count(svg, "fill=\"#ff7f0e\""), 4);  // run 2's dots
+  EXPECT_NE(svg.find(">3</text>"), std::string::npos);
+  EXPECT_EQ(svg.find("nan"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace liftkit::train

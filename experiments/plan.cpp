@@ -1,0 +1,213 @@
+// Plan files -> resolved run configs (see plan.h). Every problem names the plan's file:line;
+// a plan's overrides keep that origin all the way into the config reader's messages.
+#include "experiments/plan.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <map>
+
+#include "data/error.h"
+#include "train/model_table.h"
+#include "train/toml.h"
+
+namespace liftkit::experiments {
+namespace {
+
+namespace fs = std::filesystem;
+using train::TomlEntry;
+using train::TomlTable;
+using train::TomlValue;
+
+const std::vector<std::string> kRootKeys{"description", "runs"};
+const std::vector<std::string> kSharedKeys{"set"};
+const std::vector<std::string> kRunKeys{"config", "label", "set"};
+
+[[noreturn]] void fail(const std::string& where, const std::string& what) {
+  throw Error(where + ": " + what);
+}
+
+void check_keys(const TomlTable& table, const std::vector<std::string>& valid, const std::string& what) {
+  for (const auto& e : table.entries)
+    if (std::find(valid.begin(), valid.end(), e.key) == valid.end())
+      fail(e.origin,
+           fmt::format("unknown key '{}' in {}; valid keys: {}", e.key, what, fmt::join(valid, ", ")));
+}
+
+std::string string_of(const TomlEntry& e) {
+  if (e.value.kind != TomlValue::Kind::String)
+    fail(e.origin, fmt::format("{} must be a string, got {}", e.key, train::kind_name(e.value.kind)));
+  return e.value.string;
+}
+
+std::vector<std::string> strings_of(const TomlEntry& e, const char* example) {
+  const auto bad = [&] {
+    fail(e.origin, fmt::format("{} must be an array of strings, e.g. {}", e.key, example));
+  };
+  if (e.value.kind != TomlValue::Kind::Array) bad();
+  std::vector<std::string> out;
+  for (const auto& item : e.value.array) {
+    if (item.kind != TomlValue::Kind::String) bad();
+    out.push_back(item.string);
+  }
+  return out;
+}
+
+// Run names become directory names: keep them to what a bare TOML key allows.
+bool is_run_name(const std::string& s) {
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](char c) {
+    return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' || c == '-';
+  });
+}
+
+// apply_toml_override, with the plan's file:line as the origin of what it sets, so that an
+// unknown key or bad value in a plan's `set` is reported there (and as a data error).
+void apply_plan_override(train::TomlDocument& doc, const std::string& assignment, const std::string& where) {
+  const std::string cli_origin = "--set " + assignment;
+  try {
+    train::apply_toml_override(doc, assignment);
+  } catch (const Error& e) {
+    std::string message = e.what();
+    if (message.rfind(cli_origin, 0) == 0) message = assignment + message.substr(cli_origin.size());
+    fail(where, message);
+  }
+  const std::string origin = where + " (set " + assignment + ")";
+  for (auto& t : doc.tables) {
+    if (t.origin == cli_origin) t.origin = origin;
+    for (auto& e : t.entries)
+      if (e.origin == cli_origin) e.origin = origin;
+  }
+}
+
+// A shipped name first (configs_dir/NAME[.toml]), then a path relative to the plan, then
+// one relative to the working directory.
+std::string resolve_config(const TomlEntry& entry, const std::string& plan_dir,
+                           const std::string& configs_dir) {
+  const std::string name = string_of(entry);
+  std::error_code ec;
+  std::vector<fs::path> candidates;
+  if (name.find('/') == std::string::npos && !configs_dir.empty())
+    candidates = {fs::path(configs_dir) / name, fs::path(configs_dir) / (name + ".toml")};
+  if (!name.empty() && name[0] != '/') candidates.push_back(fs::path(plan_dir) / name);
+  for (const auto& c : candidates)
+    if (fs::is_regular_file(c, ec)) return c.lexically_normal().string();
+  try {
+    return train::resolve_config_path(name, configs_dir);
+  } catch (const UsageError& e) {
+    fail(entry.origin, std::string("config ") + e.what());
+  }
+}
+
+// Keys every run of a plan must agree on: one table compares like with like. synth.* only
+// matters without a data file.
+bool is_shared_key(const std::string& key, bool synthetic) {
+  return key.rfind("data.", 0) == 0 || (synthetic && key.rfind("synth.", 0) == 0) || key == "train.seed" ||
+         key == "train.epochs";
+}
+
+void check_runs_agree(const Plan& plan) {
+  if (plan.runs.empty()) return;
+  const PlanRun& first = plan.runs.front();
+  std::map<std::string, std::string> reference;
+  for (auto& [key, value] : flatten_config(first.config)) reference[key] = value;
+  for (size_t i = 1; i < plan.runs.size(); ++i) {
+    const PlanRun& run = plan.runs[i];
+    for (const auto& [key, value] : flatten_config(run.config)) {
+      if (!is_shared_key(key, first.config.data.path.empty()) || reference[key] == value) continue;
+      fail(run.origin, fmt::format("run '{}' has {} = {} but run '{}' ({}) has {}; the runs of a plan "
+                                   "share data.*, synth.*, train.seed and train.epochs (set them in "
+                                   "[shared] or with --set)",
+                                   run.name, key, value, first.name, first.origin, reference[key]));
+    }
+  }
+}
+
+}  // namespace
+
+std::vector<std::pair<std::string, std::string>> flatten_config(const train::RunConfig& config) {
+  const train::TomlDocument doc = train::parse_toml(train::config_to_toml(config), "resolved config");
+  std::vector<std::pair<std::string, std::string>> out;
+  for (const auto& t : doc.tables)
+    for (const auto& e : t.entries)
+      out.emplace_back(t.name.empty() ? e.key : t.name + "." + e.key, train::format_toml_value(e.value));
+  return out;
+}
+
+Plan load_plan(const std::string& path, const PlanOverrides& overrides) {
+  const train::TomlDocument doc = train::read_toml_file(path);
+  Plan plan;
+  plan.path = path;
+  const TomlTable& root = doc.tables.at(0);
+  check_keys(root, kRootKeys, "the plan's top level");
+  if (const TomlEntry* e = root.find("description")) plan.description = string_of(*e);
+  const TomlEntry* runs_entry = root.find("runs");
+  if (!runs_entry)
+    fail(path, "no runs; expected a top-level runs = [\"name\", ...] naming one [name] table per run");
+  const std::vector<std::string> names = strings_of(*runs_entry, "runs = [\"vp3d\", \"gcn\"]");
+  if (names.empty()) fail(runs_entry->origin, "runs is empty; expected at least one run name");
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (!is_run_name(names[i]) || names[i] == "shared")
+      fail(runs_entry->origin, fmt::format("'{}' is not a valid run name: expected letters, digits, '_' "
+                                           "and '-' (and not 'shared')", names[i]));
+    const auto previous = names.begin() + static_cast<std::ptrdiff_t>(i);
+    if (std::find(names.begin(), previous, names[i]) != previous)
+      fail(runs_entry->origin, fmt::format("run '{}' is listed twice", names[i]));
+    if (!doc.find(names[i]))
+      fail(runs_entry->origin, fmt::format("run '{}' has no [{}] table with its config", names[i], names[i]));
+  }
+  for (size_t i = 1; i < doc.tables.size(); ++i) {
+    const TomlTable& t = doc.tables[i];
+    if (t.name != "shared" && std::find(names.begin(), names.end(), t.name) == names.end())
+      fail(t.origin, fmt::format("table [{}] is neither [shared] nor a run listed in runs ({}); valid "
+                                 "tables: shared, {}", t.name, runs_entry->origin, fmt::join(names, ", ")));
+  }
+
+  std::vector<std::string> shared_sets;
+  std::string shared_origin;
+  if (const TomlTable* shared = doc.find("shared")) {
+    check_keys(*shared, kSharedKeys, "[shared]");
+    if (const TomlEntry* e = shared->find("set")) {
+      shared_sets = strings_of(*e, "set = [\"train.epochs=60\"]");
+      shared_origin = e->origin;
+    }
+  }
+  std::string configs_dir = overrides.configs_dir;
+  if (configs_dir.empty()) {
+    try {
+      configs_dir = train::find_configs_dir();
+    } catch (const Error&) {
+      // No shipped configs: bare names fail with a clear message in resolve_config.
+    }
+  }
+  const std::string plan_dir = fs::path(path).parent_path().string();
+
+  for (const auto& name : names) {
+    const TomlTable& t = *doc.find(name);
+    check_keys(t, kRunKeys, "[" + name + "]");
+    PlanRun run;
+    run.name = name;
+    run.origin = t.origin;
+    run.label = name;
+    if (const TomlEntry* e = t.find("label")) run.label = string_of(*e);
+    const TomlEntry* config = t.find("config");
+    if (!config) fail(t.origin, fmt::format("[{}] has no config; expected config = \"videopose3d_27f\" (a "
+                                            "shipped name) or a config file's path", name));
+    run.config_path = resolve_config(*config, plan_dir, configs_dir);
+
+    train::TomlDocument config_doc = train::read_toml_file(run.config_path);
+    for (const auto& s : shared_sets) apply_plan_override(config_doc, s, shared_origin);
+    if (const TomlEntry* e = t.find("set"))
+      for (const auto& s : strings_of(*e, "set = [\"model.channels=512\"]"))
+        apply_plan_override(config_doc, s, e->origin);
+    for (const auto& s : overrides.sets) train::apply_toml_override(config_doc, s);
+    run.config = train::config_from_toml(config_doc);
+    if (!overrides.data_path.empty()) run.config.data.path = overrides.data_path;
+    plan.runs.push_back(std::move(run));
+  }
+  check_runs_agree(plan);
+  return plan;
+}
+
+}  // namespace liftkit::experiments

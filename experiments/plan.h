@@ -1,0 +1,57 @@
+// Experiment plans: a TOML file naming the runs of one ablation table (a shipped config,
+// a row label and --set overrides each), resolved into one RunConfig per run.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "train/config.h"
+
+namespace liftkit::experiments {
+
+// A plan file, in the one-level TOML of train/toml.h (see experiments/table_3_3.toml):
+//
+//   description = "Table 3.3: VideoPose3D vs GCNAttention"   # optional
+//   runs = ["vp3d", "gcn"]          # the table's rows, in order; each names a table below
+//
+//   [shared]                        # optional: overrides for every run, applied first
+//   set = ["train.epochs=60"]
+//
+//   [vp3d]                          # one table per run; its name is its directory
+//   config = "videopose3d_27f"      # a shipped name, or a path (relative to the plan first)
+//   label = "VideoPose3D"           # the row's text (default: the run's name)
+//   set = ["model.channels=1024"]   # optional: this run's overrides, applied second
+struct PlanRun {
+  std::string name;         // table name and directory: letters, digits, '_' and '-'
+  std::string label;        // row text in the tables
+  std::string config_path;  // the resolved config file
+  std::string origin;       // "plan.toml:12" of its [table]
+  train::RunConfig config;  // config file + shared, run and command-line overrides
+};
+
+struct Plan {
+  std::string path;          // the plan file
+  std::string description;
+  std::vector<PlanRun> runs;  // in the order of `runs`
+};
+
+// What the command line adds to every run: --set overrides, applied after the plan's, and
+// --data, which replaces data.path.
+struct PlanOverrides {
+  std::vector<std::string> sets;  // "table.key=value"
+  std::string data_path;          // "" keeps each config's data.path
+  std::string configs_dir;        // where bare config names live; "" = train::find_configs_dir()
+};
+
+// Reads, resolves and checks a plan. Throws liftkit::Error naming "plan:line" and what was
+// expected for a bad plan (unknown keys list the valid ones; unknown tables, missing or
+// repeated runs, a config that does not exist, a bad override) and naming both runs for
+// runs that disagree on data.*, train.seed, train.epochs or, without a data file, synth.*. A
+// malformed command-line override is a liftkit::UsageError, as in `liftkit train`.
+Plan load_plan(const std::string& path, const PlanOverrides& overrides);
+
+// Every key of a resolved config as "table.key" -> TOML value text ("description" for the
+// root), from train::config_to_toml, so that two configs can be compared key by key.
+std::vector<std::pair<std::string, std::string>> flatten_config(const train::RunConfig& config);
+
+}  // namespace liftkit::experiments

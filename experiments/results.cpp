@@ -1,0 +1,211 @@
+// The experiment's tables and files (see results.h), built only from what the runs wrote:
+// eval.json and the training history, so a table can always be traced back to its run.
+#include "experiments/results.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include "data/atomic_file.h"
+#include "data/error.h"
+#include "data/h36m.h"
+#include "train/plot_svg.h"
+
+namespace liftkit::experiments {
+namespace {
+
+using Json = nlohmann::ordered_json;  // keys stay in the order written
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+double number_or_nan(const Json& v) { return v.is_null() ? kNaN : v.get<double>(); }
+Json number_or_null(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
+
+eval::Errors errors_of(const Json& j) {
+  return {number_or_nan(j.at("mpjpe")), number_or_nan(j.at("p_mpjpe")), number_or_nan(j.at("n_mpjpe")),
+          number_or_nan(j.at("mpjve"))};
+}
+
+Json json_of(const eval::Errors& e) {
+  return Json{{"mpjpe", number_or_null(e.mpjpe_mm)},
+              {"p_mpjpe", number_or_null(e.p_mpjpe_mm)},
+              {"n_mpjpe", number_or_null(e.n_mpjpe_mm)},
+              {"mpjve", number_or_null(e.mpjve_mm)}};
+}
+
+// Exact and short: the shortest text that reads back to the same double; "" for NaN.
+std::string exact(double v) { return std::isfinite(v) ? fmt::format("{}", v) : std::string(); }
+
+// RFC 4180: quote a field that holds a comma, quote or line break.
+std::string csv_field(const std::string& s) {
+  if (s.find_first_of(",\"\r\n") == std::string::npos) return s;
+  std::string out = "\"";
+  for (char c : s) out += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return out + "\"";
+}
+
+// Markdown cells cannot hold a bare '|'.
+std::string md_cell(const std::string& s) {
+  std::string out;
+  for (char c : s) out += c == '|' ? std::string("\\|") : std::string(1, c);
+  return out;
+}
+
+std::string mm(double v) { return std::isfinite(v) ? fmt::format("{:.1f}", v) : "-"; }
+
+// Millions to two decimals as papers print them ("8.56M"); counts too small for that (tiny
+// test models) exactly.
+std::string parameter_count(int64_t n) {
+  return n >= 10000 ? fmt::format("{:.2f}M", static_cast<double>(n) * 1e-6) : std::to_string(n);
+}
+
+const char* plural(int64_t n) { return n == 1 ? "" : "s"; }
+
+}  // namespace
+
+const GroupResult* RunResult::find(const std::string& group) const {
+  for (const auto& g : groups)
+    if (g.group == group) return &g;
+  return nullptr;
+}
+
+void read_eval_json(const std::string& path, RunResult& run) {
+  std::ifstream in(path);
+  if (!in) throw Error(path + ": cannot read the run's evaluation");
+  try {
+    const Json j = Json::parse(in);
+    run.model = j.at("model").get<std::string>();
+    run.parameters = j.at("parameters").get<int64_t>();
+    run.receptive_field = j.at("receptive_field").get<int64_t>();
+    run.tta = j.at("tta").get<bool>();
+    run.groups.clear();
+    for (const auto& [group, values] : j.at("actions").items())
+      run.groups.push_back(GroupResult{group, values.at("frames").get<int64_t>(), errors_of(values)});
+    run.average = errors_of(j.at("average"));
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(path + ": not an evaluation written by liftkit eval (" + e.what() + ")");
+  }
+}
+
+double median(std::vector<double> values) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const size_t n = values.size();
+  return n % 2 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
+}
+
+std::string markdown_table(const ExperimentResults& results, double eval::Errors::*metric,
+                           const std::string& metric_name) {
+  const auto groups = data::h36m_action_types();
+  const auto shorts = data::h36m_action_short_names();
+  LIFTKIT_ASSERT(groups.size() == shorts.size(), "h36m action names and short names differ");
+
+  std::vector<std::vector<std::string>> rows;  // header first
+  rows.push_back({"Method"});
+  for (const auto& s : shorts) rows[0].push_back(s);
+  rows[0].insert(rows[0].end(), {"Avg", "Parameters"});
+  bool tta = true;
+  for (const auto& run : results.runs) {
+    std::vector<std::string> row{md_cell(run.label)};
+    for (const auto& group : groups) {
+      const GroupResult* g = run.find(group);
+      row.push_back(g ? mm(g->errors.*metric) : "-");
+    }
+    row.push_back(mm(run.average.*metric));
+    row.push_back(parameter_count(run.parameters));
+    rows.push_back(std::move(row));
+    tta = tta && run.tta;
+  }
+  std::vector<size_t> widths(rows[0].size(), 3);  // "---"
+  for (const auto& row : rows)
+    for (size_t i = 0; i < row.size(); ++i) widths[i] = std::max(widths[i], row[i].size());
+
+  std::string out = fmt::format(
+      "{}{} in mm on {} after {} epoch{}, {} test-time flip augmentation; parameters in millions.\n\n",
+      results.description.empty() ? "" : results.description + ". ", metric_name,
+      fmt::join(results.subjects_test, ", "), results.epochs, plural(results.epochs),
+      tta ? "with" : "without");
+  auto line = [&](const std::vector<std::string>& cells) {
+    for (size_t i = 0; i < cells.size(); ++i)
+      out += fmt::format(i == 0 ? "| {:<{}} " : "| {:>{}} ", cells[i], widths[i]);
+    out += "|\n";
+  };
+  line(rows[0]);
+  std::vector<std::string> rule;
+  for (size_t i = 0; i < widths.size(); ++i)
+    rule.push_back(i == 0 ? ":" + std::string(widths[i] - 1, '-') : std::string(widths[i] - 1, '-') + ":");
+  line(rule);
+  for (size_t r = 1; r < rows.size(); ++r) line(rows[r]);
+  return out;
+}
+
+std::string results_csv(const ExperimentResults& results) {
+  std::string out =
+      "run,label,group,frames,mpjpe_mm,p_mpjpe_mm,n_mpjpe_mm,mpjve_mm,parameters,epochs,train_seconds,"
+      "samples_per_s\n";
+  for (const auto& run : results.runs) {
+    auto row = [&](const std::string& group, int64_t frames, const eval::Errors& e) {
+      out += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{}\n", csv_field(run.name), csv_field(run.label),
+                         csv_field(group), frames, exact(e.mpjpe_mm), exact(e.p_mpjpe_mm),
+                         exact(e.n_mpjpe_mm), exact(e.mpjve_mm), run.parameters, run.train_mm.size(),
+                         exact(run.train_seconds), exact(run.samples_per_s));
+    };
+    int64_t frames = 0;
+    for (const auto& g : run.groups) {
+      row(g.group, g.frames, g.errors);
+      frames += g.frames;
+    }
+    row("Avg", frames, run.average);
+  }
+  return out;
+}
+
+std::string results_json(const ExperimentResults& results) {
+  Json runs = Json::array();
+  for (const auto& run : results.runs) {
+    Json actions = Json::object();
+    for (const auto& g : run.groups) {
+      Json a{{"frames", g.frames}};
+      a.update(json_of(g.errors));
+      actions[g.group] = std::move(a);
+    }
+    runs.push_back(Json{{"name", run.name},
+                        {"label", run.label},
+                        {"config", run.config_path},
+                        {"epochs", run.train_mm.size()},
+                        {"train_seconds", run.train_seconds},
+                        {"samples_per_s", run.samples_per_s},
+                        {"model", run.model},
+                        {"parameters", run.parameters},
+                        {"receptive_field", run.receptive_field},
+                        {"tta", run.tta},
+                        {"actions", std::move(actions)},
+                        {"average", json_of(run.average)}});
+  }
+  const Json j{{"description", results.description},
+               {"plan", results.plan_path},
+               {"subjects_test", results.subjects_test},
+               {"epochs", results.epochs},
+               {"runs", std::move(runs)}};
+  return j.dump(2, ' ', /*ensure_ascii=*/false, Json::error_handler_t::replace) + "\n";
+}
+
+void write_results(const ExperimentResults& results, const std::string& dir) {
+  data::write_text_atomically(dir + "/mpjpe.md", markdown_table(results, &eval::Errors::mpjpe_mm,
+                                                                "MPJPE (Protocol #1)"));
+  data::write_text_atomically(dir + "/p_mpjpe.md", markdown_table(results, &eval::Errors::p_mpjpe_mm,
+                                                                  "P-MPJPE (Protocol #2)"));
+  data::write_text_atomically(dir + "/results.csv", results_csv(results));
+  data::write_text_atomically(dir + "/results.json", results_json(results));
+  std::vector<train::LossCurve> curves;
+  for (const auto& run : results.runs) curves.push_back({run.label, run.train_mm, run.val_mm});
+  data::write_text_atomically(dir + "/loss.svg", train::loss_curves_svg(curves));
+}
+
+}  // namespace liftkit::experiments

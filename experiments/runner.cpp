@@ -1,0 +1,135 @@
+// The plan runner (see runner.h): per run, what its directory says is left to do (train,
+// resume, evaluate or nothing), then the experiment's tables from every run's files.
+#include "experiments/runner.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <filesystem>
+#include <map>
+#include <optional>
+
+#include "data/error.h"
+#include "eval/evaluate.h"
+#include "eval/report.h"
+#include "models/model.h"
+#include "train/checkpoint.h"
+#include "train/trainer.h"
+
+namespace liftkit::experiments {
+namespace {
+
+namespace fs = std::filesystem;
+
+// The epochs a run directory holds: 0 without last.pt. Throws liftkit::UsageError when its
+// last.pt was trained with another config than `wanted` (train.epochs aside: a shorter run
+// may be continued) or with more epochs than `wanted` asks for.
+int64_t epochs_done_in(const std::string& run_dir, const PlanRun& run) {
+  const std::string last = run_dir + "/last.pt";
+  if (!fs::exists(last)) return 0;
+  const train::TrainingState state = train::CheckpointReader(last).state();
+  const train::RunConfig saved =
+      train::config_from_toml(train::parse_toml(state.config_toml, last + " (saved config)"));
+  const int64_t wanted_epochs = run.config.train.epochs;
+  if (state.epochs_done > wanted_epochs)
+    throw UsageError(fmt::format("{}: {} epochs are done but run '{}' asks for train.epochs = {}; "
+                                 "delete {} to retrain it, or choose another --out",
+                                 last, state.epochs_done, run.name, wanted_epochs, run_dir));
+  train::RunConfig wanted = run.config;
+  wanted.train.epochs = saved.train.epochs;
+  std::map<std::string, std::string> saved_keys;
+  for (auto& [key, value] : flatten_config(saved)) saved_keys[key] = value;
+  std::vector<std::string> differences;
+  for (const auto& [key, value] : flatten_config(wanted))
+    if (saved_keys[key] != value)
+      differences.push_back(fmt::format("{} = {} (now {})", key, saved_keys[key], value));
+  if (!differences.empty())
+    throw UsageError(fmt::format("{}: run '{}' was trained with another config: {}; delete {} to retrain "
+                                 "it, or choose another --out",
+                                 last, run.name, fmt::join(differences, ", "), run_dir));
+  return state.epochs_done;
+}
+
+// Each run's evaluation and training history, as the tables need them.
+RunResult collect(const PlanRun& run, const std::string& run_dir) {
+  RunResult r;
+  r.name = run.name;
+  r.label = run.label;
+  r.config_path = run.config_path;
+  read_eval_json(run_dir + "/eval.json", r);
+  std::vector<double> rates;
+  for (const auto& m : train::CheckpointReader(run_dir + "/last.pt").state().history) {
+    r.train_mm.push_back(m.train_mpjpe_mm);
+    r.val_mm.push_back(m.val_mpjpe_mm);
+    r.train_seconds += m.seconds;
+    rates.push_back(m.samples_per_s);
+  }
+  r.samples_per_s = median(rates);
+  return r;
+}
+
+}  // namespace
+
+ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::ostream& out) {
+  LIFTKIT_ASSERT(!plan.runs.empty(), "a loaded plan has runs");
+  if (options.out_dir.empty()) throw UsageError("experiment: no output directory given");
+  const torch::Device device = models::parse_device(options.device);  // a bad name fails first
+  std::error_code ec;
+  fs::create_directories(options.out_dir, ec);
+  if (ec) throw Error(options.out_dir + ": cannot create the experiment directory: " + ec.message());
+
+  // Every run reads the same data (load_plan checks that data.* and synth.* agree).
+  std::optional<data::Dataset> dataset;
+  std::string source;
+  auto data = [&]() -> const data::Dataset& {
+    if (!dataset) dataset = train::load_run_data(plan.runs.front().config.data, "", source);
+    return *dataset;
+  };
+
+  for (size_t i = 0; i < plan.runs.size(); ++i) {
+    const PlanRun& run = plan.runs[i];
+    const std::string dir = options.out_dir + "/" + run.name;
+    const std::string eval_json = dir + "/eval.json";
+    const int64_t done = epochs_done_in(dir, run), epochs = run.config.train.epochs;
+    const bool train = done < epochs, evaluate = train || !fs::exists(eval_json);
+    out << fmt::format("== run {}/{} {} ({}): {} -> {}: {}\n", i + 1, plan.runs.size(), run.name, run.label,
+                       run.config_path, dir,
+                       train ? (done > 0 ? fmt::format("resuming after epoch {} of {}", done, epochs)
+                                         : fmt::format("training {} epoch{}", epochs, epochs == 1 ? "" : "s"))
+                             : evaluate ? "trained; evaluating" : "up to date");
+    out.flush();
+    if (train) {
+      fs::remove(eval_json, ec);  // stale once the weights change; rewritten below
+      train::TrainOptions train_options;
+      train_options.run_dir = dir;
+      train_options.resume = done > 0;
+      train_options.device = device;
+      train_options.progress = options.progress;
+      train::train(run.config, data(), source, train_options, out);
+    }
+    if (evaluate) {
+      eval::EvalOptions eval_options;
+      eval_options.subjects = run.config.data.subjects_test;
+      eval_options.action_prefixes = run.config.data.actions;
+      eval_options.tta = true;
+      eval_options.device = options.device;
+      const eval::EvalReport report =
+          eval::evaluate_checkpoint(dir + "/best.pt", data(), eval_options, source);
+      out << eval::format_table(report);
+      eval::write_json(report, eval_json);
+    }
+  }
+
+  ExperimentResults results;
+  results.description = plan.description.empty() ? fs::path(plan.path).stem().string() : plan.description;
+  results.plan_path = plan.path;
+  results.subjects_test = plan.runs.front().config.data.subjects_test;
+  results.epochs = plan.runs.front().config.train.epochs;
+  for (const auto& run : plan.runs) results.runs.push_back(collect(run, options.out_dir + "/" + run.name));
+  write_results(results, options.out_dir);
+  out << "\n" << markdown_table(results, &eval::Errors::mpjpe_mm, "MPJPE (Protocol #1)");
+  out << "wrote " << options.out_dir << "/mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg\n";
+  return results;
+}
+
+}  // namespace liftkit::experiments

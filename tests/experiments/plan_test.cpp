@@ -1,0 +1,215 @@
+// Plan files: overrides layer shared -> run -> command line, every mistake is reported at
+// the plan's file:line with what was expected, and the shipped plans load.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "data/error.h"
+#include "experiments/plan.h"
+
+namespace liftkit::experiments {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A directory with two tiny configs, "a" (videopose3d) and "b" (gcn_attention), standing
+// in for configs/, and room for plans. Removed by the destructor.
+class PlanDir {
+ public:
+  PlanDir() {
+    dir_ = fs::temp_directory_path() / ("liftkit_plan_test_" + std::to_string(::getpid()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_ / "configs");
+    write("configs/a.toml", "[model]\nfamily = \"videopose3d\"\nchannels = 16\n[train]\nepochs = 5\n");
+    write("configs/b.toml", "[model]\nfamily = \"gcn_attention\"\nchannels = 16\n[train]\nepochs = 5\n");
+  }
+  ~PlanDir() {
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+  std::string write(const std::string& name, const std::string& text) const {
+    std::ofstream(dir_ / name) << text;
+    return (dir_ / name).string();
+  }
+  Plan load(const std::string& text, PlanOverrides o = {}) const {
+    o.configs_dir = (dir_ / "configs").string();
+    return load_plan(write("plan.toml", text), o);
+  }
+  std::string plan_path() const { return (dir_ / "plan.toml").string(); }
+
+ private:
+  fs::path dir_;
+};
+
+// The message of the liftkit::Error that `f` throws ("" when it throws none).
+template <typename F>
+std::string error_of(F&& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+const char* kTwoRuns =
+    "description = \"two\"\n"
+    "runs = [\"x\", \"y\"]\n"           // line 2
+    "[shared]\n"
+    "set = [\"train.epochs=3\", \"train.lr=0.5\"]\n"  // line 4
+    "[x]\n"                             // line 5
+    "config = \"a\"\n"
+    "label = \"Row X\"\n"
+    "set = [\"train.lr=0.25\"]\n"       // line 8
+    "[y]\n"                             // line 9
+    "config = \"b\"\n";
+
+TEST(Plan, OverridesLayerSharedThenRunThenCommandLine) {
+  PlanDir d;
+  const Plan plan = d.load(kTwoRuns);
+  EXPECT_EQ(plan.description, "two");
+  ASSERT_EQ(plan.runs.size(), 2u);
+  const PlanRun& x = plan.runs[0];
+  const PlanRun& y = plan.runs[1];
+  EXPECT_EQ(x.name, "x");
+  EXPECT_EQ(x.label, "Row X");
+  EXPECT_EQ(y.label, "y");  // defaults to the name
+  EXPECT_EQ(x.origin, d.plan_path() + ":5");
+  EXPECT_EQ(fs::path(x.config_path).filename(), "a.toml");
+  EXPECT_EQ(x.config.model.family(), "videopose3d");
+  EXPECT_EQ(y.config.model.family(), "gcn_attention");
+  EXPECT_EQ(x.config.train.epochs, 3);  // shared beats the config file
+  EXPECT_EQ(y.config.train.epochs, 3);
+  EXPECT_DOUBLE_EQ(x.config.train.lr, 0.25);  // the run's own beats shared
+  EXPECT_DOUBLE_EQ(y.config.train.lr, 0.5);
+
+  PlanOverrides cli;
+  cli.sets = {"train.lr=0.125", "train.epochs=2"};
+  cli.data_path = "h36m.h5";
+  const Plan over = d.load(kTwoRuns, cli);
+  for (const auto& run : over.runs) {
+    EXPECT_DOUBLE_EQ(run.config.train.lr, 0.125) << run.name;  // the command line beats both
+    EXPECT_EQ(run.config.train.epochs, 2) << run.name;
+    EXPECT_EQ(run.config.data.path, "h36m.h5") << run.name;
+  }
+}
+
+TEST(Plan, ConfigPathsResolveAgainstThePlanToo) {
+  PlanDir d;
+  const Plan plan = d.load("runs = [\"x\"]\n[x]\nconfig = \"configs/b.toml\"\n");
+  EXPECT_EQ(plan.runs[0].config.model.family(), "gcn_attention");
+  EXPECT_EQ(plan.runs[0].config.train.epochs, 5);
+  EXPECT_EQ(plan.description, "");
+}
+
+TEST(Plan, MistakesNameTheLineAndWhatWasExpected) {
+  PlanDir d;
+  const std::string p = d.plan_path();
+  struct Case {
+    const char* text;
+    std::string where, expected;
+  };
+  const std::vector<Case> cases{
+      {"runs = [\"x\"]\ntitle = \"t\"\n[x]\nconfig = \"a\"\n", p + ":2",
+       "unknown key 'title' in the plan's top level; valid keys: description, runs"},
+      {"runs = [\"x\"]\n[x]\nconfig = \"a\"\nlabels = \"X\"\n", p + ":4",
+       "unknown key 'labels' in [x]; valid keys: config, label, set"},
+      {"runs = [\"x\"]\n[shared]\nepochs = 3\n[x]\nconfig = \"a\"\n", p + ":3",
+       "unknown key 'epochs' in [shared]; valid keys: set"},
+      {"runs = [\"x\"]\n[x]\nconfig = \"a\"\n[z]\nconfig = \"a\"\n", p + ":4",
+       "table [z] is neither [shared] nor a run listed in runs"},
+      {"runs = [\"x\", \"w\"]\n[x]\nconfig = \"a\"\n", p + ":1", "run 'w' has no [w] table"},
+      {"runs = [\"x\", \"x\"]\n[x]\nconfig = \"a\"\n", p + ":1", "run 'x' is listed twice"},
+      {"runs = [\"a/b\"]\n", p + ":1", "'a/b' is not a valid run name"},
+      {"runs = \"x\"\n[x]\nconfig = \"a\"\n", p + ":1", "runs must be an array of strings"},
+      {"runs = []\n", p + ":1", "runs is empty"},
+      {"description = \"d\"\n", p, "no runs; expected a top-level runs = ["},
+      {"runs = [\"x\"]\n[x]\nlabel = \"X\"\n", p + ":2", "[x] has no config; expected config ="},
+      {"runs = [\"x\"]\n[x]\nconfig = \"nope\"\n", p + ":3",
+       "config nope: no such config file; shipped configs: a, b"},
+      {"runs = [\"x\"]\n[x]\nconfig = 7\n", p + ":3", "config must be a string, got integer"},
+      // A plan's override is checked by the config reader, and reported at the plan's line.
+      {"runs = [\"x\"]\n[x]\nconfig = \"a\"\nset = [\"train.epoch=3\"]\n", p + ":4 (set train.epoch=3)",
+       "unknown key 'epoch' in [train]; valid keys: epochs,"},
+      {"runs = [\"x\"]\n[x]\nconfig = \"a\"\nset = [\"train.epochs=three\"]\n", p + ":4",
+       "train.epochs=three"},
+      {"runs = [\"x\"]\n[x]\nconfig = \"a\"\nset = [\"epochs\"]\n", p + ":4",
+       "epochs: expected table.key=value"},
+      {"runs = [\"x\"]\n[shared]\nset = [\"model.filter_widths=[4]\"]\n[x]\nconfig = \"a\"\n",
+       p + ":3 (set model.filter_widths=[4])", "filter_widths"},
+  };
+  for (const auto& c : cases) {
+    const std::string message = error_of([&] { d.load(c.text); });
+    EXPECT_EQ(message.rfind(c.where + ": ", 0), 0u) << c.text << "\n" << message;
+    EXPECT_NE(message.find(c.expected), std::string::npos) << c.text << "\n" << message;
+  }
+  // Mistakes in the plan are data errors (exit 1); only the command line's are usage errors.
+  EXPECT_THROW(d.load("runs = [\"x\"]\n[x]\nconfig = \"nope\"\n"), Error);
+  try {
+    d.load("runs = [\"x\"]\n[x]\nconfig = \"nope\"\n");
+  } catch (const UsageError&) {
+    ADD_FAILURE() << "a missing config in a plan is not a usage error";
+  } catch (const Error&) {
+  }
+  PlanOverrides cli;
+  cli.sets = {"train.bogus=1"};
+  EXPECT_THROW(d.load(kTwoRuns, cli), UsageError);
+}
+
+TEST(Plan, RunsMustShareDataSeedAndEpochs) {
+  PlanDir d;
+  const std::string p = d.plan_path();
+  const std::string two = "runs = [\"x\", \"y\"]\n[x]\nconfig = \"a\"\n[y]\nconfig = \"b\"\nset = [\"";
+  const std::vector<std::pair<std::string, std::string>> cases{
+      {"train.epochs=4", "train.epochs = 4 but run 'x' (" + p + ":2) has 5"},
+      {"train.seed=7", "train.seed = 7 but run 'x'"},
+      {"data.subjects_test=[\\\"S11\\\"]", "data.subjects_test = [\"S11\"] but run 'x'"},
+      {"synth.frames=50", "synth.frames = 50 but run 'x'"},
+  };
+  for (const auto& [set, expected] : cases) {
+    const std::string message = error_of([&] { d.load(two + set + "\"]\n"); });
+    EXPECT_EQ(message.rfind(p + ":4: run 'y' has ", 0), 0u) << message;
+    EXPECT_NE(message.find(expected), std::string::npos) << message;
+    EXPECT_NE(message.find("[shared]"), std::string::npos) << message;  // says how to fix it
+  }
+  // Keys a plan compares across runs may differ in everything else, and synth.* does not
+  // matter with a data file.
+  EXPECT_NO_THROW(d.load(two + "train.lr=0.01\"]\n"));
+  EXPECT_NO_THROW(d.load(two + "train.batch_size=64\"]\n"));
+  PlanOverrides with_file;
+  with_file.data_path = "h36m.h5";
+  EXPECT_NO_THROW(d.load(two + "synth.frames=50\"]\n", with_file));
+}
+
+TEST(Plan, ShippedPlansLoad) {
+  const fs::path dir = fs::path(LIFTKIT_SOURCE_DIR) / "experiments";
+  PlanOverrides o;
+  o.configs_dir = (fs::path(LIFTKIT_SOURCE_DIR) / "configs").string();
+  int plans = 0;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (entry.path().extension() != ".toml") continue;
+    ++plans;
+    const Plan plan = load_plan(entry.path().string(), o);
+    EXPECT_GE(plan.runs.size(), 2u) << entry.path();
+    EXPECT_FALSE(plan.description.empty()) << entry.path();
+  }
+  EXPECT_GE(plans, 5);
+  // The published recipe, unless told otherwise: 60 epochs, test S9 and S11.
+  const Plan t33 = load_plan((dir / "table_3_3.toml").string(), o);
+  ASSERT_EQ(t33.runs.size(), 2u);
+  EXPECT_EQ(t33.runs[0].config.model.family(), "videopose3d");
+  EXPECT_EQ(t33.runs[1].config.model.family(), "gcn_attention");
+  EXPECT_EQ(t33.runs[1].label, "GCNAttention");
+  EXPECT_EQ(t33.runs[1].config.train.epochs, 60);
+  EXPECT_EQ(t33.runs[1].config.data.subjects_test, (std::vector<std::string>{"S9", "S11"}));
+  const Plan t34 = load_plan((dir / "table_3_4.toml").string(), o);
+  ASSERT_EQ(t34.runs.size(), 4u);
+  EXPECT_EQ(t34.runs[1].label, "remove A");
+  EXPECT_FALSE(t34.runs[1].config.model.get<models::GcnAttentionOptions>().skeleton);
+}
+
+}  // namespace
+}  // namespace liftkit::experiments
