@@ -127,10 +127,7 @@ GcnAttentionModelImpl::GcnAttentionModelImpl(const ModelConfig& cfg, Variant var
   shrink = register_module("shrink", torch::nn::Linear(blocks_.back().out, 3));
 }
 
-TemporalGeometry GcnAttentionModelImpl::geometry() const {
-  const int64_t half = (receptive_field_ - 1) / 2;
-  return {half, half};
-}
+TemporalGeometry GcnAttentionModelImpl::geometry() const { return TemporalGeometry::centred(receptive_field_); }
 
 void GcnAttentionModelImpl::set_bn_momentum(double momentum) {
   for (auto* list : {&graph_bn, &temporal_bn})

@@ -93,11 +93,6 @@ GraphAttentionModelImpl::GraphAttentionModelImpl(const ModelConfig& cfg, Variant
   }
 }
 
-TemporalGeometry GraphAttentionModelImpl::geometry() const {
-  const int64_t half = (receptive_field_ - 1) / 2;
-  return {half, half};
-}
-
 torch::Tensor GraphAttentionModelImpl::bn_attend_relu(const torch::Tensor& rows,
                                                       torch::nn::BatchNorm1d& bn, int64_t layer,
                                                       int64_t frames, double p, bool train) {
@@ -110,30 +105,10 @@ torch::Tensor GraphAttentionModelImpl::bn_attend_relu(const torch::Tensor& rows,
 }
 
 torch::Tensor GraphAttentionModelImpl::forward_windows(const torch::Tensor& x) {
-  check_input(x);
-  const int64_t n = x.size(0), c = opts_.channels, R = receptive_field_;
-  TORCH_CHECK(x.size(1) == R, "graph attention: a window must have exactly R = ", R,
-              " frames, got ", x.size(1));
   const double p = opts_.dropout;
   const bool train = is_training();
-  const auto& fw = opts_.filter_widths;
-  int64_t frames = R / fw[0];
-  torch::Tensor h = x.reshape({n * R, 2 * cfg_.joints.num_joints_in});  // [N*R, 2J]
-  h = bn_attend_relu(strided_conv_rows(h, expand_conv->weight), expand_bn, 0, frames, p,
-                     train);  // [N*T'_0, C]
-  for (size_t i = 0; i < blocks_.size(); ++i) {
-    auto& blk = blocks_[i];
-    const int64_t w = blk.width;
-    frames /= w;
-    const torch::Tensor res = h.view({h.size(0) / w, w, c}).select(1, w / 2);
-    torch::Tensor y = bn_attend_relu(strided_conv_rows(h, blk.conv->weight), blk.bn,
-                                     static_cast<int64_t>(i) + 1, frames, p, train);
-    y = batch_norm_relu_dropout_rows(strided_conv_rows(y, blk.conv_1x1->weight), blk.bn_1x1, p, train);
-    h = y + res;  // [N*T'_i, C]
-  }
-  LIFTKIT_ASSERT(h.size(0) == n, "strided layers must reduce R frames to one");
-  const torch::Tensor y = strided_conv_rows(h, shrink->weight, shrink->bias);  // [N, 3J]
-  return y.view({n, cfg_.joints.num_joints_out, 3});
+  return forward_strided(x, [&](const torch::Tensor& rows, torch::nn::BatchNorm1d& bn, int64_t layer,
+                                int64_t frames) { return bn_attend_relu(rows, bn, layer, frames, p, train); });
 }
 
 torch::Tensor GraphAttentionModelImpl::forward(torch::Tensor x) {
@@ -142,7 +117,7 @@ torch::Tensor GraphAttentionModelImpl::forward(torch::Tensor x) {
   if (variant_ == Variant::Training) {
     TORCH_CHECK(t == R, "graph attention (training variant): input must have exactly R = ", R,
                 " frames, got ", t);
-    return forward_windows(x).unsqueeze(1);  // [B, 1, J_out, 3]
+    return forward_windows(x);  // [B, 1, J_out, 3]
   }
   // Dense: window k covers input frames [k, k + R). unfold gives [B, T-R+1, J, 2, R].
   const int64_t t_out = t - R + 1;

@@ -51,9 +51,8 @@ class GraphAttentionModelImpl : public TemporalModelBaseImpl {
  public:
   GraphAttentionModelImpl(const ModelConfig& cfg, Variant variant);
   torch::Tensor forward(torch::Tensor x) override;
-  TemporalGeometry geometry() const override;
 
-  // The strided network on windows: [N, R, J_in, 2] -> [N, J_out, 3].
+  // The strided network on windows: [N, R, J_in, 2] -> [N, 1, J_out, 3].
   torch::Tensor forward_windows(const torch::Tensor& windows);
   // Windows per chunk in the Dense variant (bounds activation memory: ~C * R / w0 floats
   // per window; 1024 windows of the published model are ~40 MB).

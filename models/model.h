@@ -25,6 +25,10 @@ struct TemporalGeometry {
   int64_t past = 0;
   int64_t future = 0;
   int64_t receptive_field() const { return past + 1 + future; }
+  // The centre frame of an odd receptive field R: (R - 1) / 2 frames each side.
+  static TemporalGeometry centred(int64_t receptive_field) {
+    return {(receptive_field - 1) / 2, (receptive_field - 1) / 2};
+  }
 };
 
 class LiftingModelImpl : public torch::nn::Module {

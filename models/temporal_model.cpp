@@ -50,8 +50,7 @@ TemporalModelBaseImpl::TemporalModelBaseImpl(const ModelConfig& cfg, const Video
 }
 
 TemporalGeometry TemporalModelBaseImpl::geometry() const {
-  const int64_t half = (receptive_field_ - 1) / 2;
-  return opts_.causal ? TemporalGeometry{2 * half, 0} : TemporalGeometry{half, half};
+  return opts_.causal ? TemporalGeometry{receptive_field_ - 1, 0} : TemporalGeometry::centred(receptive_field_);
 }
 
 void TemporalModelBaseImpl::set_bn_momentum(double momentum) {
@@ -127,14 +126,11 @@ torch::Tensor TemporalModelImpl::forward_folded(const torch::Tensor& x) {
   return h.permute({0, 2, 1}).reshape({b, h.size(2), cfg_.joints.num_joints_out, 3});
 }
 
-// ---- Strided (training) -------------------------------------------------------------
-
-TemporalModelOptimized1fImpl::TemporalModelOptimized1fImpl(const ModelConfig& cfg)
-    : TemporalModelBaseImpl(cfg, cfg.get<VideoPose3DOptions>(), /*strided=*/true) {}
+// ---- The strided stack ----------------------------------------------------------------
 
 // Rows [B*T_i, C]: after a stride-w layer, row (b*T_i + j) holds output frame j of
 // sequence b, and frames j*w .. j*w + w - 1 of the layer input are consecutive rows.
-torch::Tensor TemporalModelOptimized1fImpl::forward(torch::Tensor x) {
+torch::Tensor TemporalModelBaseImpl::forward_strided(const torch::Tensor& x, const WideLayerFn& wide_layer) {
   check_input(x);
   const int64_t b = x.size(0), c = opts_.channels;
   TORCH_CHECK(x.size(1) == receptive_field_,
@@ -143,15 +139,17 @@ torch::Tensor TemporalModelOptimized1fImpl::forward(torch::Tensor x) {
               receptive_field_, " frames, got ", x.size(1));
   const double p = opts_.dropout;
   const bool train = is_training();
+  int64_t frames = receptive_field_ / opts_.filter_widths[0];
   torch::Tensor h = x.reshape({b * x.size(1), 2 * cfg_.joints.num_joints_in});  // [B*R, 2J]
-  h = batch_norm_relu_dropout_rows(strided_conv_rows(h, expand_conv->weight), expand_bn, p,
-                                   train);  // [B*R/w0, C]
-  for (auto& blk : blocks_) {
+  h = wide_layer(strided_conv_rows(h, expand_conv->weight), expand_bn, 0, frames);  // [B*R/w0, C]
+  for (size_t i = 0; i < blocks_.size(); ++i) {
+    auto& blk = blocks_[i];
     const int64_t w = blk.width;
+    frames /= w;
     // The residual is the centre (causal: last) frame of each group of w input frames.
     const torch::Tensor res = h.view({h.size(0) / w, w, c}).select(1, w / 2 + blk.strided_shift);
     torch::Tensor y =
-        batch_norm_relu_dropout_rows(strided_conv_rows(h, blk.conv->weight), blk.bn, p, train);
+        wide_layer(strided_conv_rows(h, blk.conv->weight), blk.bn, static_cast<int64_t>(i) + 1, frames);
     y = batch_norm_relu_dropout_rows(strided_conv_rows(y, blk.conv_1x1->weight), blk.bn_1x1, p,
                                      train);
     h = y + res;  // [rows / w, C]
@@ -159,6 +157,19 @@ torch::Tensor TemporalModelOptimized1fImpl::forward(torch::Tensor x) {
   LIFTKIT_ASSERT(h.size(0) == b, "strided layers must reduce R frames to one");
   const torch::Tensor y = strided_conv_rows(h, shrink->weight, shrink->bias);  // [B, 3J]
   return y.view({b, 1, cfg_.joints.num_joints_out, 3});
+}
+
+// ---- Strided (training) -------------------------------------------------------------
+
+TemporalModelOptimized1fImpl::TemporalModelOptimized1fImpl(const ModelConfig& cfg)
+    : TemporalModelBaseImpl(cfg, cfg.get<VideoPose3DOptions>(), /*strided=*/true) {}
+
+torch::Tensor TemporalModelOptimized1fImpl::forward(torch::Tensor x) {
+  const double p = opts_.dropout;
+  const bool train = is_training();
+  return forward_strided(x, [&](const torch::Tensor& rows, torch::nn::BatchNorm1d& bn, int64_t, int64_t) {
+    return batch_norm_relu_dropout_rows(rows, bn, p, train);
+  });
 }
 
 // ---- Family-table entries -----------------------------------------------------------

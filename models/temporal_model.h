@@ -11,6 +11,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "models/model.h"
@@ -43,6 +44,14 @@ class TemporalModelBaseImpl : public LiftingModelImpl {
 
   // x: [B, T, J_in, 2] with T >= R; throws a c10::Error naming the expected shape.
   void check_input(const torch::Tensor& x) const;
+
+  // BN, ReLU and dropout of wide conv `layer`'s output rows [N * frames, C] (layer 0: the
+  // expand conv; i: block i's wide conv), leaving `frames` frames per sample.
+  using WideLayerFn = std::function<torch::Tensor(const torch::Tensor& rows, torch::nn::BatchNorm1d& bn,
+                                                  int64_t layer, int64_t frames)>;
+  // The strided stack, channels-last: x [N, R, J_in, 2] -> [N, 1, J_out, 3]. The 1x1 convs
+  // always use the fused BN + ReLU + dropout; the wide convs go through `wide_layer`.
+  torch::Tensor forward_strided(const torch::Tensor& x, const WideLayerFn& wide_layer);
 
   ModelConfig cfg_;
   VideoPose3DOptions opts_;  // the convolution stack's hyper-parameters
