@@ -13,3 +13,13 @@ def run_suite(case_class):
     passed = max(result.testsRun - failed - len(result.skipped), 0)  # setUpClass errors run no test
     print(f"{passed} passed, {failed} failed")
     return 1 if failed or passed == 0 else 0
+
+
+class ExitCodeAssertions:
+    """Mixin for unittest.TestCase: assert_exit(result, code) for a subprocess.CompletedProcess,
+    failing with the arguments and both output streams."""
+
+    def assert_exit(self, result, code):
+        self.assertEqual(result.returncode, code,
+                         f"expected exit {code}\nargs: {result.args}\nstdout: {result.stdout}\n"
+                         f"stderr: {result.stderr}")

@@ -15,7 +15,7 @@ import tempfile
 import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
 
 
 LIFTKIT = None
@@ -28,7 +28,7 @@ def liftkit(*args):
     return subprocess.run([LIFTKIT, *map(str, args)], capture_output=True, text=True, timeout=300)
 
 
-class CliTest(unittest.TestCase):
+class CliTest(ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.tmp = tempfile.TemporaryDirectory()
@@ -43,10 +43,6 @@ class CliTest(unittest.TestCase):
 
     def path(self, name):
         return os.path.join(self.tmp.name, name)
-
-    def assert_exit(self, result, code):
-        self.assertEqual(result.returncode, code,
-                         f"expected exit {code}\nstdout: {result.stdout}\nstderr: {result.stderr}")
 
     # ---- usage ----
 

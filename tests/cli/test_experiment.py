@@ -21,7 +21,7 @@ import unittest
 import xml.etree.ElementTree as ElementTree
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
 
 
 LIFTKIT = None
@@ -84,7 +84,7 @@ def markdown_rows(path):
     return [rows[0]] + rows[2:]  # without the |---| rule
 
 
-class ExperimentTest(unittest.TestCase):
+class ExperimentTest(ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.tmp = tempfile.TemporaryDirectory()
@@ -169,10 +169,6 @@ class ExperimentTest(unittest.TestCase):
                 for run, _ in RUNS for f in ("last.pt", "eval.json")
                 if os.path.exists(os.path.join(cls.out, run, f))}
 
-    def assert_exit(self, result, code):
-        self.assertEqual(result.returncode, code,
-                         f"expected exit {code}\nargs: {result.args}\nstdout: {result.stdout}\n"
-                         f"stderr: {result.stderr}")
 
     def load(self, path):
         with open(path) as f:

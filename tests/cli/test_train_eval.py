@@ -21,7 +21,7 @@ import unittest
 import xml.etree.ElementTree as ElementTree
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
 
 
 LIFTKIT = None
@@ -66,7 +66,7 @@ def reported_parameters(train_stdout):
     return int(m.group(1)) if m else None
 
 
-class TrainEvalTest(unittest.TestCase):
+class TrainEvalTest(ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.tmp = tempfile.TemporaryDirectory()
@@ -173,10 +173,6 @@ class TrainEvalTest(unittest.TestCase):
     def path(cls, name):
         return os.path.join(cls.tmp.name, name)
 
-    def assert_exit(self, result, code):
-        self.assertEqual(result.returncode, code,
-                         f"expected exit {code}\nargs: {result.args}\nstdout: {result.stdout}\n"
-                         f"stderr: {result.stderr}")
 
     def load_json(self, path):
         with open(path) as f:
