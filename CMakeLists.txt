@@ -60,6 +60,7 @@ add_subdirectory(models)
 add_subdirectory(train)
 add_subdirectory(eval)
 add_subdirectory(experiments)
+add_subdirectory(export)
 add_subdirectory(cli)
 
 if(LIFTKIT_BUILD_TESTS)

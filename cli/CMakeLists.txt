@@ -4,6 +4,7 @@ add_executable(liftkit
   train_commands.cpp
   eval_commands.cpp
   experiment_commands.cpp
+  export_commands.cpp
 )
 target_link_libraries(liftkit PRIVATE liftkit_data liftkit_models CLI11::CLI11 fmt::fmt
                       nlohmann_json::nlohmann_json liftkit_warnings liftkit_include)
@@ -13,5 +14,5 @@ endif()
 if(TARGET liftkit_eval)
   target_link_libraries(liftkit PRIVATE liftkit_eval)
 endif()
-target_link_libraries(liftkit PRIVATE liftkit_experiments)
+target_link_libraries(liftkit PRIVATE liftkit_experiments liftkit_export)
 liftkit_use_torch(liftkit)

@@ -24,5 +24,7 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
 void register_eval_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
 // `liftkit experiment run`.
 void register_experiment_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
+// `liftkit export onnx|triton`, `liftkit import videopose3d`, `liftkit bench export`.
+void register_export_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
 
 }  // namespace liftkit::cli

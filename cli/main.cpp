@@ -32,6 +32,7 @@ int main(int argc, char** argv) {
   liftkit::cli::register_train_commands(app, *bench, commands);
   liftkit::cli::register_eval_commands(app, *bench, commands);
   liftkit::cli::register_experiment_commands(app, *bench, commands);
+  liftkit::cli::register_export_commands(app, *bench, commands);
 
   try {
     app.parse(argc, argv);

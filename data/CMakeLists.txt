@@ -14,6 +14,7 @@ add_library(liftkit_data
   bench_data.cpp
   bench_stats.cpp
   predictions.cpp
+  videopose3d_weights.cpp
 )
 target_link_libraries(liftkit_data
   PUBLIC liftkit_include

@@ -1,0 +1,171 @@
+#include "export/onnx_export.h"
+
+#include <fmt/format.h>
+
+#include <onnx/checker.h>
+#include <onnx/shape_inference/implementation.h>
+
+#include <algorithm>
+
+#include "data/atomic_file.h"
+#include "data/error.h"
+#include "eval/evaluate.h"
+#include "eval/predict.h"
+#include "export/onnx_families.h"
+
+namespace liftkit::exporting {
+namespace {
+
+const FamilyExporter* find_exporter(const std::string& family) {
+  for (const auto& e : family_exporters())
+    if (family == e.family) return &e;
+  return nullptr;
+}
+
+// The horizontal mirror of poses [B, T, J, D] as a constant matrix on the flattened joints:
+// negate x and swap left/right partners (eval::mirror_permutation), i.e. eval's TTA without
+// any indexing operator.
+std::string mirror(OnnxGraph& g, const std::string& x, const torch::Tensor& perm, int64_t dims) {
+  const int64_t j = perm.size(0);
+  torch::Tensor m = torch::zeros({j * dims, j * dims});
+  auto p = perm.accessor<int64_t, 1>();
+  for (int64_t dst = 0; dst < j; ++dst)
+    for (int64_t d = 0; d < dims; ++d) m[p[dst] * dims + d][dst * dims + d] = d == 0 ? -1.0f : 1.0f;
+  const std::string flat = g.reshape(x, {0, 0, j * dims});
+  return g.reshape(g.matmul(flat, g.constant(fmt::format("mirror_{}d", dims), m)), {0, 0, j, dims});
+}
+
+std::string join_ints(const std::vector<int>& v) { return fmt::format("[{}]", fmt::join(v, ",")); }
+
+void check_weights(const ExportSource& src) {
+  for (const auto& [name, t] : src.tensors())
+    if (t.is_floating_point() && !torch::isfinite(t).all().item<bool>())
+      throw Error(fmt::format("cannot export: weight '{}' holds NaN or infinity (a diverged or damaged model)", name));
+}
+
+// ONNX's checker, then strict shape inference with type checks (what onnx.checker's
+// full_check does), on a copy so the written file stays as built.
+void check_graph(const onnx::ModelProto& model) {
+  try {
+    onnx::checker::check_model(model);
+    onnx::ModelProto copy = model;
+    onnx::shape_inference::InferShapes(copy, onnx::OpSchemaRegistry::Instance(),
+                                       onnx::ShapeInferenceOptions(/*check_type=*/true, /*strict_mode=*/1));
+  } catch (const std::exception& e) {
+    throw Error(fmt::format("the exported graph fails ONNX's checker: {}", e.what()));
+  }
+}
+
+}  // namespace
+
+const std::vector<std::string>& allowed_ops() {
+  static const std::vector<std::string> ops{"Add",     "Conv",      "Identity", "LeakyRelu", "MatMul", "Mul",
+                                            "Relu",    "Reshape",   "Slice",    "Softmax",   "Transpose"};
+  return ops;
+}
+
+std::vector<std::string> exportable_families() {
+  std::vector<std::string> out;
+  for (const auto& e : family_exporters()) out.push_back(e.family);
+  return out;
+}
+
+bool is_window_family(const std::string& family) {
+  const FamilyExporter* e = find_exporter(family);
+  return e && e->window;
+}
+
+OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options) {
+  if (options.opset < kMinOpset || options.opset > kMaxOpset)
+    throw UsageError(fmt::format("--opset must be {} to {}, got {}", kMinOpset, kMaxOpset, options.opset));
+  const models::ModelConfig& cfg = model->config();
+  const std::string family = cfg.family();
+  const FamilyExporter* exporter = find_exporter(family);
+  if (!exporter)
+    throw Error(fmt::format("cannot export: family '{}' has no ONNX exporter (exportable: {})", family,
+                            fmt::join(exportable_families(), ", ")));
+  const auto& joints = cfg.joints;
+  if (options.tta && joints.num_joints_in != joints.num_joints_out)
+    throw Error(fmt::format("cannot export with --tta: the model maps {} joints to {}, and the flip needs one "
+                            "joint layout for both", joints.num_joints_in, joints.num_joints_out));
+  const ExportSource src(model);
+  check_weights(src);
+
+  const models::TemporalGeometry geo = model->geometry();
+  const int64_t R = geo.receptive_field(), J = joints.num_joints_in, Jo = joints.num_joints_out;
+  OnnxModel out;
+  out.family = family;
+  out.window = exporter->window;
+  out.inputs.push_back(exporter->window ? OnnxTensor{kInputName, {-1, R, J, 2}, {"batch", "", "", ""}}
+                                        : OnnxTensor{kInputName, {-1, -1, J, 2}, {"batch", "frames", "", ""}});
+  out.outputs.push_back(exporter->window ? OnnxTensor{kOutputName, {-1, 1, Jo, 3}, {"batch", "", "", ""}}
+                                         : OnnxTensor{kOutputName, {-1, -1, Jo, 3}, {"batch", "frames_out", "", ""}});
+  auto dims_of = [](const OnnxTensor& t) {
+    std::vector<Dim> d;
+    for (size_t i = 0; i < t.dims.size(); ++i)
+      d.push_back(t.dims[i] < 0 ? Dim{t.dim_names[i]} : Dim{t.dims[i]});
+    return d;
+  };
+
+  OnnxGraph g(family, options.opset);
+  const std::string x = g.input(kInputName, dims_of(out.inputs[0]));
+  std::string y = exporter->emit(g, src, x);
+  if (options.tta) {
+    const torch::Tensor perm = eval::mirror_permutation(static_cast<int>(J), joints.joints_left, joints.joints_right,
+                                                        torch::kCPU);
+    const std::string flipped = mirror(g, exporter->emit(g, src, mirror(g, x, perm, 2)), perm, 3);
+    y = g.mul(g.add(y, flipped), g.constant("half", torch::full({1}, 0.5f)));
+  }
+  g.output(y, kOutputName, dims_of(out.outputs[0]));
+
+  out.metadata = {
+      {"liftkit.family", family},
+      {"liftkit.config", models::describe(cfg)},
+      {"liftkit.kind", exporter->window ? "window" : "sequence"},
+      {"liftkit.receptive_field", std::to_string(R)},
+      {"liftkit.pad", std::to_string(model->pad())},
+      {"liftkit.causal_shift", std::to_string(model->causal_shift())},
+      {"liftkit.past_frames", std::to_string(geo.past)},
+      {"liftkit.future_frames", std::to_string(geo.future)},
+      {"liftkit.joints_in", std::to_string(J)},
+      {"liftkit.joints_out", std::to_string(Jo)},
+      {"liftkit.parents", join_ints(joints.parents)},
+      {"liftkit.joints_left", join_ints(joints.joints_left)},
+      {"liftkit.joints_right", join_ints(joints.joints_right)},
+      {"liftkit.input_normalisation",
+       "pixels (u, v) of a w x h image: x = 2u/w - 1, y = 2v/w - h/w (VideoPose3D's normalize_screen_coordinates)"},
+      {"liftkit.output", "metres, root-relative, camera frame"},
+      {"liftkit.tta", options.tta ? "true" : "false"},
+  };
+  for (const auto& [k, v] : out.metadata) g.set_metadata(k, v);
+  g.model().set_doc_string(fmt::format("liftkit {} model: {} -> {}", family, kInputName, kOutputName));
+
+  out.op_types = g.op_types();
+  for (const auto& op : out.op_types)
+    LIFTKIT_ASSERT(std::count(allowed_ops().begin(), allowed_ops().end(), op) == 1,
+                   fmt::format("the {} exporter emitted operator {}, which is not on the allow-list", family, op));
+  check_graph(g.model());
+  if (!g.model().SerializeToString(&out.bytes))
+    throw Error(fmt::format("cannot serialise the {} ONNX graph (over protobuf's 2 GB limit?)", family));
+  return out;
+}
+
+OnnxModel export_checkpoint(const std::string& checkpoint_path, const OnnxOptions& options) {
+  auto model = eval::load_dense_model(checkpoint_path, torch::kCPU);
+  try {
+    torch::NoGradGuard no_grad;
+    return export_onnx(model, options);
+  } catch (const UsageError&) {
+    throw;
+  } catch (const Error& e) {
+    throw Error(fmt::format("{}: {}", checkpoint_path, e.what()));
+  }
+}
+
+void write_onnx(const OnnxModel& model, const std::string& path) {
+  data::AtomicFile file(path);
+  file.write(model.bytes.data(), model.bytes.size());
+  file.commit();
+}
+
+}  // namespace liftkit::exporting

@@ -1,0 +1,105 @@
+#include "export/videopose3d_import.h"
+
+#include <fmt/format.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+#include "data/error.h"
+#include "data/h36m.h"
+#include "data/videopose3d_weights.h"
+#include "export/ort_runner.h"
+#include "export/videopose3d_checkpoint_script.h"  // generated: kVideoPose3DCheckpointScript
+#include "models/model.h"
+#include "train/checkpoint.h"
+#include "train/config.h"
+
+namespace liftkit::exporting {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string quoted(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+
+// Runs the embedded reader: bin -> HDF5 of the state dict. Its stderr already names the file.
+void convert_with_python(const std::string& bin_path, const std::string& script, const std::string& h5_path,
+                         const std::string& err_path) {
+  const std::string cmd = fmt::format("/usr/bin/python3 {} {} {} >/dev/null 2>{}", quoted(script), quoted(bin_path),
+                                      quoted(h5_path), quoted(err_path));
+  if (std::system(cmd.c_str()) == 0) return;
+  std::ifstream e(err_path);
+  std::string err((std::istreambuf_iterator<char>(e)), std::istreambuf_iterator<char>());
+  while (!err.empty() && (err.back() == '\n' || err.back() == ' ')) err.pop_back();
+  if (err.rfind("error: ", 0) == 0) err = err.substr(7);
+  throw Error(err.empty() ? fmt::format("{}: the VideoPose3D checkpoint reader (python3 with python3-torch) failed",
+                                        bin_path)
+                          : err);
+}
+
+}  // namespace
+
+models::ModelConfig import_videopose3d(const std::string& bin_path, const std::string& out_path, bool causal) {
+  TempDir dir("liftkit-import");
+  const std::string script = (fs::path(dir.path()) / "videopose3d_checkpoint.py").string();
+  std::ofstream(script) << kVideoPose3DCheckpointScript;
+  const std::string h5_path = (fs::path(dir.path()) / "weights.h5").string();
+  convert_with_python(bin_path, script, h5_path, (fs::path(dir.path()) / "stderr").string());
+  const data::VideoPose3DWeights w = data::read_videopose3d_weights(h5_path);
+
+  if (w.joints_in != 17 || w.joints_out != 17)
+    throw Error(fmt::format("{}: the model maps {} joints to {}; liftkit imports VideoPose3D models of "
+                            "Human3.6M's 17-joint layout (the checkpoint does not record any other skeleton)",
+                            bin_path, w.joints_in, w.joints_out));
+  models::ModelConfig cfg;
+  models::VideoPose3DOptions o;
+  o.filter_widths = w.filter_widths;
+  o.channels = w.channels;
+  o.causal = causal;
+  cfg.options = o;
+  cfg.joints = models::joint_layout(data::h36m17_skeleton());
+  if (auto problem = models::find_config_problem(cfg))
+    throw Error(fmt::format("{}: the weights imply an invalid model: {} {}", bin_path, problem->key, problem->message));
+
+  auto model = models::make_model(cfg, models::Variant::Dense);
+  std::set<std::string> used;
+  auto assign = [&](const std::string& name, torch::Tensor& target) {
+    auto it = w.weights.find(name);
+    if (it == w.weights.end()) {
+      if (name.size() > 20 && name.substr(name.size() - 20) == ".num_batches_tracked") return;  // optional
+      throw Error(fmt::format("{}: model_pos has no tensor '{}'", bin_path, name));
+    }
+    if (it->second.shape != target.sizes().vec())
+      throw Error(fmt::format("{}: model_pos['{}'] has shape [{}], expected [{}]", bin_path, name,
+                              fmt::join(it->second.shape, ", "), fmt::join(target.sizes().vec(), ", ")));
+    torch::NoGradGuard no_grad;
+    target.copy_(torch::from_blob(const_cast<float*>(it->second.values.data()), it->second.shape, torch::kFloat32));
+    used.insert(name);
+  };
+  for (auto& p : model->named_parameters()) assign(p.key(), p.value());
+  for (auto& b : model->named_buffers()) assign(b.key(), b.value());
+  for (const auto& [name, array] : w.weights)
+    if (!used.count(name))
+      throw Error(fmt::format("{}: model_pos['{}'] has no place in a VideoPose3D model with widths [{}]", bin_path,
+                              name, fmt::join(w.filter_widths, ", ")));
+
+  train::RunConfig run;
+  run.description = fmt::format("imported from VideoPose3D checkpoint {} (epoch {}, {} serialisation)", bin_path,
+                                w.epoch, w.serialisation);
+  run.model = cfg;
+  torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(run.train.lr));
+  train::TrainingState state;
+  state.lr = run.train.lr;
+  state.bn_momentum = run.train.bn_momentum_start;
+  state.config_toml = train::config_to_toml(run);
+  train::write_checkpoint(out_path, model, optimizer, state);
+  return cfg;
+}
+
+}  // namespace liftkit::exporting
