@@ -55,7 +55,7 @@ void register_export_commands(CLI::App& root, CLI::App& bench, std::vector<Comma
   out.push_back({onnx, [oa] {
                    const auto m = exporting::export_checkpoint(oa->checkpoint, oa->options);
                    exporting::write_onnx(m, oa->out);
-                   std::cout << fmt::format("wrote {} ({} model, opset {}{}, {:.1f} MB)\n", oa->out, m.family,
+                   std::cout << fmt::format("wrote {} ({} model, opset {}{}, {:.2f} MB)\n", oa->out, m.family,
                                             oa->options.opset, oa->options.tta ? ", flip TTA" : "",
                                             static_cast<double>(m.bytes.size()) / 1e6);
                  }});
@@ -87,8 +87,9 @@ void register_export_commands(CLI::App& root, CLI::App& bench, std::vector<Comma
                    const auto written = exporting::write_triton_model(
                        ta->repo, ta->triton, triton_tensors(m.inputs), triton_tensors(m.outputs),
                        [&](const std::string& path) { exporting::write_onnx(m, path); });
-                   std::cout << fmt::format("wrote {} (version {}) and {}\n", written.onnx_path, written.version,
-                                            written.config_path);
+                   std::cout << fmt::format("wrote {} (version {}){}\n", written.onnx_path, written.version,
+                                            written.config_written ? " and " + written.config_path
+                                                                   : "; " + written.config_path + " unchanged");
                  }});
 
   // ---- liftkit import videopose3d ----

@@ -8,7 +8,9 @@ convert with every attribute and tensor checked; each broken layout fails naming
 with no output left behind. Most cases call the script's main() in this process (a torch
 import costs ~2.5 s); a few run it as a program to check the exit codes and stderr for real.
 Part B (LIFTKIT, skipped without it): the imported checkpoint through `liftkit eval` equals the
-reference model on the same synthetic data, non-causal and causal, within 1e-4 m; 16 joints
+reference model on the same synthetic data, non-causal and causal, within 1e-4 m; so does its
+`liftkit export onnx` graph, with and without --tta, on ONNX Runtime (node + npm's
+onnxruntime-node, export/ort/run_onnx.js) for three lengths and two batch sizes; 16 joints
 and foreign files are refused. Ends with "N passed, N failed".
 """
 
@@ -17,9 +19,11 @@ import concurrent.futures
 import contextlib
 import importlib.util
 import io
+import json
 import os
 import pickle
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -27,6 +31,7 @@ import unittest
 
 import h5py
 import numpy as np
+import onnx
 import torch
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -42,6 +47,12 @@ C = 32  # channels of the small models: fast, and enough to show layout errors
 FRAMES = 60  # per action and camera of Part B's synthetic data
 ACTIONS = ["Directions", "Walking"]  # Part B's evaluated action prefixes: 4 actions x 4 cameras
 TOLERANCE_M = 1e-4
+ORT_RUNNER = os.path.join(HERE, "..", "..", "export", "ort", "run_onnx.js")
+# Human3.6M's 17 joints: left/right partners, swapped with x negated by the --tta mirror.
+JOINTS_LEFT = [4, 5, 6, 11, 12, 13]
+JOINTS_RIGHT = [1, 2, 3, 14, 15, 16]
+ORT_EXTRA_FRAMES = (0, 7, 40)  # ONNX Runtime's lengths: T = R + each
+ORT_BATCHES = (1, 3)
 
 
 def python(*args):
@@ -63,6 +74,14 @@ def in_process(src, out):
 
 def text(value):
     return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def mirror(poses):
+    """Poses [..., 17, D] reflected in the camera's y-z plane: x negated, left/right swapped."""
+    m = poses.copy()
+    m[..., 0] *= -1
+    m[..., JOINTS_LEFT + JOINTS_RIGHT, :] = m[..., JOINTS_RIGHT + JOINTS_LEFT, :]
+    return m
 
 
 class Trap:
@@ -453,12 +472,21 @@ class ProductPathChecks:
             cls._product = p
         return cls._product
 
-    def import_and_evaluate(self, name, causal):
+    def imported(self, name):
+        """The liftkit checkpoint of fixture `name`, imported once and shared by the eval and
+        ONNX tests; --causal as the reference model was built."""
         p = self.product()
-        ckpt, predictions = self.path(f"{name}.pt"), self.path(f"{name}_predictions.h5")
-        args = ["import", "videopose3d", "--checkpoint", p[name + ".bin"], "--out", ckpt]
-        r = liftkit(*args, *(["--causal"] if causal else []))
-        self.assert_exit(r, 0)
+        if name + ".pt" not in p:
+            ckpt = self.path(f"{name}.pt")
+            args = ["import", "videopose3d", "--checkpoint", p[name + ".bin"], "--out", ckpt]
+            r = liftkit(*args, *(["--causal"] if p[name].causal else []))
+            self.assert_exit(r, 0)
+            p[name + ".pt"] = ckpt
+        return p[name + ".pt"]
+
+    def import_and_evaluate(self, name):
+        p = self.product()
+        ckpt, predictions = self.imported(name), self.path(f"{name}_predictions.h5")
         r = liftkit("eval", "--checkpoint", ckpt, "--data", p["data"], "--subjects", "S1",
                     "--actions", ",".join(ACTIONS), "--no-tta", "--save-predictions", predictions)
         self.assert_exit(r, 0)
@@ -497,12 +525,91 @@ class ProductPathChecks:
         self.assertLessEqual(worst, TOLERANCE_M, f"liftkit differs from the reference by {worst} m")
 
     def test_liftkit_matches_the_reference_model(self):
-        model, data, predictions = self.import_and_evaluate("centred", causal=False)
+        model, data, predictions = self.import_and_evaluate("centred")
         self.compare_with_reference(model, data, predictions)
 
     def test_liftkit_matches_the_causal_reference_model(self):
-        model, data, predictions = self.import_and_evaluate("causal", causal=True)
+        model, data, predictions = self.import_and_evaluate("causal")
         self.compare_with_reference(model, data, predictions)
+
+    def export_and_run_on_onnx_runtime(self, name):
+        """Exports fixture `name` with and without --tta; checks each graph's metadata and runs
+        every case of it in one node process. -> {tta: [(input [B, T, 17, 2], output dims,
+        output)]}, outputs as ONNX Runtime gave them."""
+        model, ckpt = self.product()[name], self.imported(name)
+        r = model.receptive_field()
+        rng = np.random.default_rng(31)
+        inputs = [rng.normal(0, 0.4, (b, r + extra, 17, 2)).astype(np.float32)
+                  for extra in ORT_EXTRA_FRAMES for b in ORT_BATCHES]  # normalised 2D, as eval feeds
+        jobs = {}
+        for tta in (False, True):
+            stem = self.path(f"{name}{'_tta' if tta else ''}")
+            liftkit_run = liftkit("export", "onnx", "--checkpoint", ckpt, "--out", stem + ".onnx",
+                                  *(["--tta"] if tta else []))
+            self.assert_exit(liftkit_run, 0)
+            meta = {p.key: p.value for p in onnx.load(stem + ".onnx").metadata_props}
+            self.assertEqual(meta["liftkit.family"], "videopose3d")
+            self.assertEqual(meta["liftkit.receptive_field"], str(r))
+            self.assertEqual(meta["liftkit.causal_shift"], str((r - 1) // 2 if model.causal else 0))
+            self.assertEqual(meta["liftkit.tta"], "true" if tta else "false")
+            cases = []
+            for i, x in enumerate(inputs):
+                x.astype("<f4").tofile(f"{stem}_in{i}.f32")
+                cases.append({"input": f"{stem}_in{i}.f32", "dims": list(x.shape),
+                              "output": f"{stem}_out{i}.f32"})
+            with open(stem + "_job.json", "w") as f:
+                json.dump({"model": stem + ".onnx", "threads": 1, "cases": cases}, f)
+            jobs[tta] = (stem + "_job.json", cases)
+        self.assertIsNotNone(shutil.which("node"), "node (Node.js) is not installed (run .ci/install)")
+        with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
+            runs = {tta: pool.submit(subprocess.run, ["node", ORT_RUNNER, "run", job], capture_output=True,
+                                     text=True, timeout=120) for tta, (job, _) in jobs.items()}
+            runs = {tta: f.result() for tta, f in runs.items()}
+        results = {}
+        for tta, (_, cases) in jobs.items():
+            self.assert_exit(runs[tta], 0)
+            outputs = json.loads(runs[tta].stdout)["outputs"]
+            self.assertEqual([o["output"] for o in outputs], [c["output"] for c in cases])
+            results[tta] = [(x, o["dims"], np.fromfile(o["output"], dtype="<f4"))
+                            for x, o in zip(inputs, outputs)]
+        return model, results
+
+    def compare_onnx_runtime_with_reference(self, name):
+        """Each output against the reference model f on the same input: f(x), or with --tta
+        (f(x) + mirror(f(mirror(x)))) / 2, as VideoPose3D's evaluation averages the flip."""
+        model, results = self.export_and_run_on_onnx_runtime(name)
+        r = model.receptive_field()
+
+        def f(x):
+            with torch.no_grad():
+                return model(torch.from_numpy(x)).numpy()
+
+        for tta, cases in results.items():
+            worst, closest_unflipped = 0.0, float("inf")
+            for x, dims, got in cases:
+                b, t = x.shape[:2]
+                self.assertEqual(dims, [b, t - r + 1, 17, 3], f"{name}, tta {tta}, input {list(x.shape)}")
+                got = got.reshape(dims)
+                expected = (f(x) + mirror(f(mirror(x)))) / 2 if tta else f(x)
+                self.assertGreater(float(expected.std()), 0.05, "reference outputs too small to compare")
+                worst = max(worst, float(np.abs(got - expected).max()))
+                if tta:  # the control: the flip changes the outputs by far more than the tolerance
+                    closest_unflipped = min(closest_unflipped, float(np.abs(got - f(x)).max()))
+            label = f"{name} (R = {r}){' --tta' if tta else ''}"
+            control = f" (f(x) alone: >= {closest_unflipped:.2f} m)" if tta else ""
+            print(f"\n  ONNX Runtime, {label}: max |diff| {worst:.2e} m{control} over T = R + "
+                  f"{ORT_EXTRA_FRAMES}, B = {ORT_BATCHES}", end=" ", flush=True)
+            self.assertLessEqual(worst, TOLERANCE_M, f"{label}: ONNX Runtime differs from the reference "
+                                                     f"by {worst} m")
+            if tta:
+                self.assertGreater(closest_unflipped, 100 * TOLERANCE_M,
+                                   f"{label}: the --tta graph equals the unflipped model")
+
+    def test_onnx_export_matches_the_reference_on_onnx_runtime(self):
+        self.compare_onnx_runtime_with_reference("centred")
+
+    def test_causal_onnx_export_matches_the_reference_on_onnx_runtime(self):
+        self.compare_onnx_runtime_with_reference("causal")
 
     def test_liftkit_refuses_16_joints_and_foreign_files(self):
         self.product()
