@@ -5,6 +5,7 @@ add_executable(liftkit
   eval_commands.cpp
   experiment_commands.cpp
   export_commands.cpp
+  motion_commands.cpp
 )
 target_link_libraries(liftkit PRIVATE liftkit_data liftkit_models CLI11::CLI11 fmt::fmt
                       nlohmann_json::nlohmann_json liftkit_warnings liftkit_include)

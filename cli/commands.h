@@ -26,5 +26,7 @@ void register_eval_commands(CLI::App& root, CLI::App& bench, std::vector<Command
 void register_experiment_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
 // `liftkit export onnx|triton`, `liftkit import videopose3d`, `liftkit bench export`.
 void register_export_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
+// `liftkit bvh`, `liftkit infer`, `liftkit view`.
+void register_motion_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);
 
 }  // namespace liftkit::cli

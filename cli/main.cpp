@@ -33,6 +33,7 @@ int main(int argc, char** argv) {
   liftkit::cli::register_eval_commands(app, *bench, commands);
   liftkit::cli::register_experiment_commands(app, *bench, commands);
   liftkit::cli::register_export_commands(app, *bench, commands);
+  liftkit::cli::register_motion_commands(app, *bench, commands);
 
   try {
     app.parse(argc, argv);

@@ -15,7 +15,8 @@ add_library(liftkit_data
   bench_stats.cpp
   predictions.cpp
   videopose3d_weights.cpp
+  keypoints_2d.cpp
 )
 target_link_libraries(liftkit_data
   PUBLIC liftkit_include
-  PRIVATE liftkit_warnings HDF5::HDF5 Eigen3::Eigen fmt::fmt)
+  PRIVATE liftkit_warnings HDF5::HDF5 Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json)

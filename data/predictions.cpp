@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <map>
+#include <filesystem>
 #include <set>
 
 #include "data/hdf5_handles.h"
@@ -20,6 +21,7 @@ void check_record(const PredictionRecord& r, int64_t J, const h5::Where& at) {
   const int64_t C = static_cast<int64_t>(r.cameras.size());
   for (const auto& [name, a] :
        {std::pair{"predictions_3d", &r.predictions_3d}, std::pair{"targets_3d", &r.targets_3d}}) {
+    if (a == &r.targets_3d && a->empty()) continue;  // no ground truth
     const h5::Where here = at.child(name);
     if (a->numel() != static_cast<int64_t>(a->values.size()))
       h5::fail(here, "holds " + std::to_string(a->values.size()) + " values but its shape " +
@@ -28,7 +30,7 @@ void check_record(const PredictionRecord& r, int64_t J, const h5::Where& at) {
       h5::fail(here, "expected shape [C=" + std::to_string(C) + ", T, J=" + std::to_string(J) +
                          ", 3], found " + shape_string(a->shape));
   }
-  if (r.predictions_3d.shape != r.targets_3d.shape)
+  if (!r.targets_3d.empty() && r.predictions_3d.shape != r.targets_3d.shape)
     h5::fail(at, "predictions_3d has shape " + shape_string(r.predictions_3d.shape) +
                      " but targets_3d has " + shape_string(r.targets_3d.shape) +
                      "; expected the same shape");
@@ -76,9 +78,66 @@ void write_predictions(const std::string& path, const Skeleton& skeleton, double
       h5::write_strings(g.get(), "cameras", r.cameras, at);
       h5::write_float_dataset(g.get(), "predictions_3d", r.predictions_3d, 1,
                               r.predictions_3d.dim(1), at);
-      h5::write_float_dataset(g.get(), "targets_3d", r.targets_3d, 1, r.targets_3d.dim(1), at);
+      if (!r.targets_3d.empty())
+        h5::write_float_dataset(g.get(), "targets_3d", r.targets_3d, 1, r.targets_3d.dim(1), at);
     }
   });
+}
+
+std::string hdf5_format(const std::string& path) {
+  h5::QuietErrors quiet;
+  if (!std::filesystem::exists(path)) h5::fail({path, ""}, "no such file");
+  if (H5Fis_hdf5(path.c_str()) <= 0) h5::fail({path, ""}, "not an HDF5 file");
+  h5::File file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
+  if (!file.valid()) h5::fail({path, ""}, "cannot open the HDF5 file", true);
+  const h5::Where root{path, "/"};
+  if (!h5::has_attribute(file.get(), "format"))
+    h5::fail(root, "missing attribute 'format'; expected a liftkit-pose or liftkit-pose-predictions file");
+  return h5::read_string(file.get(), "format", root);
+}
+
+Predictions read_predictions(const std::string& path) {
+  const std::string format = hdf5_format(path);
+  const h5::Where root{path, "/"};
+  if (format != kPredictionsFormat)
+    h5::fail(root, "attribute 'format' is \"" + format + "\"; expected \"" + kPredictionsFormat + "\"");
+  h5::QuietErrors quiet;
+  h5::File file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
+  const hid_t f = file.get();
+  if (const int v = h5::read_int(f, "version", root); v != kPredictionsVersion)
+    h5::fail(root, "attribute 'version' is " + std::to_string(v) + "; expected " +
+                       std::to_string(kPredictionsVersion));
+  Predictions out;
+  out.fps = h5::read_double(f, "fps", root);
+  h5::Group sk = h5::open_group(f, "skeleton", root, "joint_names, parents, joints_left, joints_right");
+  const h5::Where sk_at = root.child("skeleton");
+  out.skeleton.joint_names = h5::read_strings(sk.get(), "joint_names", sk_at);
+  out.skeleton.parents = h5::read_ints(sk.get(), "parents", sk_at);
+  out.skeleton.joints_left = h5::read_ints(sk.get(), "joints_left", sk_at);
+  out.skeleton.joints_right = h5::read_ints(sk.get(), "joints_right", sk_at);
+  detail::check_skeleton(out.skeleton, path);
+  const h5::Where subjects_at = root.child("subjects");
+  h5::Group subjects = h5::open_group(f, "subjects", root, "one group per subject");
+  for (const std::string& s : h5::child_names(subjects.get(), subjects_at)) {
+    const h5::Where actions_at = subjects_at.child(s).child("actions");
+    h5::Group subject = h5::open_group(subjects.get(), s, subjects_at);
+    h5::Group actions = h5::open_group(subject.get(), "actions", subjects_at.child(s));
+    for (const std::string& a : h5::child_names(actions.get(), actions_at)) {
+      const h5::Where at = actions_at.child(a);
+      h5::Group g = h5::open_group(actions.get(), a, actions_at);
+      PredictionRecord r;
+      r.subject = s;
+      r.action = a;
+      r.cameras = h5::read_strings(g.get(), "cameras", at);
+      r.predictions_3d = h5::read_float_dataset(g.get(), "predictions_3d", at);
+      if (h5::has_link(g.get(), "targets_3d")) r.targets_3d = h5::read_float_dataset(g.get(), "targets_3d", at);
+      check_record(r, out.skeleton.num_joints(), at);
+      for (float v : r.predictions_3d.values)
+        if (!std::isfinite(v)) h5::fail(at.child("predictions_3d"), "holds NaN or infinity; expected finite metres");
+      out.records.push_back(std::move(r));
+    }
+  }
+  return out;
 }
 
 }  // namespace liftkit::data

@@ -14,7 +14,13 @@ struct PredictionRecord {
   std::string subject, action;       // e.g. "S9", "Walking 1"
   std::vector<std::string> cameras;  // order of the first axis below
   FloatArray predictions_3d;         // [C, T, J, 3] camera frame, root-relative, metres
-  FloatArray targets_3d;             // [C, T, J, 3] same frame and units
+  FloatArray targets_3d;             // [C, T, J, 3] same frame and units; empty when unknown
+};                                   // (liftkit infer: no ground truth)
+
+struct Predictions {
+  double fps = 50.0;
+  Skeleton skeleton;
+  std::vector<PredictionRecord> records;  // file order: subjects, then actions, by name
 };
 
 // Root attributes as liftkit-pose (format = "liftkit-pose-predictions", version, layout,
@@ -22,5 +28,12 @@ struct PredictionRecord {
 // targets_3d} with a `cameras` attribute. Written to a temp file, then renamed.
 void write_predictions(const std::string& path, const Skeleton& skeleton, double fps,
                        const std::vector<PredictionRecord>& records);
+
+// Reads a file write_predictions wrote; throws liftkit::Error naming the file and HDF5 path.
+Predictions read_predictions(const std::string& path);
+
+// The root attribute 'format' of an HDF5 file ("liftkit-pose", "liftkit-pose-predictions",
+// ...); throws liftkit::Error naming the file when it is not HDF5 or has none.
+std::string hdf5_format(const std::string& path);
 
 }  // namespace liftkit::data

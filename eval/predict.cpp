@@ -56,4 +56,34 @@ torch::Tensor predict_window(models::LiftingModel& model, const torch::Tensor& i
   return (y[0] + mirror_poses(y[1], perm)) * 0.5;
 }
 
+torch::Tensor predict_sequence(models::LiftingModel& model, const torch::Tensor& keypoints, bool tta,
+                               int64_t window_frames) {
+  const auto& joints = model->config().joints;
+  TORCH_CHECK(keypoints.dim() == 3 && keypoints.size(0) >= 1 && keypoints.size(1) == joints.num_joints_in &&
+                  keypoints.size(2) == 2,
+              "predict_sequence: expected keypoints [T >= 1, ", joints.num_joints_in, ", 2], got ", keypoints.sizes());
+  TORCH_CHECK(window_frames >= 1, "predict_sequence: window_frames must be >= 1");
+  const torch::Device device = model->parameters().front().device();
+  const int64_t T = keypoints.size(0), R = model->receptive_field();
+  const int64_t before = model->pad() + model->causal_shift();
+  // Padded frame i shows input frame clamp(i - before, 0, T - 1).
+  const auto index = torch::clamp(torch::arange(T + R - 1, torch::kInt64) - before, 0, T - 1);
+  const auto padded = keypoints.to(device, torch::kFloat32).index_select(0, index.to(device));
+  const auto perm = tta ? mirror_permutation(static_cast<int>(joints.num_joints_in), joints.joints_left,
+                                             joints.joints_right, device)
+                        : torch::Tensor();
+  const bool was_training = model->is_training();
+  model->eval();
+  std::vector<torch::Tensor> parts;
+  {
+    c10::InferenceMode no_autograd;
+    for (int64_t start = 0; start < T; start += window_frames) {
+      const int64_t w = std::min(window_frames, T - start);
+      parts.push_back(predict_window(model, padded.narrow(0, start, w + R - 1), perm).to(torch::kCPU));
+    }
+  }
+  model->train(was_training);
+  return torch::cat(parts);  // [T, J_out, 3]
+}
+
 }  // namespace liftkit::eval

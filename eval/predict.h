@@ -27,4 +27,11 @@ torch::Tensor mirror_poses(const torch::Tensor& poses, const torch::Tensor& perm
 torch::Tensor predict_window(models::LiftingModel& model, const torch::Tensor& inputs,
                              const torch::Tensor& perm);
 
+// A whole sequence, as evaluation runs it: edge padded (pad + causal_shift frames repeated
+// before, pad - causal_shift after), in windows of `window_frames` output frames, in eval mode
+// without autograd, flip TTA when `tta` (the model's joint layout gives the pairs).
+// keypoints: [T, J_in, 2] normalised screen coordinates (any device) -> [T, J_out, 3] on the CPU.
+torch::Tensor predict_sequence(models::LiftingModel& model, const torch::Tensor& keypoints, bool tta,
+                               int64_t window_frames = 4096);
+
 }  // namespace liftkit::eval

@@ -7,6 +7,7 @@ file(GLOB LIFTKIT_EXPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*
 add_library(liftkit_export ${LIFTKIT_EXPORT_SOURCES})
 target_link_libraries(liftkit_export
   PUBLIC liftkit_train liftkit_eval liftkit_models liftkit_data liftkit_include onnx onnx_proto protobuf::libprotobuf
+         Eigen3::Eigen
   PRIVATE liftkit_warnings fmt::fmt nlohmann_json::nlohmann_json)
 liftkit_use_torch(liftkit_export)
 
@@ -27,3 +28,10 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_S
 # The ONNX Runtime runner (export/ort/run_onnx.js) is found in the source tree by default.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/ort_runner.cpp PROPERTIES
                             COMPILE_DEFINITIONS LIFTKIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# The viewer page (export/viewer/viewer.html) travels inside the binary too.
+file(READ ${CMAKE_CURRENT_SOURCE_DIR}/viewer/viewer.html LIFTKIT_VIEWER_TEMPLATE)
+file(CONFIGURE OUTPUT ${generated}/export/viewer_template.h
+     CONTENT "// Generated from export/viewer/viewer.html by export/CMakeLists.txt.\n#pragma once\nnamespace liftkit::exporting {\ninline constexpr const char* kViewerTemplate = R\"LIFTKITHTML(@LIFTKIT_VIEWER_TEMPLATE@)LIFTKITHTML\";\n}\n"
+     @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/viewer/viewer.html)

@@ -6,6 +6,7 @@ add_executable(liftkit_data_tests
   synth_test.cpp
   sampler_test.cpp
   bench_stats_test.cpp
+  keypoints_2d_test.cpp
 )
 target_link_libraries(liftkit_data_tests PRIVATE liftkit_data GTest::gtest liftkit_warnings
                       HDF5::HDF5 fmt::fmt)

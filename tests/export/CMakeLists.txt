@@ -4,6 +4,8 @@ add_executable(liftkit_export_tests
   test_main.cpp
   onnx_export_test.cpp
   triton_config_test.cpp
+  bvh_test.cpp
+  bvh_solve_test.cpp
 )
 target_link_libraries(liftkit_export_tests PRIVATE liftkit_export GTest::gtest liftkit_warnings fmt::fmt)
 liftkit_use_torch(liftkit_export_tests)
@@ -13,3 +15,6 @@ add_test(NAME export_cli COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/te
 add_test(NAME videopose3d_import
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_videopose3d_checkpoint.py
                  ${PROJECT_SOURCE_DIR}/export/videopose3d_checkpoint.py $<TARGET_FILE:liftkit>)
+add_test(NAME motion_cli COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_motion_cli.py
+                                 $<TARGET_FILE:liftkit>)
+add_test(NAME viewer COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_viewer.py $<TARGET_FILE:liftkit>)

@@ -1,0 +1,105 @@
+// `liftkit bvh`, `liftkit infer` and `liftkit view`: motion out, as BVH files and a viewer.
+#include <fmt/format.h>
+
+#include <CLI/CLI.hpp>
+#include <iostream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "cli/commands.h"
+#include "export/bvh.h"
+#include "export/bvh_solve.h"
+#include "export/infer.h"
+#include "export/motion_files.h"
+#include "export/viewer.h"
+
+namespace liftkit::cli {
+namespace {
+
+// --smooth, --interp, --units: shared by bvh and infer.
+void add_motion_options(CLI::App* app, double& smooth, int64_t& interp, std::string& units) {
+  app->add_option("--smooth", smooth, "First-order filter on positions: p_t = a p_{t-1} + (1 - a) x_t, 0 <= a < 1")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 0.999999));
+  app->add_option("--interp", interp, "Frames inserted between each pair (rotations interpolated)")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{0}, int64_t{100}));
+  app->add_option("--units", units, "BVH units")->capture_default_str()->check(CLI::IsMember({"cm", "m"}));
+}
+
+}  // namespace
+
+void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<Command>& out) {
+  // ---- liftkit bvh ----
+  struct BvhArgs {
+    std::string positions, subject, action, camera, out;
+    exporting::BvhSolveOptions options;
+  };
+  auto ba = std::make_shared<BvhArgs>();
+  CLI::App* bvh = root.add_subcommand("bvh", "3D joint positions (liftkit-pose or predictions file) to a BVH animation");
+  bvh->add_option("--positions", ba->positions,
+                  "liftkit-pose file (positions_3d) or predictions file (eval --save-predictions, infer --save-3d)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  bvh->add_option("--subject", ba->subject, "Subject (default: the only one)");
+  bvh->add_option("--action", ba->action, "Action (default: the only one)");
+  bvh->add_option("--camera", ba->camera, "Camera of a predictions file (default: the only one)");
+  bvh->add_option("--out", ba->out, "BVH file to write")->required();
+  add_motion_options(bvh, ba->options.smooth, ba->options.interp, ba->options.units);
+  out.push_back({bvh, [ba] {
+                   const auto src = exporting::load_positions(ba->positions, ba->subject, ba->action, ba->camera);
+                   exporting::BvhSolveOptions options = ba->options;
+                   options.fps = src.fps;
+                   exporting::BvhSolveReport report;
+                   const auto motion = exporting::positions_to_bvh(src.positions, src.frame, options, &report);
+                   exporting::write_bvh(motion, ba->out);
+                   std::cout << fmt::format(
+                       "wrote {}: {}, {} frames at {:g} fps, units {}; one-rotation fit residual: Hip median "
+                       "{:.2f} max {:.2f} deg, Thorax median {:.2f} max {:.2f} deg; {} degenerate frames\n",
+                       ba->out, src.description, motion.frames, 1.0 / motion.frame_time_s, options.units,
+                       report.hip_residual_median_deg, report.hip_residual_max_deg,
+                       report.thorax_residual_median_deg, report.thorax_residual_max_deg, report.degenerate_frames);
+                 }});
+
+  // ---- liftkit infer ----
+  auto ia = std::make_shared<exporting::InferOptions>();
+  CLI::App* infer = root.add_subcommand("infer", "2D keypoints of a video (AlphaPose JSON or liftkit-pose) to a BVH");
+  infer->add_option("--checkpoint", ia->checkpoint, "liftkit checkpoint (.pt)")->required()->check(CLI::ExistingFile);
+  infer->add_option("--keypoints", ia->keypoints, "AlphaPose results JSON, or a liftkit-pose file")
+      ->required()
+      ->check(CLI::ExistingFile);
+  infer->add_option("--out", ia->out, "BVH file to write")->required();
+  infer->add_option("--width", ia->width, "Image width, pixels (AlphaPose input)")->check(CLI::Range(1, 1 << 20));
+  infer->add_option("--height", ia->height, "Image height, pixels (AlphaPose input)")->check(CLI::Range(1, 1 << 20));
+  infer->add_option("--fps", ia->fps, "Frame rate (default: the dataset's, or 50)")->check(CLI::Range(0.001, 10000.0));
+  infer->add_option("--person", ia->person, "AlphaPose tracking idx to follow (default: highest score per frame)")
+      ->check(CLI::NonNegativeNumber);
+  infer->add_option("--min-confidence", ia->min_confidence, "Keypoints scored below this are filled over time")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
+  infer->add_option("--subject", ia->subject, "liftkit-pose input: subject");
+  infer->add_option("--action", ia->action, "liftkit-pose input: action");
+  infer->add_option("--camera", ia->camera, "liftkit-pose input: camera");
+  infer->add_option("--save-3d", ia->save_3d, "Also write the 3D predictions (HDF5, camera frame)");
+  infer->add_option("--view", ia->view, "Also write an HTML viewer of the BVH");
+  infer->add_option("--device", ia->device, "cpu, cuda or cuda:N")->capture_default_str();
+  infer->add_flag("--no-tta", [ia](int64_t) { ia->tta = false; }, "Disable test-time flip augmentation");
+  add_motion_options(infer, ia->smooth, ia->interp, ia->units);
+  out.push_back({infer, [ia] { exporting::infer(*ia, std::cout); }});
+
+  // ---- liftkit view ----
+  struct ViewArgs {
+    std::string bvh, out;
+  };
+  auto va = std::make_shared<ViewArgs>();
+  CLI::App* view = root.add_subcommand("view", "A self-contained HTML page that plays a BVH file");
+  view->add_option("bvh", va->bvh, "BVH file")->required()->check(CLI::ExistingFile);
+  view->add_option("--out", va->out, "HTML file to write")->required();
+  out.push_back({view, [va] {
+                   exporting::write_viewer(va->bvh, va->out);
+                   std::cout << "wrote " << va->out << "\n";
+                 }});
+}
+
+}  // namespace liftkit::cli

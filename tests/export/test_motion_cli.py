@@ -1,0 +1,226 @@
+#!/usr/bin/python3
+"""`liftkit bvh`, `liftkit infer` and `liftkit view` end to end on a tiny trained model.
+
+Usage: test_motion_cli.py LIFTKIT
+infer on a liftkit-pose sequence must predict exactly what `eval --save-predictions` does
+(same normalisation, padding and flip TTA); infer on AlphaPose JSON built here from the same
+2D keypoints (COCO order, dropped frames, unsure joints) must count what it filled and give
+the same 3D where nothing was missing; the BVH has the documented hierarchy and frame count;
+--save-3d feeds `liftkit bvh`; bad choices are usage errors. The BVH maths (fidelity, round
+trips) and the viewer are tested in bvh_test / bvh_solve_test / test_viewer.py.
+Ends with "N passed, N failed".
+"""
+
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import unittest
+
+import h5py
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, ".."))
+from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
+
+LIFTKIT = None
+BVH_JOINTS = ["Hip", "RightHip", "RightKnee", "RightAnkle", "LeftHip", "LeftKnee", "LeftAnkle", "Spine", "Chest",
+              "Thorax", "Neck", "Head", "LeftShoulder", "LeftUpArm", "LeftElbow", "LeftWrist", "RightShoulder",
+              "RightUpArm", "RightElbow", "RightWrist"]
+# H36M joint -> COCO keypoint for the joints COCO has (hips, knees, ankles, shoulders, elbows, wrists).
+H36M_TO_COCO = {1: 12, 2: 14, 3: 16, 4: 11, 5: 13, 6: 15, 11: 5, 12: 7, 13: 9, 14: 6, 15: 8, 16: 10}
+
+
+def liftkit(*args):
+    return subprocess.run([LIFTKIT, "--threads", "2", *args], capture_output=True, text=True, timeout=600)
+
+
+def bvh_summary(path):
+    with open(path) as f:
+        text = f.read()
+    names = re.findall(r"^\s*(?:ROOT|JOINT)\s+(\S+)", text, re.M)
+    frames = int(re.search(r"^Frames:\s*(\d+)", text, re.M).group(1))
+    frame_time = float(re.search(r"^Frame Time:\s*(\S+)", text, re.M).group(1))
+    return names, frames, frame_time, text
+
+
+class MotionCli(ExitCodeAssertions, unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.TemporaryDirectory()
+        cls.data = cls.path("synth.h5")
+        r = liftkit("data", "synth", "--out", cls.data, "--subjects", "S1,S9", "--frames", "60")
+        assert r.returncode == 0, r.stderr
+        run = cls.path("run")
+        r = liftkit("train", "--config", "videopose3d_27f", "--data", cls.data, "--out", run,
+                    "--subjects-train", "S1", "--subjects-test", "S9", "--set", "train.epochs=1",
+                    "--set", "model.channels=16", "--set", "train.batch_size=512")
+        assert r.returncode == 0, r.stderr
+        cls.checkpoint = os.path.join(run, "last.pt")
+        with h5py.File(cls.data, "r") as f:
+            actions = f["subjects/S9/actions"]
+            cls.action = sorted(actions.keys())[0]
+            g = actions[cls.action]
+            cls.cameras = [c.decode() if isinstance(c, bytes) else str(c) for c in g.attrs["cameras"]]
+            cls.keypoints = np.array(g["keypoints_2d"])  # [C, T, 17, 2] pixels
+            cam = f[f"subjects/S9/cameras/{cls.cameras[0]}"]
+            cls.res = (int(cam.attrs["res_w"]), int(cam.attrs["res_h"]))
+        cls.predictions = cls.path("eval.h5")
+        r = liftkit("eval", "--checkpoint", cls.checkpoint, "--data", cls.data, "--subjects", "S9",
+                    "--actions", cls.action, "--save-predictions", cls.predictions)
+        assert r.returncode == 0, r.stderr
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    @classmethod
+    def path(cls, name):
+        return os.path.join(cls.tmp.name, name)
+
+    def eval_prediction(self, camera_index=0):
+        with h5py.File(self.predictions, "r") as f:
+            return np.array(f[f"subjects/S9/actions/{self.action}/predictions_3d"])[camera_index]
+
+    def saved_3d(self, path):
+        with h5py.File(path, "r") as f:
+            subject = list(f["subjects"].keys())[0]
+            action = list(f[f"subjects/{subject}/actions"].keys())[0]
+            return np.array(f[f"subjects/{subject}/actions/{action}/predictions_3d"])[0]
+
+    def test_bvh_from_a_dataset_and_from_predictions(self):
+        out = self.path("world.bvh")
+        r = liftkit("bvh", "--positions", self.data, "--subject", "S9", "--action", self.action, "--out", out)
+        self.assert_exit(r, 0)
+        names, frames, frame_time, text = bvh_summary(out)
+        self.assertEqual(names, BVH_JOINTS)
+        self.assertEqual(frames, self.keypoints.shape[1])
+        self.assertAlmostEqual(frame_time, 1 / 50, places=6)
+        self.assertEqual(text.count("End Site"), 5)
+        self.assertIn("Xposition Yposition Zposition Zrotation Xrotation Yrotation", text)
+
+        out = self.path("camera.bvh")
+        r = liftkit("bvh", "--positions", self.predictions, "--camera", self.cameras[1], "--out", out,
+                    "--interp", "1", "--units", "m")
+        self.assert_exit(r, 0)
+        _, frames, frame_time, _ = bvh_summary(out)
+        self.assertEqual(frames, 2 * self.keypoints.shape[1] - 1)
+        self.assertAlmostEqual(frame_time, 1 / 100, places=6)
+
+    def test_bvh_choices_are_usage_errors_listing_what_is_there(self):
+        r = liftkit("bvh", "--positions", self.data, "--action", self.action, "--out", self.path("x.bvh"))
+        self.assert_exit(r, 2)
+        self.assertIn("S1", r.stderr)
+        self.assertIn("S9", r.stderr)
+        r = liftkit("bvh", "--positions", self.predictions, "--out", self.path("x.bvh"))
+        self.assert_exit(r, 2)
+        self.assertIn(self.cameras[0], r.stderr)
+        r = liftkit("bvh", "--positions", self.data, "--subject", "S9", "--action", self.action,
+                    "--smooth", "1", "--out", self.path("x.bvh"))
+        self.assert_exit(r, 2)
+        self.assertFalse(os.path.exists(self.path("x.bvh")))
+
+    def test_infer_on_a_dataset_sequence_predicts_what_eval_does(self):
+        out, saved, view = self.path("seq.bvh"), self.path("seq3d.h5"), self.path("seq.html")
+        r = liftkit("infer", "--checkpoint", self.checkpoint, "--keypoints", self.data, "--subject", "S9",
+                    "--action", self.action, "--camera", self.cameras[0], "--out", out, "--save-3d", saved,
+                    "--view", view)
+        self.assert_exit(r, 0)
+        np.testing.assert_allclose(self.saved_3d(saved), self.eval_prediction(0), atol=1e-5)
+        self.assertEqual(bvh_summary(out)[1], self.keypoints.shape[1])
+        with open(view) as f:
+            self.assertIn("HIERARCHY", f.read())
+        # The saved 3D is a predictions file `liftkit bvh` takes.
+        self.assert_exit(liftkit("bvh", "--positions", saved, "--out", self.path("again.bvh")), 0)
+
+    def alphapose_json(self, drop_frames=(), unsure=()):
+        """AlphaPose results for S9's first camera: COCO keypoints from the H36M 2D, the face
+        placed so that liftkit's mapping gives back H36M's Neck/Nose and Head exactly."""
+        k = self.keypoints[0]
+        dets = []
+        for t in range(k.shape[0]):
+            if t in drop_frames:
+                continue
+            coco = np.zeros((17, 3))
+            coco[:, 2] = 0.9
+            for h, c in H36M_TO_COCO.items():
+                coco[c, :2] = k[t, h]
+            nose, head = k[t, 9], k[t, 10]
+            # eyes = nose + d, ears = head - d: then ears + (eyes - nose) = head.
+            d = np.array([0.0, -2.0])
+            coco[0, :2] = nose
+            coco[1, :2] = coco[2, :2] = nose + d
+            coco[3, :2] = coco[4, :2] = head - d
+            for (tt, c) in unsure:
+                if tt == t:
+                    coco[c, 2] = 0.05
+            dets.append({"image_id": f"{t:06d}.jpg", "category_id": 1, "keypoints": coco.ravel().tolist(),
+                         "score": 2.5})
+            # A second, weaker person far away in every frame: must not be chosen.
+            other = coco.copy()
+            other[:, 0] += 300
+            dets.append({"image_id": f"{t:06d}.jpg", "category_id": 1, "keypoints": other.ravel().tolist(),
+                         "score": 1.0})
+        path = self.path(f"alphapose-{len(drop_frames)}-{len(unsure)}.json")
+        with open(path, "w") as f:
+            json.dump(dets, f)
+        return path
+
+    def test_infer_on_alphapose_json(self):
+        # Pelvis, thorax and spine come back as the H36M ones only approximately (synthetic H36M
+        # joints are not exact midpoints), so compare with eval loosely and exactly with itself.
+        complete = self.alphapose_json()
+        w, h = self.res
+        out = self.path("video.bvh")
+        r = liftkit("infer", "--checkpoint", self.checkpoint, "--keypoints", complete, "--width", str(w),
+                    "--height", str(h), "--out", out, "--save-3d", self.path("video3d.h5"))
+        self.assert_exit(r, 0)
+        self.assertIn("0 frames without a detection, 0 joint values", r.stdout)
+        full = self.saved_3d(self.path("video3d.h5"))
+        self.assertEqual(full.shape, self.eval_prediction(0).shape)
+        self.assertLess(np.abs(full - self.eval_prediction(0)).mean(), 0.05)
+
+        T = self.keypoints.shape[1]
+        gaps = self.alphapose_json(drop_frames=(5, 6, 30), unsure=((10, 9), (11, 9), (12, 16)))
+        r = liftkit("infer", "--checkpoint", self.checkpoint, "--keypoints", gaps, "--width", str(w),
+                    "--height", str(h), "--out", self.path("gaps.bvh"), "--save-3d", self.path("gaps3d.h5"))
+        self.assert_exit(r, 0)
+        # 3 frames x 17 joints, plus LWrist in frames 10-11 and RAnkle in 12.
+        self.assertIn(f"3 frames without a detection, {3 * 17 + 3} joint values", r.stdout)
+        gapped = self.saved_3d(self.path("gaps3d.h5"))
+        self.assertEqual(gapped.shape[0], T)
+        far = [t for t in range(T) if min(abs(t - g) for g in (5, 6, 10, 11, 12, 30)) > 13]
+        np.testing.assert_allclose(gapped[far], full[far], atol=1e-5)
+
+    def test_infer_argument_errors(self):
+        json_path = self.alphapose_json()
+        r = liftkit("infer", "--checkpoint", self.checkpoint, "--keypoints", json_path, "--out", self.path("n.bvh"))
+        self.assert_exit(r, 2)
+        self.assertIn("--width", r.stderr)
+        r = liftkit("infer", "--checkpoint", self.checkpoint, "--keypoints", self.data, "--out", self.path("n.bvh"))
+        self.assert_exit(r, 2)
+        self.assertIn("--subject", r.stderr)
+        bad = self.path("bad.json")
+        with open(bad, "w") as f:
+            f.write('[{"image_id": "1.jpg", "keypoints": [1, 2, 3]}]')
+        r = liftkit("infer", "--checkpoint", self.checkpoint, "--keypoints", bad, "--width", "100", "--height",
+                    "100", "--out", self.path("n.bvh"))
+        self.assert_exit(r, 1)
+        self.assertIn(bad, r.stderr)
+        self.assertFalse(os.path.exists(self.path("n.bvh")))
+
+
+def main():
+    global LIFTKIT
+    if len(sys.argv) != 2:
+        print(__doc__)
+        return 2
+    LIFTKIT = sys.argv[1]
+    return run_suite(MotionCli)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
