@@ -18,9 +18,11 @@ option(LIFTKIT_USE_CCACHE "Use ccache when it is installed" ON)
 if(LIFTKIT_USE_CCACHE)
   find_program(LIFTKIT_CCACHE ccache)
   if(LIFTKIT_CCACHE)
-    # pch_defines/time_macros let ccache cache translation units that use the PCH.
+    # pch_defines/time_macros let ccache cache translation units that use the PCH; BASEDIR
+    # makes paths relative, so build directories side by side share the cache.
     set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env
         CCACHE_SLOPPINESS=pch_defines,time_macros,include_file_mtime,include_file_ctime
+        CCACHE_BASEDIR=${CMAKE_SOURCE_DIR}
         ${LIFTKIT_CCACHE})
     set(CMAKE_C_COMPILER_LAUNCHER ${LIFTKIT_CCACHE})
   endif()
