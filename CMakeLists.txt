@@ -14,6 +14,14 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(LIFTKIT_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(LIFTKIT_USE_PCH "Share one precompiled torch header between targets" ON)
 option(LIFTKIT_USE_CCACHE "Use ccache when it is installed" ON)
+option(LIFTKIT_SANITIZE "Build everything with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(LIFTKIT_WERROR "Treat compiler warnings in liftkit's own code as errors" OFF)
+
+if(LIFTKIT_SANITIZE)
+  # Every target, so that inlined code from our headers is instrumented wherever it lands.
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 if(LIFTKIT_USE_CCACHE)
   find_program(LIFTKIT_CCACHE ccache)
@@ -38,7 +46,7 @@ find_package(nlohmann_json 3 REQUIRED)
 
 # Warnings for our own code; third-party headers come in as system includes.
 add_library(liftkit_warnings INTERFACE)
-target_compile_options(liftkit_warnings INTERFACE -Wall -Wextra)
+target_compile_options(liftkit_warnings INTERFACE -Wall -Wextra $<$<BOOL:${LIFTKIT_WERROR}>:-Werror>)
 
 # The repository root is the include root: #include "data/dataset.h".
 add_library(liftkit_include INTERFACE)
