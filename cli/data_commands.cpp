@@ -119,7 +119,49 @@ void print_cameras(const std::vector<std::string>& subjects, bool json) {
   }
 }
 
-const CLI::Range kPositiveInt64(int64_t{1}, std::numeric_limits<int64_t>::max());
+// CLI11 checks that state their bounds as a person would: CLI::PositiveNumber and
+// CLI::Range over int64 print the type's limits ("0.000000 to 1797...", 309 digits).
+CLI::Validator integer_at_least(int64_t low) {
+  return CLI::Validator(
+      [low](std::string& text) -> std::string {
+        int64_t v = 0;
+        if (!CLI::detail::lexical_cast(text, v)) return "expected an integer, got '" + text + "'";
+        if (v < low) return fmt::format("must be >= {}, got {}", low, text);
+        return "";
+      },
+      fmt::format("INT >= {}", low));
+}
+
+// A finite number > low (`strict`) or >= low.
+CLI::Validator number_above(double low, bool strict) {
+  const char* op = strict ? ">" : ">=";
+  return CLI::Validator(
+      [low, strict, op](std::string& text) -> std::string {
+        double v = 0;
+        if (!CLI::detail::lexical_cast(text, v)) return "expected a number, got '" + text + "'";
+        if (!std::isfinite(v) || (strict ? v <= low : v < low))
+          return fmt::format("must be a finite number {} {}, got {}", op, low, text);
+        return "";
+      },
+      fmt::format("NUMBER {} {}", op, low));
+}
+
+// An unsigned 64-bit seed: CLI11 would wrap "-1" to 18446744073709551615.
+const CLI::Validator kSeed(
+    [](std::string& text) -> std::string {
+      const size_t first = text.find_first_not_of(" \t");
+      if (first != std::string::npos && text[first] == '-')
+        return fmt::format("must be >= 0 (an integer from 0 to {}), got {}",
+                           std::numeric_limits<uint64_t>::max(), text);
+      uint64_t v = 0;
+      if (!CLI::detail::lexical_cast(text, v))
+        return fmt::format("expected an integer from 0 to {}, got '{}'",
+                           std::numeric_limits<uint64_t>::max(), text);
+      return "";
+    },
+    "UINT");
+
+const CLI::Validator kPositiveInt64 = integer_at_least(1);
 
 }  // namespace
 
@@ -154,12 +196,12 @@ void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command
     app->add_option("--frames", opt->synth.frames, "frames per action sequence")
         ->check(kPositiveInt64)
         ->capture_default_str();
-    app->add_option("--seed", opt->synth.seed, "random seed")->capture_default_str();
+    app->add_option("--seed", opt->synth.seed, "random seed")->check(kSeed)->capture_default_str();
     app->add_option("--noise-px", opt->synth.noise_px, "std of 2D pixel noise (> 0 adds outliers)")
-        ->check(CLI::NonNegativeNumber)
+        ->check(number_above(0, /*strict=*/false))
         ->capture_default_str();
     app->add_option("--fps", opt->synth.fps, "frame rate, frames per second")
-        ->check(CLI::PositiveNumber)
+        ->check(number_above(0, /*strict=*/true))
         ->capture_default_str();
     out.push_back({app, [opt] {
                      require_output_directory(opt->out);

@@ -4,10 +4,14 @@
 #include <iostream>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "cli/commands.h"
+#include "data/atomic_file.h"
 #include "data/dataset.h"
+#include "data/error.h"
+#include "data/predictions.h"
 #include "eval/evaluate.h"
 #include "eval/report.h"
 
@@ -21,18 +25,59 @@ struct EvalArgs {
   bool mpjpe_only = false;
 };
 
+// Refuses, before any work, an output that is one of the inputs (or the other output):
+// writing it would destroy the input (exit 2).
+void check_outputs(const EvalArgs& args) {
+  const std::vector<std::pair<const char*, const std::string*>> inputs{
+      {"--checkpoint", &args.checkpoint}, {"--data", &args.data}};
+  std::vector<std::pair<const char*, const std::string*>> outputs;
+  if (!args.json.empty()) outputs.push_back({"--json", &args.json});
+  if (!args.options.save_predictions.empty())
+    outputs.push_back({"--save-predictions", &args.options.save_predictions});
+  for (size_t i = 0; i < outputs.size(); ++i) {
+    const auto& [out_name, out_path] = outputs[i];
+    for (const auto& [in_name, in_path] : inputs)
+      if (data::same_file(*out_path, *in_path))
+        throw UsageError(std::string(out_name) + " '" + *out_path + "' is the same file as " +
+                         in_name + " '" + *in_path +
+                         "'; writing it would destroy the input: choose another path");
+    for (size_t k = 0; k < i; ++k)
+      if (data::same_file(*out_path, *outputs[k].second))
+        throw UsageError(std::string(out_name) + " and " + outputs[k].first + " both name '" +
+                         *out_path + "'; expected two different files");
+  }
+}
+
 void run_eval(const EvalArgs& args) {
+  check_outputs(args);
   const auto dataset = data::read_dataset(args.data);
   eval::EvalOptions options = args.options;
   options.tta = !args.no_tta;
   options.full_metrics = !args.mpjpe_only;
-  const auto report = eval::evaluate_checkpoint(args.checkpoint, dataset, options, args.data);
+  const bool save = !options.save_predictions.empty();
+  std::vector<data::PredictionRecord> records;
+  const auto report = eval::evaluate_checkpoint(args.checkpoint, dataset, options, args.data,
+                                                save ? &records : nullptr);
   std::cout << eval::format_table(report) << std::flush;
+  // A diverged model (NaN or infinite outputs) is a failed evaluation, not a result:
+  // the table shows nan/inf, and nothing is written that a script could take for one.
+  const auto non_finite = eval::non_finite_metrics(report);
+  if (!non_finite.empty()) {
+    for (const auto& line : non_finite) std::cerr << "warning: " << line << "\n";
+    throw Error(args.checkpoint + ": evaluation gave " + std::to_string(non_finite.size()) +
+                " non-finite metric(s): the model's predictions hold NaN or infinity" +
+                (save || !args.json.empty() ? "; nothing written" : ""));
+  }
+  // Predictions first: the larger file, the likelier to meet a full disk. Each write is
+  // atomic, and a failure exits 1 naming the file with nothing half-written.
+  if (save) {
+    data::write_predictions(options.save_predictions, dataset.skeleton, dataset.fps, records);
+    std::cerr << "wrote " << options.save_predictions << "\n";
+  }
   if (!args.json.empty()) {
     eval::write_json(report, args.json);
     std::cerr << "wrote " << args.json << "\n";
   }
-  if (!options.save_predictions.empty()) std::cerr << "wrote " << options.save_predictions << "\n";
 }
 
 }  // namespace

@@ -3,13 +3,48 @@
 #include <malloc.h>
 
 #include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <iostream>
+#include <string>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include <torch/torch.h>
 
 #include "cli/commands.h"
 #include "data/error.h"
+
+namespace {
+
+// The first word on the command line that is not a subcommand of the group it follows
+// ("trian" in `liftkit trian`, "sinth" in `liftkit data sinth`), with that group; nullptr
+// when every word names a subcommand. CLI11 answers such a word with "A subcommand is
+// required", which names neither the word nor the choices.
+std::pair<const CLI::App*, std::string> unknown_subcommand(const CLI::App& app, int argc,
+                                                           char** argv) {
+  const CLI::App* group = &app;
+  for (int i = 1; i < argc; ++i) {
+    const std::string word = argv[i];
+    if (group->get_subcommands({}).empty()) break;  // a leaf: the rest is its business
+    if (word.size() > 1 && word[0] == '-') {
+      // An option of the group; skip its value unless it came as --opt=value.
+      const std::string name = word.substr(0, word.find('='));
+      const CLI::Option* option = group->get_option_no_throw(name);
+      if (option && option->get_type_size() > 0 && word.find('=') == std::string::npos) ++i;
+      continue;
+    }
+    const CLI::App* next = nullptr;
+    for (const CLI::App* sub : group->get_subcommands({}))
+      if (sub->check_name(word)) next = sub;
+    if (!next) return {group, word};
+    group = next;
+  }
+  return {nullptr, ""};
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   // Keep freed activation blocks (tens of MB each) in the heap for the next training step
@@ -42,6 +77,15 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForAllHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
+    if (const auto [group, word] = unknown_subcommand(app, argc, argv); group) {
+      std::vector<std::string> names;
+      for (const CLI::App* sub : group->get_subcommands({})) names.push_back(sub->get_name());
+      const std::string where = group == &app ? "liftkit" : "liftkit " + group->get_name();
+      std::cerr << "error: unknown command '" << word << "' for " << where
+                << "; valid commands: " << fmt::format("{}", fmt::join(names, ", ")) << "\n"
+                << "Run with --help for more information.\n";
+      return 2;
+    }
     app.exit(e);
     return 2;
   }

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
+#include <cmath>
 #include <ctime>
 #include <filesystem>
 #include <iostream>
@@ -72,9 +73,37 @@ struct SplitShorthands {
         ->delimiter(',');
     app->add_option("--subjects-test", subjects_test, "Validation subjects, e.g. S9,S11")->delimiter(',');
     app->add_option("--actions", actions, "Action-name prefixes to keep, e.g. Walk,Sit")->delimiter(',');
-    app->add_option("--downsample", downsample, "Keep every k-th frame")->check(CLI::PositiveNumber);
+    app->add_option("--downsample", downsample, "Keep every k-th frame (1 = all)")
+        ->check(CLI::Validator(
+            [](std::string& text) -> std::string {
+              long long k = 0;
+              size_t used = 0;
+              try {
+                k = std::stoll(text, &used);
+              } catch (const std::exception&) {
+                used = 0;
+              }
+              if (used != text.size() || used == 0 || k < 1 || k > 1000000)
+                return "must be a whole number of frames from 1 (keep every frame) to 1000000, got '" + text + "'";
+              return "";
+            },
+            "K >= 1", "downsample"));
     app->add_option("--subset", subset, "Fraction of each training sequence, in (0, 1]")
-        ->check(CLI::Range(1e-9, 1.0));
+        ->check(CLI::Validator(
+            [](std::string& text) -> std::string {
+              double f = 0;
+              size_t used = 0;
+              try {
+                f = std::stod(text, &used);
+              } catch (const std::exception&) {
+                used = 0;
+              }
+              // NaN fails every comparison: test the range as "inside", not "outside".
+              if (used != text.size() || used == 0 || !std::isfinite(f) || !(f > 0.0 && f <= 1.0))
+                return "must be a fraction in (0, 1], e.g. 0.1 for a tenth, got '" + text + "'";
+              return "";
+            },
+            "F in (0, 1]", "subset"));
   }
   // Appends the overrides after any --set ones, so these win.
   void append_sets(std::vector<std::string>& sets) const {
@@ -100,7 +129,22 @@ struct TrainArgs {
   std::vector<std::string> sets;
   SplitShorthands split;
   int64_t stop_after = -1;
+  bool allow_changes = false;
 };
+
+// "run directory: DIR (last.pt, best.pt, ...)": only the files that exist, and why best.pt
+// is missing when it is.
+std::string run_dir_line(const std::string& dir) {
+  std::vector<std::string> present;
+  for (const char* name : {"config.toml", "last.pt", "best.pt", "metrics.csv", "loss.svg"})
+    if (fs::exists(fs::path(dir) / name)) present.push_back(name);
+  std::string line = fmt::format("run directory: {} ({})", dir, fmt::join(present, ", "));
+  if (!fs::exists(fs::path(dir) / "last.pt"))
+    line += "; no epoch trained yet";
+  else if (!fs::exists(fs::path(dir) / "best.pt"))
+    line += "; no best.pt: the validation MPJPE was never finite";
+  return line;
+}
 
 void run_train(TrainArgs a) {
   a.split.append_sets(a.sets);
@@ -113,19 +157,23 @@ void run_train(TrainArgs a) {
       throw UsageError("--resume uses the run's saved config; change keys with --set instead of --config");
     if (!a.out.empty()) throw UsageError("--resume continues in RUN_DIR itself; drop --out");
     cfg = train::resume_config(a.resume, a.sets);
-    if (!a.data.empty()) cfg.data.path = a.data;
+    if (!a.data.empty()) cfg.data.path = fs::absolute(a.data).lexically_normal().string();
     options.run_dir = a.resume;
     options.resume = true;
+    options.allow_changes = a.allow_changes;
   } else {
     if (a.config.empty()) throw UsageError("train: --config is required (or --resume RUN_DIR)");
     std::string path;
     cfg = load_cli_config(a.config, a.sets, a.data, &path);
+    // Saved absolute, so that a resume from another directory reads the same file.
+    if (!cfg.data.path.empty()) cfg.data.path = fs::absolute(cfg.data.path).lexically_normal().string();
     options.run_dir = a.out.empty() ? default_run_dir(path) : a.out;
+    if (a.allow_changes) throw UsageError("--allow-changes applies to --resume only");
   }
   std::string source;
   const data::Dataset dataset = train::load_run_data(cfg.data, "", source);
   train::train(cfg, dataset, source, options, std::cout);
-  std::cout << "run directory: " << options.run_dir << " (last.pt, best.pt, metrics.csv, loss.svg)\n";
+  std::cout << run_dir_line(options.run_dir) << "\n";
 }
 
 }  // namespace
@@ -147,6 +195,9 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
   train_app->add_option("--stop-after", train_args->stop_after,
                         "Stop once this many epochs (of the schedule) are done; --resume continues")
       ->check(CLI::NonNegativeNumber);
+  train_app->add_flag("--allow-changes", train_args->allow_changes,
+                      "With --resume: accept data or train.* values that differ from the run's (the result "
+                      "then differs from an uninterrupted run)");
   train_args->split.add_to(train_app);
   out.push_back(Command{train_app, [train_args] { run_train(*train_args); }});
 

@@ -5,6 +5,7 @@ add_library(liftkit_data
   atomic_file.cpp
   dataset_io.cpp
   natural_order.cpp
+  text.cpp
   validate.cpp
   camera.cpp
   h36m.cpp

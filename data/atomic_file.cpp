@@ -7,6 +7,7 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 
 #include "data/error.h"
 
@@ -15,7 +16,9 @@ namespace liftkit::data {
 AtomicFile::AtomicFile(std::string path)
     : path_(std::move(path)), temp_path_(temp_path_beside(path_)) {
   fd_ = ::open(temp_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd_ < 0) throw Error(temp_path_ + ": cannot create: " + std::strerror(errno));
+  if (fd_ < 0)
+    throw Error(path_ + ": cannot create temporary file '" + temp_path_ +
+                "': " + std::strerror(errno) + " (does the directory exist, and is it writable?)");
 }
 
 AtomicFile::~AtomicFile() {
@@ -72,6 +75,18 @@ void AtomicFile::commit() {
 
 std::string temp_path_beside(const std::string& path) {
   return path + ".tmp-" + std::to_string(::getpid());
+}
+
+bool same_file(const std::string& a, const std::string& b) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::exists(a, ec) && fs::exists(b, ec)) {
+    const bool same = fs::equivalent(a, b, ec);
+    if (!ec) return same;
+  }
+  const fs::path pa = fs::weakly_canonical(fs::absolute(a, ec), ec);
+  const fs::path pb = fs::weakly_canonical(fs::absolute(b, ec), ec);
+  return !pa.empty() && pa == pb;
 }
 
 void write_text_atomically(const std::string& path, const std::string& text) {

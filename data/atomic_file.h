@@ -9,7 +9,7 @@ namespace liftkit::data {
 
 class AtomicFile {
  public:
-  // Creates the temporary file next to `path`; throws liftkit::Error naming it on failure.
+  // Creates the temporary file next to `path`; throws liftkit::Error naming both on failure.
   explicit AtomicFile(std::string path);
   ~AtomicFile();  // removes the temporary file unless commit() succeeded
   AtomicFile(const AtomicFile&) = delete;
@@ -35,6 +35,11 @@ class AtomicFile {
 // The temporary file every liftkit writer fills before renaming it over `path`:
 // "<path>.tmp-<pid>", in the same directory so the rename stays on one file system.
 std::string temp_path_beside(const std::string& path);
+
+// Whether two paths name the same file: the same inode when both exist (hard links and
+// symbolic links included), else the same absolute, normalised path. Outputs use it to
+// refuse overwriting an input.
+bool same_file(const std::string& a, const std::string& b);
 
 // Writes `text` to `path` through an AtomicFile.
 void write_text_atomically(const std::string& path, const std::string& text);

@@ -7,6 +7,7 @@
 
 #include "data/dataset.h"
 #include "data/hdf5_handles.h"
+#include "data/text.h"
 
 namespace liftkit::data {
 namespace {
@@ -66,11 +67,7 @@ Subject read_subject(hid_t g, const Where& at) {
 Dataset read_dataset(const std::string& path) {
   h5::QuietErrors quiet;
   const Where root{path, "/"};
-  if (!std::filesystem::exists(path)) h5::fail({path, ""}, "no such file");
-  if (H5Fis_hdf5(path.c_str()) <= 0)
-    h5::fail({path, ""}, "not an HDF5 file; expected a liftkit-pose dataset");
-  h5::File file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
-  if (!file.valid()) h5::fail({path, ""}, "cannot open the HDF5 file", true);
+  h5::File file = h5::open_file(path, "a liftkit-pose dataset");
   const hid_t f = file.get();
 
   if (!h5::has_attribute(f, "format"))
@@ -166,20 +163,20 @@ std::string seconds(int64_t frames, double fps) {
   return os.str();
 }
 
-// Columns two spaces apart; text (`left` columns) left-aligned, numbers right-aligned.
+// Columns two spaces apart, by display width (multi-byte names align); text (`left` columns) left-aligned, numbers right-aligned.
 std::string table(const std::vector<std::vector<std::string>>& rows, const std::string& indent,
                   const std::set<size_t>& left = {0}) {
   std::vector<size_t> width;
   for (const auto& row : rows)
     for (size_t i = 0; i < row.size(); ++i) {
       if (width.size() <= i) width.push_back(0);
-      width[i] = std::max(width[i], row[i].size());
+      width[i] = std::max(width[i], display_width(row[i]));
     }
   std::ostringstream os;
   for (const auto& row : rows) {
     std::string line = indent;
     for (size_t i = 0; i < row.size(); ++i) {
-      const std::string pad(width[i] - row[i].size(), ' ');
+      const std::string pad(width[i] - display_width(row[i]), ' ');
       line += (i == 0 ? "" : "  ") + (left.count(i) ? row[i] + pad : pad + row[i]);
     }
     while (!line.empty() && line.back() == ' ') line.pop_back();

@@ -173,7 +173,11 @@ std::vector<std::string> h36m_action_short_names() {
 }
 
 std::string action_group(const std::string& action) {
-  return action.substr(0, action.find(' '));
+  // Leading spaces are skipped (validated names have none): " Walking 1" is "Walking",
+  // never the empty group.
+  const size_t first = action.find_first_not_of(' ');
+  if (first == std::string::npos) return action;
+  return action.substr(first, action.find(' ', first) - first);
 }
 
 }  // namespace liftkit::data

@@ -27,7 +27,8 @@ std::vector<std::string> h36m_action_types();
 // Short table headers in the same order ("Dir.", "Disc.", "Eat", "Greet", "Phone", ...).
 std::vector<std::string> h36m_action_short_names();
 
-// The action group: the text before the first space ("Walking 1" -> "Walking").
+// The action group: the text before the first space after any leading spaces
+// ("Walking 1" -> "Walking", " Walking 1" -> "Walking").
 std::string action_group(const std::string& action);
 
 }  // namespace liftkit::data

@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <functional>
 #include <limits>
 #include <string>
@@ -131,6 +132,46 @@ inline std::string class_name(H5T_class_t c) {
     default:
       return "non-numeric";
   }
+}
+
+// --- opening: refuse what is not a regular HDF5 file before HDF5 touches it ---
+
+// "a named pipe (FIFO)", "a directory", ... for a path that exists but is no regular file.
+inline std::string file_kind(const std::filesystem::file_status& st) {
+  namespace fs = std::filesystem;
+  switch (st.type()) {
+    case fs::file_type::directory:
+      return "a directory";
+    case fs::file_type::fifo:
+      return "a named pipe (FIFO)";
+    case fs::file_type::socket:
+      return "a socket";
+    case fs::file_type::character:
+      return "a character device";
+    case fs::file_type::block:
+      return "a block device";
+    default:
+      return "not a regular file";
+  }
+}
+
+// Throws unless `path` names an existing regular file (symbolic links followed). Checked
+// before any open: opening a FIFO with no writer blocks forever, a device may never end.
+inline void require_regular_file(const std::string& path, const std::string& expected) {
+  std::error_code ec;
+  const std::filesystem::file_status st = std::filesystem::status(path, ec);
+  if (!std::filesystem::exists(st)) fail({path, ""}, "no such file");
+  if (!std::filesystem::is_regular_file(st))
+    fail({path, ""}, "is " + file_kind(st) + ", not a regular file; expected " + expected);
+}
+
+// Opens an existing HDF5 file read-only; `expected` says what it should be, for messages.
+inline File open_file(const std::string& path, const std::string& expected) {
+  require_regular_file(path, expected);
+  if (H5Fis_hdf5(path.c_str()) <= 0) fail({path, ""}, "not an HDF5 file; expected " + expected);
+  File file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
+  if (!file.valid()) fail({path, ""}, "cannot open the HDF5 file", true);
+  return file;
 }
 
 // --- reading: accepts whatever converts (h5py's float64/int64, vlen or fixed strings) ---
@@ -291,6 +332,88 @@ inline std::vector<float> read_floats(hid_t obj, const char* name, const Where& 
   return v;
 }
 
+// Names of the registered third-party filters h5py and friends write most often.
+inline std::string filter_label(H5Z_filter_t id, const char* stored_name) {
+  switch (id) {
+    case H5Z_FILTER_DEFLATE:
+      return "gzip";
+    case H5Z_FILTER_SZIP:
+      return "SZIP";
+    case 32000:
+      return "LZF";
+    case 32001:
+      return "Blosc";
+    case 32004:
+      return "LZ4";
+    case 32008:
+      return "bitshuffle";
+    case 32015:
+      return "Zstandard";
+    default:
+      return stored_name != nullptr && stored_name[0] != '\0' ? stored_name : "unnamed";
+  }
+}
+
+// Throws when the dataset needs a filter (a compressor) this HDF5 cannot apply, naming it:
+// HDF5's own message only says that its plugin directory could not be opened. Returns
+// whether any filter is used (the stored bytes may then be far fewer than the values).
+inline bool check_filters(hid_t ds, const Where& at) {
+  PropList dcpl(H5Dget_create_plist(ds));
+  if (!dcpl.valid()) return false;
+  const int n = H5Pget_nfilters(dcpl.get());
+  for (int i = 0; i < n; ++i) {
+    unsigned flags = 0, config = 0;
+    size_t n_values = 0;
+    char name[256] = {0};
+    const H5Z_filter_t id =
+        H5Pget_filter2(dcpl.get(), static_cast<unsigned>(i), &flags, &n_values, nullptr,
+                       sizeof name, name, &config);
+    if (id < 0) fail(at, "cannot read the dataset's filter pipeline", true);
+    if (H5Zfilter_avail(id) <= 0)
+      fail(at, "dataset uses filter " + filter_label(id, name) + " (id " + std::to_string(id) +
+                   "), which this HDF5 cannot decode; re-save it with gzip or no compression");
+  }
+  return n > 0;
+}
+
+// Refuses a claimed shape that cannot be real before anything is allocated: more values
+// than int64 holds, more than kMaxDatasetValues, or (the file being smaller than the data)
+// more bytes than the file stores for it: all of them uncompressed, at most
+// kMaxCompressionRatio times as many through a filter (gzip's limit is about 1032:1).
+inline constexpr int64_t kMaxDatasetValues = int64_t{1} << 31;  // 8 GiB of float32
+inline constexpr int64_t kMaxCompressionRatio = 1032;
+inline void check_claimed_size(hid_t ds, const std::vector<hsize_t>& dims, size_t value_bytes,
+                               bool filtered, const Where& at) {
+  std::string shape = "[";
+  for (size_t i = 0; i < dims.size(); ++i) shape += (i ? ", " : "") + std::to_string(dims[i]);
+  shape += "]";
+  // The product, stopping before it could overflow: `too_many` means it passed the limit.
+  const bool empty = std::find(dims.begin(), dims.end(), hsize_t{0}) != dims.end();
+  hsize_t values = empty ? 0 : 1;
+  bool too_many = false;
+  for (size_t i = 0; !empty && !too_many && i < dims.size(); ++i) {
+    too_many = values > static_cast<hsize_t>(kMaxDatasetValues) / dims[i];
+    values *= dims[i];
+  }
+  if (too_many || values > static_cast<hsize_t>(kMaxDatasetValues))
+    fail(at, "shape " + shape + " claims " +
+                 (too_many ? "more than " + std::to_string(kMaxDatasetValues)
+                           : std::to_string(values)) +
+                 " values; the limit is " + std::to_string(kMaxDatasetValues) +
+                 " values per dataset");
+  const hsize_t stored = H5Dget_storage_size(ds);
+  const hsize_t needed = values * std::max<size_t>(value_bytes, 1);
+  const hsize_t limit = filtered ? stored * kMaxCompressionRatio : stored;
+  if (needed > limit)
+    fail(at, "shape " + shape + " claims " + std::to_string(values) + " values (" +
+                 std::to_string(needed) + " bytes) but the file stores " + std::to_string(stored) +
+                 " bytes for it" +
+                 (filtered ? " compressed (at most " + std::to_string(kMaxCompressionRatio) +
+                                 " times as much uncompressed)"
+                           : "") +
+                 "; expected a dataset whose values are all written");
+}
+
 // A whole floating-point dataset (float32 or float64, any rank), converted to float32.
 // `at` is the parent group.
 inline FloatArray read_float_dataset(hid_t loc, const std::string& name, const Where& at) {
@@ -306,6 +429,8 @@ inline FloatArray read_float_dataset(hid_t loc, const std::string& name, const W
   if (rank < 0) fail(here, "cannot read the dataset's shape", true);
   std::vector<hsize_t> dims(static_cast<size_t>(rank));
   H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr);
+  const bool filtered = check_filters(ds.get(), here);
+  check_claimed_size(ds.get(), dims, H5Tget_size(file_type.get()), filtered, here);
   FloatArray out(std::vector<int64_t>(dims.begin(), dims.end()));
   if (out.numel() > 0 &&
       H5Dread(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0)
@@ -425,30 +550,33 @@ inline void write_header(hid_t file, const std::string& format, int version,
   write_ints(sk.get(), "joints_right", skeleton.joints_right, at);
 }
 
-// Creates "<path>.tmp-<pid>" beside `path`, lets `body` fill it, closes it (checking the
-// flush) and renames it over `path`, which POSIX makes atomic. On any failure the temp
-// file is removed, an existing file at `path` is untouched, and the error propagates.
+// Builds the file in memory (HDF5's core driver, no backing store), then writes its image
+// through AtomicFile ("<path>.tmp-<pid>", fsync, rename over `path`, which POSIX makes
+// atomic). HDF5 itself never writes to disk: in HDF5 1.10 a metadata flush that fails (a
+// full disk) leaves the file impossible to close, and the library's exit-time clean-up
+// then crashes. On any failure nothing is left behind, an existing file at `path` is
+// untouched, and the error propagates. Peak memory: the caller's data plus about twice
+// the file's size, while the image is copied out.
 inline void write_atomically(const std::string& path, const std::function<void(hid_t file)>& body) {
   QuietErrors quiet;
-  const std::string tmp = temp_path_beside(path);
-  File file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT));
-  if (!file.valid())
-    fail({path, ""},
-         "cannot create temporary file '" + tmp +
-             "' (does the directory exist, and is it writable?)",
-         true);
-  try {
-    body(file.get());
-    if (!file.close()) fail({path, ""}, "cannot flush temporary file '" + tmp + "'", true);
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-      const int err = errno;
-      fail({path, ""}, "cannot rename '" + tmp + "' over it: " + std::strerror(err));
-    }
-  } catch (...) {
-    file.close();
-    std::remove(tmp.c_str());
-    throw;
-  }
+  const Where file_at{path, ""};
+  PropList fapl(H5Pcreate(H5P_FILE_ACCESS));
+  constexpr size_t kGrowBytes = size_t{16} << 20;  // the in-memory image grows 16 MiB at a time
+  if (!fapl.valid() || H5Pset_fapl_core(fapl.get(), kGrowBytes, /*backing_store=*/0) < 0)
+    fail(file_at, "cannot set up an in-memory HDF5 file", true);
+  File file(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()));
+  if (!file.valid()) fail(file_at, "cannot create an in-memory HDF5 file", true);
+  body(file.get());
+  if (H5Fflush(file.get(), H5F_SCOPE_GLOBAL) < 0) fail(file_at, "cannot flush the in-memory HDF5 file", true);
+  const ssize_t size = H5Fget_file_image(file.get(), nullptr, 0);
+  if (size < 0) fail(file_at, "cannot build the HDF5 file image", true);
+  std::vector<char> image(static_cast<size_t>(size));
+  if (H5Fget_file_image(file.get(), image.data(), image.size()) != size)
+    fail(file_at, "cannot build the HDF5 file image", true);
+  if (!file.close()) fail(file_at, "cannot close the in-memory HDF5 file", true);
+  AtomicFile out(path);  // throws naming the temp file when it cannot be created
+  out.write(image.data(), image.size());
+  out.commit();  // throws with the first write error (e.g. "No space left on device")
 }
 
 }  // namespace liftkit::data::h5

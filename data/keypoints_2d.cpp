@@ -11,6 +11,7 @@
 #include <optional>
 
 #include "data/error.h"
+#include "data/hdf5_handles.h"
 
 namespace liftkit::data {
 namespace {
@@ -107,6 +108,7 @@ int64_t fill_gaps(FloatArray& xy, const std::vector<uint8_t>& observed, const st
 }
 
 Keypoints2D read_alphapose(const std::string& path, const AlphaPoseOptions& options) {
+  h5::require_regular_file(path, "an AlphaPose results file (JSON)");  // a FIFO would block
   std::ifstream in(path);
   if (!in) throw Error(path + ": cannot open the AlphaPose results file");
   nlohmann::json doc;

@@ -86,10 +86,7 @@ void write_predictions(const std::string& path, const Skeleton& skeleton, double
 
 std::string hdf5_format(const std::string& path) {
   h5::QuietErrors quiet;
-  if (!std::filesystem::exists(path)) h5::fail({path, ""}, "no such file");
-  if (H5Fis_hdf5(path.c_str()) <= 0) h5::fail({path, ""}, "not an HDF5 file");
-  h5::File file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
-  if (!file.valid()) h5::fail({path, ""}, "cannot open the HDF5 file", true);
+  h5::File file = h5::open_file(path, "a liftkit-pose or liftkit-pose-predictions file");
   const h5::Where root{path, "/"};
   if (!h5::has_attribute(file.get(), "format"))
     h5::fail(root, "missing attribute 'format'; expected a liftkit-pose or liftkit-pose-predictions file");
@@ -102,7 +99,7 @@ Predictions read_predictions(const std::string& path) {
   if (format != kPredictionsFormat)
     h5::fail(root, "attribute 'format' is \"" + format + "\"; expected \"" + kPredictionsFormat + "\"");
   h5::QuietErrors quiet;
-  h5::File file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
+  h5::File file = h5::open_file(path, std::string("a ") + kPredictionsFormat + " file");
   const hid_t f = file.get();
   if (const int v = h5::read_int(f, "version", root); v != kPredictionsVersion)
     h5::fail(root, "attribute 'version' is " + std::to_string(v) + "; expected " +

@@ -5,6 +5,8 @@
 // generated.
 #include "data/synth.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <set>
@@ -201,6 +203,21 @@ void check_options(const SynthOptions& o) {
     for (const auto& k : known) os << " " << k;
     throw Error(os.str());
   }
+  // Refused before anything is allocated (a bare std::bad_alloc names nothing).
+  const std::set<std::string> distinct(o.subjects.begin(), o.subjects.end());
+  const int64_t subjects = o.subjects.empty() ? int64_t(known.size()) : int64_t(distinct.size());
+  const int64_t actions = subjects * 2 * int64_t(h36m_action_types().size());
+  const int64_t cameras = 4;
+  // float32 per frame of one action: 3D, 2D of every camera, confidences when noisy.
+  const int64_t bytes_per_frame =
+      4 * (kJoints * 3 + cameras * kJoints * 2 + (o.noise_px > 0 ? cameras * kJoints : 0));
+  const int64_t max_frames = kMaxSynthBytes / (bytes_per_frame * std::max<int64_t>(actions, 1));
+  if (o.frames > max_frames)
+    throw UsageError(fmt::format(
+        "synthetic data: frames {} is too large: {} subject(s) x {} actions at {} bytes per "
+        "frame allow at most {} frames per action (the limit is {} GiB of data in all)",
+        o.frames, subjects, actions / std::max<int64_t>(subjects, 1), bytes_per_frame, max_frames,
+        kMaxSynthBytes >> 30));
 }
 
 }  // namespace

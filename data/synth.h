@@ -18,6 +18,11 @@ struct SynthOptions {
   double fps = 50.0;
 };
 
+// The most data synthesize() makes in one call, all arrays together: 8 GiB is ~1.3 M
+// frames per action for one subject, ~190,000 for all seven (Human3.6M's longest take
+// has ~6,300). Writing a file needs about twice as much again, briefly.
+inline constexpr int64_t kMaxSynthBytes = int64_t{8} << 30;
+
 // Deterministic for given options: the same options give bit-identical datasets.
 //
 // What comes out:
@@ -36,7 +41,8 @@ struct SynthOptions {
 // Every random draw comes from a stream named by (seed, subject, action[, camera]), so a
 // subject's data does not depend on which other subjects are generated, and noise_px
 // changes the 2D only. Throws liftkit::Error for an unknown subject (listing the valid
-// ones), frames < 1, fps <= 0 or noise_px < 0.
+// ones), frames < 1, fps <= 0 or noise_px < 0, and liftkit::UsageError for frames that
+// would make more than kMaxSynthBytes (the message gives the largest allowed).
 Dataset synthesize(const SynthOptions& options);
 
 }  // namespace liftkit::data

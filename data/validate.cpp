@@ -10,6 +10,7 @@
 
 #include "data/dataset.h"
 #include "data/hdf5_handles.h"
+#include "data/text.h"
 
 namespace liftkit::data {
 namespace {
@@ -18,6 +19,10 @@ using h5::fail;
 using h5::Where;
 
 std::string quoted(const std::string& s) { return "'" + s + "'"; }
+
+// float32 quaternions from other tools are a few 1e-8 off unit norm; 1e-3 allows for
+// ones rounded to 4 decimals and still catches zero or scaled quaternions.
+constexpr double kQuaternionNormTolerance = 1e-3;
 
 std::string number(float v) {
   if (std::isnan(v)) return "nan";  // not "-nan", whatever the sign bit
@@ -61,6 +66,16 @@ void check_camera(const std::string& id, const Camera& cam, const Where& at) {
   finite("tangential_distortion", cam.tangential_distortion.data(), 2);
   finite("orientation", cam.orientation.data(), 4);
   finite("translation", cam.translation.data(), 3);
+  // Camera maths normalises the quaternion, but one far from unit norm (all zeros, a
+  // scale or an axis-angle triple in its place) is no rotation the file meant.
+  const auto& q = cam.orientation;
+  const double norm = std::sqrt(double(q[0]) * q[0] + double(q[1]) * q[1] +
+                                double(q[2]) * q[2] + double(q[3]) * q[3]);
+  if (!(std::abs(norm - 1.0) <= kQuaternionNormTolerance))
+    fail(at, "attribute 'orientation' is [" + number(q[0]) + ", " + number(q[1]) + ", " +
+                 number(q[2]) + ", " + number(q[3]) + "] with norm " + number(float(norm)) +
+                 "; expected a unit quaternion (w, x, y, z), norm 1 within " +
+                 number(float(kQuaternionNormTolerance)));
   if (!(cam.focal_length[0] > 0 && cam.focal_length[1] > 0))
     fail(at, "attribute 'focal_length' is [" + number(cam.focal_length[0]) + ", " +
                  number(cam.focal_length[1]) + "]; expected positive focal lengths in pixels");
@@ -175,7 +190,12 @@ namespace detail {
 
 void check_name(const std::string& name, const std::string& what, const Where& at) {
   if (name.empty() || name == "." || name.find('/') != std::string::npos)
-    fail(at, what + " name " + quoted(name) + ": expected a non-empty name without '/'");
+    fail(at, what + " name " + quoted(escaped(name)) + ": expected a non-empty name without '/'");
+  // Names end up in tables and JSON: one line, valid UTF-8, no stray spaces (a leading
+  // space would make an empty action group, "" before the first space).
+  if (const std::string problem = name_text_problem(name); !problem.empty())
+    fail(at, what + " name " + quoted(escaped(name)) + " " + problem +
+                 "; expected printable UTF-8 without tabs, newlines or leading/trailing spaces");
 }
 
 void check_skeleton(const Skeleton& sk, const std::string& source) {

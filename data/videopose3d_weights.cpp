@@ -13,10 +13,7 @@ constexpr int kVersion = 1;
 VideoPose3DWeights read_videopose3d_weights(const std::string& path) {
   h5::QuietErrors quiet;
   const h5::Where root{path, "/"};
-  if (!std::filesystem::exists(path)) h5::fail({path, ""}, "no such file");
-  if (H5Fis_hdf5(path.c_str()) <= 0) h5::fail({path, ""}, std::string("not an HDF5 file; expected ") + kFormat);
-  h5::File file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
-  if (!file.valid()) h5::fail({path, ""}, "cannot open the HDF5 file", true);
+  h5::File file = h5::open_file(path, kFormat);
   const hid_t f = file.get();
   const std::string format = h5::read_string(f, "format", root);
   if (format != kFormat) h5::fail(root, "attribute 'format' is \"" + format + "\"; expected \"" + kFormat + "\"");

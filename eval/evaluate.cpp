@@ -6,6 +6,7 @@
 #include <fmt/ranges.h>
 
 #include <algorithm>
+#include <iterator>
 #include <map>
 #include <utility>
 
@@ -143,7 +144,8 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
 }
 
 EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
-                    const EvalOptions& options, const std::string& source) {
+                    const EvalOptions& options, const std::string& source,
+                    std::vector<data::PredictionRecord>* predictions) {
   data::check_split_subjects(dataset, options.subjects, source);
 
   // One action at a time: the prepared copy (inputs, camera-frame targets) then never holds
@@ -151,7 +153,7 @@ EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
   EvalReport total;
   bool any = false;
   std::vector<data::PredictionRecord> records;
-  const bool save = !options.save_predictions.empty();
+  const bool save = predictions != nullptr || !options.save_predictions.empty();
   for (const auto& subject_name : options.subjects) {
     const data::Subject& subject = dataset.subjects.at(subject_name);
     for (const auto& [action_name, action] : subject.actions) {
@@ -178,7 +180,11 @@ EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
                             options.action_prefixes.empty()
                                 ? std::string("all")
                                 : fmt::format("{}", fmt::join(options.action_prefixes, ", "))));
-  if (save) data::write_predictions(options.save_predictions, dataset.skeleton, dataset.fps, records);
+  if (predictions != nullptr)
+    predictions->insert(predictions->end(), std::make_move_iterator(records.begin()),
+                        std::make_move_iterator(records.end()));
+  else if (save)
+    data::write_predictions(options.save_predictions, dataset.skeleton, dataset.fps, records);
   return total;
 }
 
@@ -201,13 +207,20 @@ models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch:
   } catch (const c10::Error& e) {
     throw Error(checkpoint_path + ": checkpoint has no usable model: " +
                 e.what_without_backtrace());
+  } catch (const Error& e) {
+    // A damaged or foreign model record is a data error (exit 1, also for what make_model
+    // calls a usage error), named by the file rather than models::'s "checkpoint: ".
+    std::string what = e.what();
+    if (what.rfind("checkpoint: ", 0) == 0) what = what.substr(12);
+    throw Error(checkpoint_path + ": " + what);
   }
 }
 
 EvalReport evaluate_checkpoint(const std::string& checkpoint_path, const data::Dataset& dataset,
-                               const EvalOptions& options, const std::string& source) {
+                               const EvalOptions& options, const std::string& source,
+                               std::vector<data::PredictionRecord>* predictions) {
   auto model = load_dense_model(checkpoint_path, models::parse_device(options.device));
-  return evaluate(model, dataset, options, source);
+  return evaluate(model, dataset, options, source, predictions);
 }
 
 }  // namespace liftkit::eval

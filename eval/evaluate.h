@@ -42,15 +42,20 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
 
 // Evaluates options.subjects / action_prefixes of `dataset` (`source` names its file in
 // errors), preparing one action at a time so that memory beyond `dataset` stays that of
-// one action, and writes options.save_predictions when set.
+// one action, and writes options.save_predictions when set. When `predictions` is given,
+// the records are appended there instead and nothing is written (the caller writes them
+// once it knows the results are worth keeping).
 EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
-                    const EvalOptions& options, const std::string& source);
+                    const EvalOptions& options, const std::string& source,
+                    std::vector<data::PredictionRecord>* predictions = nullptr);
 
 // Rebuilds the Dense model from a checkpoint (a torch archive holding models::write_model's
 // keys; other keys are ignored), moves it to options.device and evaluates it. Throws
 // liftkit::Error naming the checkpoint when it cannot be read.
+// `predictions` as for evaluate().
 EvalReport evaluate_checkpoint(const std::string& checkpoint_path, const data::Dataset& dataset,
-                               const EvalOptions& options, const std::string& source);
+                               const EvalOptions& options, const std::string& source,
+                               std::vector<data::PredictionRecord>* predictions = nullptr);
 
 // Loads just the Dense model of a checkpoint onto `device`, in eval mode.
 models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch::Device device);

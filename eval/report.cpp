@@ -12,6 +12,7 @@
 #include "data/atomic_file.h"
 #include "data/error.h"
 #include "data/h36m.h"
+#include "data/text.h"
 
 namespace liftkit::eval {
 namespace {
@@ -28,6 +29,53 @@ Errors means(const GroupSums& g, bool full_metrics) {
                    ? g.mpjve_mm / static_cast<double>(g.velocity_frames)
                    : kNaN;
   return e;
+}
+
+// Whether `field` of a group's means is a computed value (not "not computed" NaN), by
+// the same rules as means(): frames, full_metrics, velocity frames.
+bool computed(const GroupSums& g, bool full_metrics, double Errors::*field) {
+  if (g.frames <= 0) return false;
+  if (field == &Errors::mpjpe_mm) return true;
+  if (!full_metrics) return false;
+  return field != &Errors::mpjve_mm || g.velocity_frames > 0;
+}
+
+// The average is computed when every group's value is.
+bool average_computed(const EvalReport& r, double Errors::*field) {
+  if (r.groups.empty()) return false;
+  for (const auto& [name, g] : r.groups)
+    if (!computed(g, r.full_metrics, field)) return false;
+  return true;
+}
+
+struct Protocol {
+  const char* label;
+  double Errors::*field;
+};
+
+std::vector<Protocol> protocols(bool full_metrics) {
+  std::vector<Protocol> rows{{"MPJPE", &Errors::mpjpe_mm}};
+  if (full_metrics) {
+    rows.push_back({"P-MPJPE", &Errors::p_mpjpe_mm});
+    rows.push_back({"N-MPJPE", &Errors::n_mpjpe_mm});
+    rows.push_back({"MPJVE", &Errors::mpjve_mm});
+  }
+  return rows;
+}
+
+// A table cell: one decimal; "nan", "inf", "-inf" for a computed value that is not
+// finite (a diverged model), "-" for one not computed.
+std::string cell(double v, bool is_computed) {
+  if (std::isfinite(v)) return fmt::format("{:.1f}", v);
+  if (!is_computed) return "-";
+  if (std::isnan(v)) return "nan";
+  return v > 0 ? "inf" : "-inf";
+}
+
+// Right-aligns `text` in `width` terminal columns (UTF-8 aware, unlike byte counts).
+std::string right(const std::string& text, size_t width) {
+  const size_t w = data::display_width(text);
+  return std::string(width > w ? width - w : 0, ' ') + text;
 }
 
 // "8562739" -> "8,562,739"
@@ -56,7 +104,8 @@ Json with_errors(Json out, const Errors& e) {
   return out;
 }
 
-// Names come from data files: bytes that are not UTF-8 become U+FFFD rather than an error.
+// Names come from data files: strings pass through data::valid_utf8 first (bytes that are
+// not UTF-8 become U+FFFD), and the handler repeats that for any that did not.
 std::string dump(const Json& j, int indent) {
   return j.dump(indent, ' ', /*ensure_ascii=*/false, Json::error_handler_t::replace);
 }
@@ -135,43 +184,50 @@ std::string format_table(const EvalReport& report) {
   std::vector<size_t> widths;
   out += fmt::format("{:<{}}", "", kLabelWidth);
   for (const auto& h : headers) {
-    widths.push_back(std::max<size_t>(6, h.size()));
-    out += fmt::format(" {:>{}}", h, widths.back());
+    widths.push_back(std::max<size_t>(6, data::display_width(h)));
+    out += " " + right(h, widths.back());
   }
   out += "\n";
 
-  struct Row {
-    const char* label;
-    double Errors::*field;
-  };
-  std::vector<Row> rows{{"MPJPE", &Errors::mpjpe_mm}};
-  if (report.full_metrics) {
-    rows.push_back({"P-MPJPE", &Errors::p_mpjpe_mm});
-    rows.push_back({"N-MPJPE", &Errors::n_mpjpe_mm});
-    rows.push_back({"MPJVE", &Errors::mpjve_mm});
-  }
-  for (const auto& row : rows) {
+  for (const auto& row : protocols(report.full_metrics)) {
     out += fmt::format("{:<{}}", row.label, kLabelWidth);
     for (size_t i = 0; i < columns.size(); ++i) {
-      const double v = columns[i].*row.field;
-      out += std::isfinite(v) ? fmt::format(" {:>{}.1f}", v, widths[i])
-                              : fmt::format(" {:>{}}", "-", widths[i]);
+      const bool is_avg = i + 1 == columns.size();
+      const bool known = is_avg ? average_computed(report, row.field)
+                                : computed(report.groups.at(order[i]), report.full_metrics,
+                                           row.field);
+      out += " " + right(cell(columns[i].*row.field, known), widths[i]);
     }
     out += "\n";
   }
   return out;
 }
 
-std::string json_string(const std::string& text) { return dump(Json(text), -1); }
+std::vector<std::string> non_finite_metrics(const EvalReport& report) {
+  std::vector<std::string> out;
+  for (const auto& row : protocols(report.full_metrics)) {
+    for (const auto& group : report.group_order()) {
+      const double v = report.group_errors(group).*row.field;
+      if (!std::isfinite(v) && computed(report.groups.at(group), report.full_metrics, row.field))
+        out.push_back(fmt::format("{} of action group '{}' is {}", row.label,
+                                  data::escaped(group), cell(v, true)));
+    }
+  }
+  return out;
+}
+
+std::string json_string(const std::string& text) {
+  return dump(Json(data::valid_utf8(text)), -1);
+}
 
 std::string to_json(const EvalReport& report) {
   Json actions = Json::object();
   for (const auto& group : report.group_order()) {
-    actions[group] = with_errors(Json{{"frames", report.groups.at(group).frames}},
+    actions[data::valid_utf8(group)] = with_errors(Json{{"frames", report.groups.at(group).frames}},
                                  report.group_errors(group));
   }
   Json j;
-  j["model"] = report.model_name;
+  j["model"] = data::valid_utf8(report.model_name);
   j["parameters"] = report.parameters;
   j["receptive_field"] = report.receptive_field;
   j["tta"] = report.tta;

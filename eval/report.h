@@ -64,8 +64,15 @@ std::string model_name(const std::string& family, int64_t receptive_field);
 // The table researchers publish: a header line (model, parameters, receptive field, TTA,
 // frames), then one column per group with its short name ("Dir.", ..., "WalkT.", other
 // groups by name, "Avg") and one row per protocol (MPJPE, P-MPJPE, N-MPJPE, MPJVE; only
-// MPJPE when full_metrics is off), errors in mm to one decimal.
+// MPJPE when full_metrics is off), errors in mm to one decimal; columns aligned by display
+// width, so multi-byte names line up.
 std::string format_table(const EvalReport& report);
+
+// One line per computed metric that is NaN or infinite ("MPJPE of action group 'Walking'
+// is nan"), in table order; empty when every computed value is finite. Values not
+// computed (full_metrics off, no velocities) are not listed. The table shows such values
+// as "nan", "inf" or "-inf"; "-" marks only values not computed.
+std::vector<std::string> non_finite_metrics(const EvalReport& report);
 
 // {"model": ..., "parameters": N, "receptive_field": R, "tta": bool,
 //  "actions": {"<group>": {"frames": n, "mpjpe": mm, "p_mpjpe": mm, "n_mpjpe": mm,

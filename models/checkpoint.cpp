@@ -1,8 +1,17 @@
 // Model checkpoints: the family, each of its fields (options.h) and the joint layout as
 // IValues under "model/config/...", the weights
 // (parameters and buffers, nested per submodule as Module::save writes them) under
-// "model/weights", so either variant of the same config can be rebuilt.
+// "model/weights", so either variant of the same config can be rebuilt; and two 64-bit
+// checksums, "model/config_checksum" over the config values and "model/weights_checksum"
+// over every tensor's name, dtype, shape and bytes. LibTorch does not check the zip's CRCs
+// (its miniz is built without them), so without these a flipped byte inside a tensor loads
+// as a valid, wrong model. Checkpoints written before the checksums still read, unchecked.
 #include <fmt/format.h>
+
+#include <algorithm>
+#include <cstring>
+#include <optional>
+#include <utility>
 
 #include "data/error.h"
 #include "models/model.h"
@@ -12,6 +21,112 @@ namespace {
 
 const std::string kConfig = "model/config/";
 const std::string kWeights = "model/weights";
+const std::string kConfigChecksum = "model/config_checksum";
+const std::string kWeightsChecksum = "model/weights_checksum";
+
+// A 64-bit checksum over 8-byte words (the tail zero-padded): each step (xor a word, multiply
+// by an odd constant, rotate) is a bijection of the state, so a change in one word always
+// changes the result; about 2 GB/s, a few ms for a published 17M-parameter model.
+class Checksum {
+ public:
+  void add_bytes(const void* data, size_t bytes) {
+    const auto* p = static_cast<const unsigned char*>(data);
+    add_word(bytes);
+    for (; bytes >= 8; p += 8, bytes -= 8) {
+      uint64_t w;
+      std::memcpy(&w, p, 8);
+      add_word(w);
+    }
+    if (bytes) {
+      uint64_t w = 0;
+      std::memcpy(&w, p, bytes);
+      add_word(w);
+    }
+  }
+  void add(const std::string& s) { add_bytes(s.data(), s.size()); }
+  void add(int64_t v) { add_bytes(&v, sizeof v); }
+  void add(double v) { add_bytes(&v, sizeof v); }
+  void add(bool v) { add(int64_t{v}); }
+  void add(const std::vector<int64_t>& v) { add_bytes(v.data(), v.size() * sizeof(int64_t)); }
+  void add(const std::vector<int>& v) { add(std::vector<int64_t>(v.begin(), v.end())); }
+  // Name, dtype, shape and bytes of a tensor (copied to a contiguous CPU tensor if need be).
+  void add(const std::string& name, const torch::Tensor& t) {
+    add(name);
+    if (!t.defined()) return add(std::string("undefined"));
+    add(int64_t{static_cast<int8_t>(t.scalar_type())});
+    add(t.sizes().vec());
+    const torch::Tensor c = t.detach().to(torch::kCPU).contiguous();
+    add_bytes(c.data_ptr(), c.numel() * c.element_size());
+  }
+  int64_t value() const { return static_cast<int64_t>(state_); }
+
+ private:
+  void add_word(uint64_t w) {
+    state_ = (state_ ^ w) * 0x9E3779B97F4A7C15ull;
+    state_ = (state_ << 29) | (state_ >> 35);
+  }
+  uint64_t state_ = 0xCBF29CE484222325ull;
+};
+
+int64_t config_checksum(const ModelConfig& cfg) {
+  Checksum sum;
+  sum.add(std::string(cfg.family()));
+  for_each_field(cfg.options, [&](const char* key, const auto& value, const char*, auto) {
+    sum.add(std::string(key));
+    sum.add(value);
+  });
+  const JointLayout& j = cfg.joints;
+  sum.add(j.num_joints_in);
+  sum.add(j.num_joints_out);
+  sum.add(j.parents);
+  sum.add(j.joints_left);
+  sum.add(j.joints_right);
+  return sum.value();
+}
+
+// The weights checksum combines one checksum per tensor in the order of their full names
+// ("blocks.0.conv.weight"), so it does not depend on the order the modules register them in
+// (the Training and Dense variants may differ there).
+using NamedSums = std::vector<std::pair<std::string, int64_t>>;
+
+int64_t combine(NamedSums sums) {
+  std::sort(sums.begin(), sums.end());
+  Checksum sum;
+  for (const auto& [name, value] : sums) {
+    sum.add(name);
+    sum.add(value);
+  }
+  return sum.value();
+}
+
+int64_t tensor_checksum(const std::string& name, const torch::Tensor& t) {
+  Checksum sum;
+  sum.add(name, t);
+  return sum.value();
+}
+
+int64_t weights_checksum(torch::nn::Module& module) {
+  NamedSums sums;
+  for (const auto& p : module.named_parameters(/*recurse=*/true))
+    sums.emplace_back(p.key(), tensor_checksum(p.key(), p.value()));
+  for (const auto& b : module.named_buffers(/*recurse=*/true))
+    sums.emplace_back(b.key(), tensor_checksum(b.key(), b.value()));
+  return combine(std::move(sums));
+}
+
+[[noreturn]] void damaged(const std::string& what) {
+  throw Error(fmt::format("checkpoint: {} do not match the checksum written with them: the file is "
+                          "damaged (flipped or overwritten bytes); use another copy",
+                          what));
+}
+
+// The stored checksum under `key`, or nothing for a checkpoint from before checksums.
+std::optional<int64_t> read_checksum(torch::serialize::InputArchive& archive, const std::string& key) {
+  c10::IValue v;
+  if (!archive.try_read(key, v)) return std::nullopt;
+  if (!v.isInt()) damaged("the model's checksums");
+  return v.toInt();
+}
 
 c10::IValue read_value(torch::serialize::InputArchive& archive, const std::string& name) {
   c10::IValue v;
@@ -71,7 +186,7 @@ std::vector<int> read_optional_ints(torch::serialize::InputArchive& a, const std
 // way Module::save nested them. Unlike Module::load, a shape mismatch is an error here
 // rather than a silent replacement of the tensor.
 void load_module(torch::serialize::InputArchive& in, torch::nn::Module& module,
-                 const std::string& prefix) {
+                 const std::string& prefix, NamedSums& sums) {
   auto load = [&](const std::string& name, torch::Tensor& dst, bool is_buffer) {
     torch::Tensor src;
     if (!in.try_read(name, src, is_buffer)) {
@@ -84,6 +199,7 @@ void load_module(torch::serialize::InputArchive& in, torch::nn::Module& module,
           "was it written for another model config?",
           kWeights, prefix, name, fmt::join(src.sizes(), ", "), fmt::join(dst.sizes(), ", ")));
     }
+    sums.emplace_back(prefix + name, tensor_checksum(prefix + name, src));
     torch::NoGradGuard no_grad;
     dst.copy_(src);
   };
@@ -95,7 +211,7 @@ void load_module(torch::serialize::InputArchive& in, torch::nn::Module& module,
       throw Error(
           fmt::format("checkpoint: missing module '{}/{}{}'", kWeights, prefix, child.key()));
     }
-    load_module(sub, *child.value(), prefix + child.key() + ".");
+    load_module(sub, *child.value(), prefix + child.key() + ".", sums);
   }
 }
 
@@ -113,9 +229,11 @@ void write_model(torch::serialize::OutputArchive& archive, LiftingModel& model) 
   archive.write(kConfig + "joint_parents", c10::IValue(to_int64(j.parents)));
   archive.write(kConfig + "joints_left", c10::IValue(to_int64(j.joints_left)));
   archive.write(kConfig + "joints_right", c10::IValue(to_int64(j.joints_right)));
+  archive.write(kConfigChecksum, c10::IValue(config_checksum(cfg)));
   torch::serialize::OutputArchive weights;
   model->save(weights);
   archive.write(kWeights, weights);
+  archive.write(kWeightsChecksum, c10::IValue(weights_checksum(*model)));
 }
 
 ModelConfig read_model_config(torch::serialize::InputArchive& archive) {
@@ -137,6 +255,9 @@ ModelConfig read_model_config(torch::serialize::InputArchive& archive) {
   j.parents = read_optional_ints(archive, "joint_parents");
   j.joints_left = read_optional_ints(archive, "joints_left");
   j.joints_right = read_optional_ints(archive, "joints_right");
+  // Before the config's own checks: a damaged value should say so, not "must be in [0, 1)".
+  if (auto stored = read_checksum(archive, kConfigChecksum); stored && *stored != config_checksum(cfg))
+    damaged("the model config values (model/config/...)");
   if (auto problem = find_config_problem(cfg))
     throw Error(fmt::format("checkpoint: '{}{}' {}", kConfig, problem->key, problem->message));
   return cfg;
@@ -148,7 +269,10 @@ void read_model_weights(torch::serialize::InputArchive& archive, LiftingModel& m
     throw Error(
         fmt::format("checkpoint: no '{}' entry; is this a liftkit model checkpoint?", kWeights));
   }
-  load_module(weights, *model, "");
+  NamedSums sums;
+  load_module(weights, *model, "", sums);
+  if (auto stored = read_checksum(archive, kWeightsChecksum); stored && *stored != combine(std::move(sums)))
+    damaged("the model weights (model/weights/...)");
 }
 
 }  // namespace liftkit::models

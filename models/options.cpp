@@ -6,6 +6,7 @@
 #include <fmt/ranges.h>
 
 #include <cmath>
+#include <string>
 #include <type_traits>
 
 #include "data/error.h"
@@ -102,6 +103,50 @@ std::optional<ConfigProblem> family_problem(const GcnAttentionOptions& o) {
   return std::nullopt;
 }
 
+// Sizes that would make LibTorch allocate absurd memory are refused up front, naming the
+// key and the limit. Every family has `channels` and `filter_widths`; a layer of width w
+// holds about w * channels^2 weights, so the estimate is channels^2 * (sum of widths + 1).
+constexpr int64_t kMaxChannels = 65536;
+constexpr double kMaxParameters = 1e9;
+constexpr int64_t kMaxReceptiveField = 100000;  // frames; the published models use <= 243
+
+std::optional<ConfigProblem> size_problem(const FamilyOptions& options) {
+  int64_t channels = 0;
+  const std::vector<int64_t>* widths = nullptr;
+  for_each_field(options, [&](const char* key, const auto& value, const char*, auto) {
+    using T = std::decay_t<decltype(value)>;
+    if constexpr (std::is_same_v<T, int64_t>) {
+      if (std::string(key) == "channels") channels = value;
+    } else if constexpr (std::is_same_v<T, std::vector<int64_t>>) {
+      if (std::string(key) == "filter_widths") widths = &value;
+    }
+  });
+  if (channels > kMaxChannels)
+    return ConfigProblem{"channels", fmt::format("is {}, over the limit of {} (the published models use 1024)",
+                                                 channels, kMaxChannels)};
+  const std::vector<int64_t> none;
+  if (widths == nullptr) widths = &none;  // a per-frame family: about two C x C layers
+  double receptive = 1, width_sum = widths->empty() ? 2 : 1;
+  for (int64_t w : *widths) {
+    receptive *= static_cast<double>(w);
+    width_sum += static_cast<double>(w);
+  }
+  if (receptive > static_cast<double>(kMaxReceptiveField))
+    return ConfigProblem{"filter_widths",
+                         fmt::format("give a receptive field of {:g} frames, over the limit of {} (the product "
+                                     "of the widths; 3,3,3,3,3 gives 243)",
+                                     receptive, kMaxReceptiveField)};
+  const double parameters = static_cast<double>(channels) * static_cast<double>(channels) * width_sum;
+  if (parameters > kMaxParameters)
+    return ConfigProblem{"channels", fmt::format("= {}{} gives about {:.3g} parameters, over the limit of {:g}",
+                                                 channels,
+                                                 widths->empty() ? std::string()
+                                                                 : fmt::format(" with filter_widths [{}]",
+                                                                               fmt::join(*widths, ",")),
+                                                 parameters, kMaxParameters)};
+  return std::nullopt;
+}
+
 }  // namespace
 
 bool JointLayout::operator==(const JointLayout& o) const {
@@ -141,6 +186,7 @@ std::optional<ConfigProblem> find_options_problem(const FamilyOptions& options) 
     if (!what.empty()) problem = ConfigProblem{key, what};
   });
   if (problem) return problem;
+  if (auto size = size_problem(options)) return size;
   return std::visit([](const auto& o) { return family_problem(o); }, options);
 }
 

@@ -39,6 +39,23 @@ std::vector<EpochMetrics> history_rows(const torch::Tensor& t, const std::string
   return rows;
 }
 
+// Runs `read` (a part of the checkpoint: model config, weights, ...) and turns whatever it
+// throws into a liftkit::Error that names the file: a bad checkpoint is a data error (exit
+// 1), never a usage error, even where models:: reports it as one.
+template <class F>
+auto reading(const std::string& path, const char* part, F&& read) {
+  try {
+    return read();
+  } catch (const c10::Error& e) {
+    throw Error(path + ": " + part + ": " + e.what_without_backtrace());
+  } catch (const Error& e) {
+    std::string what = e.what();
+    const std::string generic = "checkpoint: ";  // models:: does not know the file name
+    if (what.rfind(generic, 0) == 0) what = what.substr(generic.size());
+    throw Error(path + ": " + what);
+  }
+}
+
 }  // namespace
 
 void write_checkpoint(const std::string& path, models::LiftingModel& model,
@@ -97,11 +114,7 @@ CheckpointReader::CheckpointReader(const std::string& path, torch::Device device
 }
 
 models::ModelConfig CheckpointReader::model_config() {
-  try {
-    return models::read_model_config(archive_);
-  } catch (const c10::Error& e) {
-    throw Error(path_ + ": model config: " + e.what_without_backtrace());
-  }
+  return reading(path_, "model config", [&] { return models::read_model_config(archive_); });
 }
 
 TrainingState CheckpointReader::state() {
@@ -129,11 +142,7 @@ TrainingState CheckpointReader::state() {
 }
 
 void CheckpointReader::load_model(models::LiftingModel& model) {
-  try {
-    models::read_model_weights(archive_, model);
-  } catch (const c10::Error& e) {
-    throw Error(path_ + ": model weights: " + e.what_without_backtrace());
-  }
+  reading(path_, "model weights", [&] { models::read_model_weights(archive_, model); });
 }
 
 void CheckpointReader::load_optimizer(torch::optim::Optimizer& optimizer) {

@@ -1,7 +1,8 @@
 // Run configs in TOML (parsed by toml++), as a document of [tables] one level deep whose
 // keys hold strings, integers, finite floats, booleans and arrays of those (arrays nest up
 // to 64 deep). TOML beyond that (nested or inline tables, dotted keys, arrays of tables,
-// dates and times, inf/nan) and syntax errors are a liftkit::Error naming the file and line.
+// dates and times, inf/nan), text that is not UTF-8 and syntax errors are a liftkit::Error
+// naming the file and line.
 #pragma once
 
 #include <cstdint>
@@ -59,7 +60,8 @@ TomlDocument read_toml_file(const std::string& path);
 TomlValue parse_toml_value(const std::string& text, const std::string& origin);
 
 // Applies "table.key=value" (or "key=value" for the root table): replaces the entry or
-// adds it. Throws liftkit::UsageError for a malformed assignment.
+// adds it. Throws liftkit::UsageError for a malformed assignment; messages quote at most the
+// first 60 characters of a long one.
 void apply_toml_override(TomlDocument& document, const std::string& assignment);
 
 // TOML text for a value that parse_toml_value reads back exactly (floats round-trip).

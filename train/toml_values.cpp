@@ -21,6 +21,16 @@ bool is_bare_key(const std::string& s) {
   return true;
 }
 
+// "--set <assignment>" for messages, cut short when the assignment is long: a 60,000-bracket
+// value repeated in every message would bury what is wrong with it.
+std::string set_origin(const std::string& assignment) {
+  constexpr size_t kShown = 60;
+  if (assignment.size() <= kShown + 20) return "--set " + assignment;
+  size_t cut = kShown;
+  while (cut > 0 && (static_cast<unsigned char>(assignment[cut]) & 0xC0) == 0x80) --cut;  // UTF-8
+  return fmt::format("--set {}... ({} characters)", assignment.substr(0, cut), assignment.size());
+}
+
 }  // namespace
 
 TomlValue TomlValue::of_string(std::string s) {
@@ -85,7 +95,7 @@ TomlTable& TomlDocument::get_or_add(const std::string& name, const std::string& 
 }
 
 void apply_toml_override(TomlDocument& document, const std::string& assignment) {
-  const std::string origin = "--set " + assignment;
+  const std::string origin = set_origin(assignment);
   const size_t eq = assignment.find('=');
   if (eq == std::string::npos)
     throw UsageError(origin + ": expected table.key=value, e.g. --set train.epochs=5");

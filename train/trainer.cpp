@@ -6,10 +6,22 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <limits>
+#include <map>
+#include <sstream>
 
 #include "data/error.h"
 #include "data/synth.h"
@@ -50,6 +62,241 @@ bool same_model(const models::ModelConfig& saved, const models::ModelConfig& wan
   return saved == wanted;
 }
 
+// Fault injection (trainer.h): ends the process as SIGKILL would at the named point.
+void crash_point(const char* point) {
+  const char* at = std::getenv("LIFTKIT_TEST_CRASH_AT");
+  if (at != nullptr && std::strcmp(at, point) == 0) ::_exit(137);
+}
+
+// An exclusive lock on the run directory for the lifetime of the object: flock on the
+// directory's own descriptor, so no lock file is left behind and the kernel releases it
+// when the process dies.
+class RunDirLock {
+ public:
+  explicit RunDirLock(const std::string& dir) {
+    fd_ = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (fd_ < 0) throw Error(dir + ": cannot open the run directory: " + std::strerror(errno));
+    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+      const int e = errno;
+      ::close(fd_);
+      if (e == EWOULDBLOCK)
+        throw Error(dir + ": another liftkit process is training in this run directory (it holds the "
+                          "directory's lock); wait for it to finish or choose another --out");
+      throw Error(dir + ": cannot lock the run directory: " + std::strerror(e));
+    }
+  }
+  ~RunDirLock() { ::close(fd_); }
+  RunDirLock(const RunDirLock&) = delete;
+  RunDirLock& operator=(const RunDirLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
+// Removes "<name>.tmp-<pid>" files (data::temp_path_beside) whose process is gone: what a
+// kill in the middle of an atomic write leaves. Files of live processes are kept.
+void remove_stale_temp_files(const std::string& dir, std::ostream& out) {
+  std::error_code ec;
+  std::vector<fs::path> stale;
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    const size_t at = name.rfind(".tmp-");
+    if (at == std::string::npos) continue;
+    const std::string digits = name.substr(at + 5);
+    if (digits.empty() || digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos)
+      continue;
+    const pid_t pid = static_cast<pid_t>(std::stol(digits));
+    if (pid == ::getpid()) continue;
+    if (pid > 0 && (::kill(pid, 0) == 0 || errno == EPERM)) continue;  // still running
+    stale.push_back(entry.path());
+  }
+  for (const auto& path : stale) {
+    if (fs::remove(path, ec))
+      out << "removed " << path.string() << ": a temporary file left by a process that is no longer running\n";
+  }
+}
+
+bool is_epoch_checkpoint_name(const std::string& name) {
+  if (name.size() < 10 || name.rfind("epoch_", 0) != 0 || name.substr(name.size() - 3) != ".pt") return false;
+  const std::string digits = name.substr(6, name.size() - 9);
+  return !digits.empty() && digits.find_first_not_of("0123456789") == std::string::npos;
+}
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+// A fresh run must not overwrite another run's files: refuses a directory holding best.pt,
+// metrics.csv, loss.svg, epoch_NNN.pt or a config.toml other than `config_toml` (the same
+// config.toml is what a run killed before its first epoch leaves; starting it again is safe).
+void check_fresh_run_dir(const std::string& dir, const std::string& config_toml) {
+  std::vector<std::string> found;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name == "best.pt" || name == "metrics.csv" || name == "loss.svg" || is_epoch_checkpoint_name(name))
+      found.push_back(name);
+    else if (name == "config.toml" && read_text(entry.path().string()) != config_toml)
+      found.push_back(name + " (another config)");
+  }
+  if (found.empty()) return;
+  std::sort(found.begin(), found.end());
+  throw UsageError(fmt::format("{} holds files of another run ({}) but no last.pt to resume from; "
+                               "training here would overwrite them: choose another --out, or remove them",
+                               dir, fmt::join(found, ", ")));
+}
+
+// "# run: key = value" lines appended to the config saved in last.pt (config.toml keeps
+// the plain resolved config): facts about the run that are not config keys.
+std::string run_note_line(const std::string& key, const std::string& value) {
+  return "# run: " + key + " = " + value + "\n";
+}
+std::string run_note(const std::string& toml, const std::string& key) {
+  const std::string prefix = "# run: " + key + " = ";
+  std::istringstream lines(toml);
+  for (std::string line; std::getline(lines, line);)
+    if (line.rfind(prefix, 0) == 0) return line.substr(prefix.size());
+  return "";
+}
+
+// Size and a hash (FNV-1a, 64 bit) of the first MiB: cheap, and survives copying the file.
+std::string data_fingerprint(const std::string& path) {
+  if (path.empty()) return "synthetic";
+  std::error_code ec;
+  const auto size = fs::file_size(path, ec);
+  if (ec) return "unreadable";
+  std::ifstream in(path, std::ios::binary);
+  std::vector<char> head(1 << 20);
+  in.read(head.data(), static_cast<std::streamsize>(head.size()));
+  uint64_t h = 0xcbf29ce484222325ULL;
+  for (std::streamsize i = 0; i < in.gcount(); ++i) {
+    h ^= static_cast<unsigned char>(head[static_cast<size_t>(i)]);
+    h *= 0x100000001b3ULL;
+  }
+  return fmt::format("{} bytes, first MiB fnv1a64 {:016x}", size, h);
+}
+
+// "table.key" -> "value" for every key line of config_to_toml's output.
+std::map<std::string, std::string> toml_lines(const std::string& toml) {
+  std::map<std::string, std::string> out;
+  std::string table;
+  std::istringstream lines(toml);
+  for (std::string line; std::getline(lines, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    if (line[0] == '[') {
+      table = line.substr(1, line.find(']') - 1);
+      continue;
+    }
+    const size_t eq = line.find(" = ");
+    if (eq == std::string::npos) continue;
+    std::string value = line.substr(eq + 3);
+    const size_t comment = value.rfind("  # ");
+    if (comment != std::string::npos) value.resize(comment);
+    out[(table.empty() ? "" : table + ".") + line.substr(0, eq)] = value;
+  }
+  return out;
+}
+
+// The data.*, synth.* and train.* keys whose values differ between the saved config of a
+// run and the one it is resumed with, as "key old -> new". train.epochs (raising it is
+// supported) and train.checkpoint_every do not change results; model keys are compared by
+// same_model; synth.* matter only without a data file.
+std::vector<std::string> changed_keys(RunConfig saved, RunConfig wanted) {
+  auto absolute = [](std::string& p) {
+    if (!p.empty()) p = fs::absolute(p).lexically_normal().string();
+  };
+  absolute(saved.data.path);
+  absolute(wanted.data.path);
+  const auto a = toml_lines(config_to_toml(saved)), b = toml_lines(config_to_toml(wanted));
+  std::vector<std::string> out;
+  for (const auto& [key, value] : b) {
+    const bool relevant = key.rfind("data.", 0) == 0 || key.rfind("train.", 0) == 0 ||
+                          (key.rfind("synth.", 0) == 0 && wanted.data.path.empty());
+    if (!relevant || key == "train.epochs" || key == "train.checkpoint_every") continue;
+    const auto it = a.find(key);
+    const std::string old = it == a.end() ? "(none)" : it->second;
+    if (old != value) out.push_back(key + " " + old + " -> " + value);
+  }
+  return out;
+}
+
+// The epoch a checkpoint holds, or -1 when it is missing or unreadable.
+int64_t checkpoint_epochs(const std::string& path) {
+  if (!fs::exists(path)) return -1;
+  try {
+    return CheckpointReader(path).state().epochs_done;
+  } catch (const std::exception&) {
+    return -1;
+  }
+}
+
+// What a kill after writing last.pt (and before the rest of the epoch's files) leaves
+// stale, re-derived from last.pt's history: best.pt when last.pt's epoch is the best,
+// last.pt's epoch_NNN.pt, metrics.csv and loss.svg.
+void repair_run_files(const std::string& dir, const std::string& last_path, const TrainingState& state,
+                      const TrainConfig& tc, std::ostream& out) {
+  if (state.history.empty()) return;
+  int64_t best_epoch = 0;
+  double best = std::numeric_limits<double>::infinity();
+  for (const auto& m : state.history)
+    if (m.val_mpjpe_mm < best) best = m.val_mpjpe_mm, best_epoch = m.epoch;
+  const std::string best_path = dir + "/best.pt";
+  if (best_epoch == state.epochs_done && checkpoint_epochs(best_path) != best_epoch) {
+    publish_copy(last_path, best_path);
+    out << fmt::format("repaired best.pt: epoch {} (last.pt) is the best, best.pt did not hold it\n", best_epoch);
+  }
+  if (tc.checkpoint_every > 0 && state.epochs_done % tc.checkpoint_every == 0) {
+    const std::string name = epoch_checkpoint_name(state.epochs_done);
+    if (checkpoint_epochs(dir + "/" + name) != state.epochs_done) {
+      publish_copy(last_path, dir + "/" + name);
+      out << "repaired " << name << " from last.pt\n";
+    }
+  }
+  if (read_text(dir + "/metrics.csv") != metrics_csv(state.history)) {
+    write_run_files(dir, state.history);
+    out << fmt::format("repaired metrics.csv and loss.svg from last.pt's history ({} epochs)\n",
+                       state.history.size());
+  }
+}
+
+// Throws naming the file and position of the first value of `set` that is not finite or is
+// absurdly large (a unit or export bug): LibTorch would otherwise fail deep inside, or the
+// loss turn inf and be blamed on the learning rate.
+void check_data_values(const data::SequenceSet& set, const std::string& source, const char* role) {
+  constexpr float kLimit = 1e4f;  // normalised 2D is about [-1, 1]; 3D is metres, root-relative
+  const int64_t joints = set.num_joints;
+  auto check = [&](const std::vector<float>& values, int dims, const char* what) {
+    if (values.empty()) return;
+    for (const auto& seq : set.sequences) {
+      const int64_t begin = seq.offset * joints * dims, end = (seq.offset + seq.frames) * joints * dims;
+      for (int64_t i = begin; i < end; ++i) {
+        const float v = values[static_cast<size_t>(i)];
+        if (std::isfinite(v) && std::fabs(v) <= kLimit) continue;
+        const int64_t frame = (i - begin) / (joints * dims), joint = (i - begin) / dims % joints;
+        throw Error(fmt::format("{}: {} data, subject {} action '{}' camera {}: {} of frame {} (after "
+                                "downsample/subset) joint {} is {}; every value must be finite and within "
+                                "+-{:g}",
+                                source, role, seq.subject, seq.action, seq.camera, what, frame, joint, v,
+                                kLimit));
+      }
+    }
+  };
+  check(set.inputs_2d, 2, "a 2D keypoint (normalised)");
+  check(set.targets_3d, 3, "a 3D position (metres)");
+}
+
+// Resumed weights must be numbers: NaN weights would only show as a NaN loss later.
+void check_finite_parameters(models::LiftingModel& model, const std::string& path) {
+  torch::NoGradGuard no_grad;
+  for (const auto& p : model->named_parameters())
+    if (!torch::isfinite(p.value()).all().item<bool>())
+      throw Error(path + ": parameter '" + p.key() + "' holds NaN or infinite values; the checkpoint is damaged");
+  for (const auto& b : model->named_buffers())
+    if (b.value().is_floating_point() && !torch::isfinite(b.value()).all().item<bool>())
+      throw Error(path + ": buffer '" + b.key() + "' holds NaN or infinite values; the checkpoint is damaged");
+}
+
 void set_learning_rate(torch::optim::Adam& optimizer, double lr) {
   for (auto& group : optimizer.param_groups())
     static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
@@ -72,8 +319,9 @@ EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer
     const double loss_m = train_step(model, optimizer, batch, device);
     ++step;
     if (!std::isfinite(loss_m))
-      throw Error(fmt::format("epoch {} step {}: the training loss is {}; lower train.lr", epoch + 1,
-                              step, loss_m));
+      throw Error(fmt::format("epoch {} step {}: the training loss is {} although every data value is "
+                              "finite and within +-1e4; lower train.lr",
+                              epoch + 1, step, loss_m));
     const int64_t n = batch.size * batch.output_frames;
     loss.sum_m += loss_m * static_cast<double>(n);
     loss.samples += n;
@@ -151,23 +399,26 @@ RunConfig resume_config(const std::string& run_dir, const std::vector<std::strin
   return config_from_toml(doc);
 }
 
-TrainResult train(const RunConfig& config, const data::Dataset& dataset, const std::string& source,
-                  const TrainOptions& options, std::ostream& out) {
+namespace {
+
+TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, const std::string& source,
+                         const TrainOptions& options, std::ostream& out) {
   const TrainConfig& tc = config.train;
   const torch::Device device = options.device;
   const std::string& dir = options.run_dir;
-  if (dir.empty()) throw UsageError("train: no run directory given");
   const std::string last_path = dir + "/last.pt";
   if (!options.resume && fs::exists(last_path))
     throw UsageError(dir + " already holds a run (last.pt); continue it with --resume " + dir +
                      " or choose another --out");
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw Error(dir + ": cannot create the run directory: " + ec.message());
+  const std::string config_text = config_to_toml(config);
+  if (!options.resume) check_fresh_run_dir(dir, config_text);
+  remove_stale_temp_files(dir, out);
 
   // Data: sequences prepared once; batches are views of the sampler's reused buffers.
   const data::SequenceSet train_set = data::prepare_sequences(dataset, split_options(config, false), source);
   const data::SequenceSet test_set = data::prepare_sequences(dataset, split_options(config, true), source);
+  check_data_values(train_set, source, "training");
+  check_data_values(test_set, source, "validation");
 
   const models::ModelConfig model_cfg = model_config_for(config, dataset);
   torch::manual_seed(tc.seed);
@@ -183,21 +434,45 @@ TrainResult train(const RunConfig& config, const data::Dataset& dataset, const s
                             fmt::join(config.data.subjects_train, ",")));
 
   TrainingState state;
-  state.config_toml = config_to_toml(config);
+  const int threads = torch::get_num_threads();
+  state.config_toml = config_text + "\n" + run_note_line("intra_op_threads", std::to_string(threads)) +
+                      run_note_line("data_fingerprint", data_fingerprint(config.data.path));
   if (options.resume) {
     CheckpointReader reader(last_path, device);
     const models::ModelConfig saved = reader.model_config();
     if (!same_model(saved, model_cfg))
       throw Error(last_path + ": the checkpoint's model (" + models::describe(saved) +
                   ") differs from the config's (" + models::describe(model_cfg) + ")");
-    reader.load_model(model);
-    reader.load_optimizer(optimizer);
     const TrainingState saved_state = reader.state();
+    // Resuming must train what the run trained: same data and recipe (D6 of issue 9).
+    std::vector<std::string> changed = changed_keys(
+        config_from_toml(parse_toml(saved_state.config_toml, last_path + " (saved config)")), config);
+    const std::string saved_data = run_note(saved_state.config_toml, "data_fingerprint");
+    const std::string now_data = run_note(state.config_toml, "data_fingerprint");
+    if (!saved_data.empty() && saved_data != now_data)
+      changed.push_back("the data file's contents (" + saved_data + " -> " + now_data + ")");
+    if (!changed.empty()) {
+      const std::string list = fmt::format("{}", fmt::join(changed, "; "));
+      if (!options.allow_changes)
+        throw UsageError(fmt::format("{}: resuming would change what this run trains on: {}; start a new "
+                                     "run with --out, or pass --allow-changes to resume with them anyway",
+                                     last_path, list));
+      out << "warning: resuming with changes (--allow-changes): " << list << "\n";
+    }
+    const std::string saved_threads = run_note(saved_state.config_toml, "intra_op_threads");
+    if (!saved_threads.empty() && saved_threads != std::to_string(threads))
+      out << fmt::format("warning: this run was trained with {} intra-op threads and resumes with {}: the "
+                         "results will not be bit-identical to an uninterrupted run (use --threads {})\n",
+                         saved_threads, threads, saved_threads);
+    reader.load_model(model);
+    check_finite_parameters(model, last_path);
+    reader.load_optimizer(optimizer);
     state.epochs_done = saved_state.epochs_done;
     state.history = saved_state.history;
     sampler.set_rng_state(saved_state.sampler_rng);
+    repair_run_files(dir, last_path, state, tc, out);
   }
-  data::write_text_atomically(dir + "/config.toml", state.config_toml);
+  data::write_text_atomically(dir + "/config.toml", config_text);
 
   out << fmt::format("model: {} | receptive field {} frames | {} parameters | {:.4f} GFLOP per training frame\n",
                      models::describe(model_cfg), model->receptive_field(), models::count_parameters(*model),
@@ -251,6 +526,7 @@ TrainResult train(const RunConfig& config, const data::Dataset& dataset, const s
     state.sampler_rng = sampler.rng_state();
 
     write_checkpoint(last_path, model, optimizer, state);
+    crash_point("after_last_pt");
     if (val_mm < best_val) {
       best_val = val_mm;
       publish_copy(last_path, dir + "/best.pt");
@@ -266,6 +542,25 @@ TrainResult train(const RunConfig& config, const data::Dataset& dataset, const s
   result.history = state.history;
   result.model = model;
   return result;
+}
+
+}  // namespace
+
+TrainResult train(const RunConfig& config, const data::Dataset& dataset, const std::string& source,
+                  const TrainOptions& options, std::ostream& out) {
+  const std::string& dir = options.run_dir;
+  if (dir.empty()) throw UsageError("train: no run directory given");
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw Error(dir + ": cannot create the run directory: " + ec.message());
+  const RunDirLock lock(dir);
+  try {
+    return train_locked(config, dataset, source, options, out);
+  } catch (const c10::Error& e) {
+    // LibTorch's own message names no file or key and carries a C++ backtrace.
+    throw Error(fmt::format("{}: training failed inside LibTorch (model {}, data {}): {}", dir,
+                            config.model.family(), source, e.what_without_backtrace()));
+  }
 }
 
 }  // namespace liftkit::train

@@ -26,6 +26,10 @@ struct TrainOptions {
   torch::Device device = torch::kCPU;
   ProgressBar::Mode progress = ProgressBar::Mode::Auto;
   int64_t stop_after_epochs = -1;  // >= 0: return once this many epochs are done (of all)
+  // With resume: accept data.*, synth.* and train.* values (train.epochs and
+  // train.checkpoint_every aside, which are always allowed) that differ from the run's, and
+  // a data file whose fingerprint changed. Without it such a resume is refused, naming them.
+  bool allow_changes = false;
 };
 
 struct TrainResult {
@@ -36,7 +40,23 @@ struct TrainResult {
 // Trains on `dataset` (`source` names it in messages) and writes into options.run_dir:
 // config.toml, last.pt, best.pt, epoch_NNN.pt, metrics.csv and loss.svg. Writes a header
 // and one summary line per epoch to `out`. With options.resume, the model hyper-parameters
-// in `config` must match run_dir/last.pt's. Throws liftkit::Error for bad data or files.
+// in `config` must match run_dir/last.pt's. Throws liftkit::Error for bad data or files
+// (LibTorch errors are rethrown as liftkit::Error naming the run directory).
+//
+// Run-directory safety:
+// - the directory is locked (flock on the directory itself, released when the process
+//   ends, however it ends): a second train into it is refused;
+// - a fresh run refuses a directory holding another run's files (best.pt, metrics.csv,
+//   loss.svg, epoch_NNN.pt, or a config.toml that is not this run's);
+// - "<name>.tmp-<pid>" files of processes that are no longer running are removed;
+// - a resume first repairs what a kill after writing last.pt can leave behind: best.pt
+//   (when last.pt's epoch is the best), epoch_NNN.pt, metrics.csv and loss.svg;
+// - last.pt's saved config records the intra-op thread count and the data file's
+//   fingerprint ("# run: ..." comment lines); a resume with another thread count warns that
+//   the results will not be bit-identical, other changes are refused (see allow_changes).
+//
+// Fault injection for the crash-safety tests: with LIFTKIT_TEST_CRASH_AT=after_last_pt the
+// process ends with _exit(137) (as if SIGKILLed) right after an epoch's last.pt is written.
 TrainResult train(const RunConfig& config, const data::Dataset& dataset, const std::string& source,
                   const TrainOptions& options, std::ostream& out);
 

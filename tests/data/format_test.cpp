@@ -5,9 +5,15 @@
 // value read from the wrong place cannot pass.
 #include <gtest/gtest.h>
 #include <hdf5.h>
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cmath>
+#include <csignal>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -410,6 +416,41 @@ std::vector<MemoryCase> memory_cases() {
       {"CameraNaN",
        [](Dataset& d) { d.subjects.at("S1").cameras.at("cam_a").translation[1] = NAN; },
        {"/subjects/S1/cameras/cam_a: attribute 'translation' entry 1"}},
+      {"CameraZeroQuaternion",  // issue 9, D10: passed, then train/eval hit an internal check
+       [](Dataset& d) { d.subjects.at("S9").cameras.at("cam_b").orientation = {0, 0, 0, 0}; },
+       {"/subjects/S9/cameras/cam_b: attribute 'orientation' is [0, 0, 0, 0] with norm 0",
+        "expected a unit quaternion"}},
+      {"CameraScaledQuaternion",
+       [](Dataset& d) {
+         d.subjects.at("S1").cameras.at("cam_a").orientation = {1.0f, -1.0f, 1.0f, -1.0f};
+       },
+       {"/subjects/S1/cameras/cam_a: attribute 'orientation'", "with norm 2", "within 0.001"}},
+      // issue 9, D12: names that would break tables or JSON.
+      {"ActionNameWithTab",
+       [](Dataset& d) { d.subjects.at("S1").actions["Walk\t2"] = walking(d); },
+       {"/subjects/S1/actions: action name 'Walk\\t2' contains a tab (byte 4)"}},
+      {"ActionNameWithNewline",
+       [](Dataset& d) { d.subjects.at("S1").actions["Walk\n2"] = walking(d); },
+       {"/subjects/S1/actions: action name 'Walk\\n2' contains a newline"}},
+      {"ActionNameNotUtf8",
+       [](Dataset& d) { d.subjects.at("S1").actions["Walk\xff 2"] = walking(d); },
+       {"/subjects/S1/actions: action name 'Walk\\xff 2' byte 4 (0xff) is not valid UTF-8"}},
+      {"ActionNameTruncatedUtf8",
+       [](Dataset& d) { d.subjects.at("S1").actions["Gr\xc3"] = walking(d); },
+       {"/subjects/S1/actions: action name", "byte 2 (0xc3) is not valid UTF-8"}},
+      {"ActionNameLeadingSpace",
+       [](Dataset& d) { d.subjects.at("S1").actions[" Walking 2"] = walking(d); },
+       {"/subjects/S1/actions: action name ' Walking 2' starts with a space"}},
+      {"SubjectNameTrailingSpace",
+       [](Dataset& d) { d.subjects["S9 "] = d.subjects.at("S9"); },
+       {"/subjects: subject name 'S9 ' ends with a space"}},
+      {"CameraIdControlCharacter",
+       [](Dataset& d) {
+         Subject& s = d.subjects.at("S9");
+         s.cameras["cam\x7f"] = s.cameras.at("cam_a");
+         s.cameras["cam\x7f"].id = "cam\x7f";
+       },
+       {"/subjects/S9/cameras: camera name 'cam\\x7f' contains control character U+007F"}},
       {"CameraWithoutGroup",
        [](Dataset& d) { walking(d).cameras[1] = "cam_z"; },
        {walk + ": attribute 'cameras' lists camera 'cam_z'", "/subjects/S1/cameras/cam_z"}},
@@ -812,6 +853,57 @@ with h5py.File(sys.argv[1], "w") as f:
 }
 
 // ---------------------------------------------------------------- atomic writes
+
+// issue 9, D19: a FIFO with no writer made the reader block forever in open().
+TEST_F(FormatTest, ReadRefusesAFifoWithoutBlocking) {
+  const std::string p = path("pipe.h5");
+  ASSERT_EQ(::mkfifo(p.c_str(), 0600), 0);
+  expect_mentions(error_of([&] { read_dataset(p); }),
+                  {p + ": is a named pipe (FIFO), not a regular file"});
+  expect_mentions(error_of([&] { read_predictions(p); }), {p + ": is a named pipe (FIFO)"});
+  expect_mentions(error_of([&] { hdf5_format(p); }), {p + ": is a named pipe (FIFO)"});
+  expect_mentions(error_of([&] { read_dataset(dir_.string()); }),
+                  {dir_.string() + ": is a directory, not a regular file"});
+}
+
+// issue 9, D2: a full disk while writing gave the right error, then a segfault at exit
+// (HDF5 1.10 cannot close a file whose metadata flush failed; its atexit crashed). The
+// write runs in a child with RLIMIT_FSIZE (EFBIG, SIGXFSZ ignored), which then exits
+// normally, running HDF5's exit-time clean-up.
+TEST_F(FormatTest, FullDiskFailsCleanlyAndExitsWithoutCrashing) {
+  Dataset big = fixture();
+  // ~400 actions of small arrays: many metadata objects, so the failure hits a flush.
+  for (int i = 0; i < 400; ++i)
+    big.subjects.at("S1").actions["Walking " + std::to_string(100 + i)] = walking(big);
+  const std::string p = path("full.h5");
+  for (const rlim_t limit : {rlim_t{4096}, rlim_t{64 * 1024}}) {
+    std::fflush(nullptr);
+    const pid_t pid = ::fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      std::signal(SIGXFSZ, SIG_IGN);
+      const rlimit lim{limit, limit};
+      ::setrlimit(RLIMIT_FSIZE, &lim);
+      int code = 4;  // no error: wrong
+      try {
+        write_dataset(big, p);
+      } catch (const Error& e) {
+        const std::string msg = e.what();
+        code = msg.find(p + ": cannot write: File too large") != std::string::npos ? 3 : 5;
+        if (code != 3) std::fprintf(stderr, "unexpected message: %s\n", e.what());
+      }
+      std::exit(code);  // not _exit: HDF5's atexit clean-up must run
+    }
+    int status = 0;
+    ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFEXITED(status)) << "limit " << limit << ": child died of signal "
+                                   << (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+    EXPECT_EQ(WEXITSTATUS(status), 3) << "limit " << limit;
+    EXPECT_TRUE(listing().empty()) << "nothing may be left behind";
+  }
+  write_dataset(big, p);  // and without the limit it works
+  EXPECT_EQ(read_dataset(p).subjects.at("S1").actions.size(), big.subjects.at("S1").actions.size());
+}
 
 TEST_F(FormatTest, FailedWriteLeavesTheExistingFileIntact) {
   const std::string p = good_file();

@@ -130,6 +130,38 @@ TEST(Synth, BadOptionsThrowNamingTheProblem) {
   EXPECT_THROW(synthesize(o), Error);
 }
 
+// issue 9, D9: --frames 99999999999 ended in a bare std::bad_alloc.
+TEST(Synth, FramesBeyondTheMemoryLimitAreRefusedUpFront) {
+  const auto message = [](const SynthOptions& o) {
+    try {
+      synthesize(o);
+    } catch (const UsageError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no UsageError");
+  };
+  const std::string all = message(small(99999999999, {}));
+  EXPECT_NE(all.find("frames 99999999999 is too large"), std::string::npos) << all;
+  // 7 subjects x 30 actions x 748 bytes per frame within 8 GiB.
+  EXPECT_NE(all.find("7 subject(s) x 30 actions"), std::string::npos) << all;
+  EXPECT_NE(all.find("at most 54685 frames per action"), std::string::npos) << all;
+  EXPECT_NE(all.find("8 GiB"), std::string::npos) << all;
+  // One subject: the limit scales with the number of actions.
+  const std::string one = message(small(int64_t{1} << 40));
+  EXPECT_NE(one.find("at most 382795 frames per action"), std::string::npos) << one;
+  SynthOptions noisy = small(int64_t{1} << 40, {"S1", "S1"});  // a subject listed twice counts once
+  noisy.noise_px = 1;
+  const std::string n = message(noisy);
+  EXPECT_NE(n.find("1 subject(s) x 30 actions at 1020 bytes"), std::string::npos) << n;
+}
+
+TEST(H36m, ActionGroupIsTheFirstWordEvenAfterLeadingSpaces) {
+  EXPECT_EQ(action_group("Walking 1"), "Walking");
+  EXPECT_EQ(action_group("SittingDown"), "SittingDown");
+  EXPECT_EQ(action_group(" Walking 1"), "Walking");  // issue 9, D12: was "", an empty group
+  EXPECT_EQ(action_group("  "), "  ");
+}
+
 TEST(Synth, SameSeedIdenticalDifferentSeedDifferent) {
   SynthOptions o = small(40, {"S5"});
   o.noise_px = 2;

@@ -8,11 +8,13 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "data/error.h"
 #include "eval/accumulator.h"
 #include "eval/report.h"
+#include "data/text.h"
 
 namespace liftkit::eval {
 namespace {
@@ -182,6 +184,58 @@ TEST(Report, MpjpeOnlyTablePrintsOneRow) {
   const auto lines = lines_of(format_table(r));
   ASSERT_EQ(lines.size(), 3u);
   EXPECT_EQ(split_words(lines[2]).front(), "MPJPE");
+}
+
+// issue 9, D21: with --mpjpe-only a NaN or infinite MPJPE printed "-", like a value not
+// computed, and nothing said so.
+TEST(Report, NonFiniteMetricsShowAsNanOrInfAndAreListed) {
+  auto r = sample_report();
+  r.groups["Walking"].mpjpe_mm = std::numeric_limits<double>::quiet_NaN();
+  r.groups["Yoga"].mpjpe_mm = std::numeric_limits<double>::infinity();
+  for (const bool full : {false, true}) {
+    r.full_metrics = full;
+    const auto lines = lines_of(format_table(r));
+    const auto mpjpe = split_words(lines[2]);
+    // Columns: Dir., Eat, Walk, Yoga, Avg.
+    EXPECT_EQ(mpjpe, (std::vector<std::string>{"MPJPE", "40.0", "20.0", "nan", "inf", "nan"}))
+        << lines[2];
+    EXPECT_EQ(non_finite_metrics(r),
+              (std::vector<std::string>{"MPJPE of action group 'Walking' is nan",
+                                        "MPJPE of action group 'Yoga' is inf"}));
+  }
+  // "-" stays for what was not computed: MPJVE without velocity frames.
+  auto v = sample_report();
+  v.groups["Yoga"].velocity_frames = 0;
+  const auto lines = lines_of(format_table(v));
+  EXPECT_EQ(split_words(lines[5])[4], "-") << lines[5];
+  EXPECT_EQ(split_words(lines[5])[5], "-") << lines[5];  // Avg of a group without them
+  EXPECT_TRUE(non_finite_metrics(v).empty());
+  EXPECT_TRUE(non_finite_metrics(sample_report()).empty());
+}
+
+// issue 9, D12: multi-byte group names misaligned the columns (widths counted bytes).
+TEST(Report, MultiByteGroupNamesAlignByDisplayWidth) {
+  auto r = sample_report();
+  r.groups["Größe"] = r.groups.at("Yoga");
+  r.groups["歩く"] = r.groups.at("Yoga");
+  r.groups["Überschreitungsgröße"] = r.groups.at("Yoga");  // wider than its numbers
+  const auto lines = lines_of(format_table(r));
+  ASSERT_GE(lines.size(), 3u);
+  for (size_t i = 2; i < lines.size(); ++i)
+    EXPECT_EQ(data::display_width(lines[i]), data::display_width(lines[1]))
+        << lines[1] << "\n" << lines[i];
+  EXPECT_EQ(data::display_width("Größe"), 5u);
+  EXPECT_EQ(data::display_width("歩く"), 4u);
+}
+
+TEST(Report, JsonIsValidUtf8WhateverTheNames) {
+  EvalReport r = sample_report();
+  for (const char* bad : {"Walk\xC3", "\xE2\x82", "x\xED\xA0\x80y", "\xC0\xAF", "\xF8\x88\x80\x80\x80"})
+    r.groups[bad] = r.groups.at("Yoga");
+  r.model_name = "m\xC3";
+  const std::string json = to_json(r);
+  EXPECT_EQ(data::valid_utf8(json), json);
+  EXPECT_EQ(data::valid_utf8(json_string("a\xC3")), json_string("a\xC3"));
 }
 
 TEST(Report, JsonHasTheDocumentedStructure) {

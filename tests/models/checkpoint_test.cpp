@@ -159,5 +159,89 @@ TEST(Checkpoint, ShapeMismatchNamesTheTensor) {
   EXPECT_NE(missing.find("layers_conv"), std::string::npos) << missing;
 }
 
+// Issue 9 D3: LibTorch does not check the zip's CRCs, so a flipped byte in the middle of a
+// tensor used to load as a valid model (eval printed an MPJPE of 440,000 mm). The weights
+// checksum written with the model catches it; so does the config checksum for a config
+// value that is still in range (dropout 0.3 -> 0.30000000000000004).
+std::string flip_byte_at(std::string bytes, size_t at) {
+  bytes[at] = static_cast<char>(bytes[at] ^ 0x10);
+  return bytes;
+}
+
+TEST(Checkpoint, FlippedByteInATensorOrAConfigValueIsDamage) {
+  const ModelConfig cfg = small_config({3, 3}, /*causal=*/false, /*dropout=*/0.3);
+  auto model = make_model(cfg, Variant::Training);
+  torch::serialize::OutputArchive out;
+  write_model(out, model);
+  const std::string bytes = save_bytes(out);
+
+  // The largest tensor's bytes, found in the file by their first 64 bytes.
+  torch::Tensor largest;
+  for (const auto& p : model->named_parameters())
+    if (!largest.defined() || p.value().numel() > largest.numel()) largest = p.value();
+  const torch::Tensor data = largest.detach().contiguous();
+  const size_t nbytes = data.numel() * data.element_size();
+  ASSERT_GE(nbytes, 256u);
+  const size_t at = bytes.find(std::string(static_cast<const char*>(data.data_ptr()), 64));
+  ASSERT_NE(at, std::string::npos);
+  {
+    torch::serialize::InputArchive in;
+    load_bytes(in, flip_byte_at(bytes, at + nbytes / 2));
+    const ModelConfig read = read_model_config(in);  // the config is intact
+    auto restored = make_model(read, Variant::Dense);
+    const std::string msg = error_of([&] { read_model_weights(in, restored); });
+    EXPECT_NE(msg.find("the model weights (model/weights/...) do not match the checksum"),
+              std::string::npos) << msg;
+    EXPECT_NE(msg.find("the file is damaged"), std::string::npos) << msg;
+  }
+  {  // The low byte of dropout's big-endian double in the pickle.
+    const double dropout = 0.3;
+    std::string be(8, '\0');
+    for (int i = 0; i < 8; ++i) be[i] = reinterpret_cast<const char*>(&dropout)[7 - i];
+    const size_t d = bytes.find(be);
+    ASSERT_NE(d, std::string::npos);
+    torch::serialize::InputArchive in;
+    load_bytes(in, flip_byte_at(bytes, d + 7));
+    const std::string msg = error_of([&] { read_model_config(in); });
+    EXPECT_NE(msg.find("the model config values (model/config/...) do not match the checksum"),
+              std::string::npos) << msg;
+  }
+  {  // The intact bytes read, in either variant.
+    torch::serialize::InputArchive in;
+    load_bytes(in, bytes);
+    for (Variant v : {Variant::Training, Variant::Dense}) {
+      auto restored = make_model(read_model_config(in), v);
+      EXPECT_EQ(error_of([&] { read_model_weights(in, restored); }), "no error");
+    }
+  }
+}
+
+// Every family's checksum is independent of the order its variants register tensors in.
+TEST(Checkpoint, ChecksumsHoldForEveryFamilyAndVariant) {
+  for (const std::string& family : model_families()) {
+    ModelConfig cfg;
+    cfg.options = default_options(family);
+    cfg.joints.num_joints_in = cfg.joints.num_joints_out = 5;
+    cfg.joints.parents = {-1, 0, 1, 0, 3};
+    cfg.joints.joints_left = {1, 2};
+    cfg.joints.joints_right = {3, 4};
+    std::visit([](auto& o) {
+      o.channels = std::is_same_v<std::decay_t<decltype(o)>, GcnAttentionOptions> ? 32 : 16;
+    }, cfg.options);
+    ASSERT_FALSE(find_config_problem(cfg)) << family;
+    for (Variant written : {Variant::Training, Variant::Dense}) {
+      auto model = make_model(cfg, written);
+      torch::serialize::OutputArchive out;
+      write_model(out, model);
+      torch::serialize::InputArchive in;
+      load_bytes(in, save_bytes(out));
+      for (Variant read : {Variant::Training, Variant::Dense}) {
+        auto restored = make_model(read_model_config(in), read);
+        EXPECT_EQ(error_of([&] { read_model_weights(in, restored); }), "no error") << family;
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace liftkit::models

@@ -5,6 +5,10 @@
 
 #include <csignal>
 #include <fstream>
+#include <iterator>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "data/error.h"
 #include "test_util.h"
@@ -152,6 +156,89 @@ TEST(Checkpoint, PublishedCopiesSurviveReplacingTheSource) {
   EXPECT_EQ(dir.files(), (std::vector<std::string>{"best.pt", "last.pt"}));
   EXPECT_EQ(epoch_checkpoint_name(7), "epoch_007.pt");
   EXPECT_EQ(epoch_checkpoint_name(120), "epoch_120.pt");
+}
+
+std::string read_bytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+void write_bytes(const std::string& path, const std::string& bytes) {
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
+}
+
+// The message of the liftkit::Error `f` throws, "UsageError: ..." for a UsageError (a bad
+// checkpoint must not exit 2), "" for none.
+template <class F>
+std::string data_error_of(F&& f) {
+  try {
+    f();
+  } catch (const UsageError& e) {
+    return std::string("UsageError: ") + e.what();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// Issue 9 D3: a byte flipped in the middle of the largest tensor of a checkpoint file is
+// reported as damage, naming the file, instead of loading as wrong weights (which --resume
+// trained on and eval scored at 440,000 mm).
+TEST(Checkpoint, FlippedByteInsideATensorIsReportedAsDamage) {
+  TempDir dir("damaged");
+  torch::manual_seed(1);
+  auto model = models::make_model(tiny_model(), models::Variant::Training);
+  torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(1e-3));
+  step_once(model, optimizer, 3);
+  const std::string path = dir.file("last.pt");
+  write_checkpoint(path, model, optimizer, sample_state(1));
+
+  torch::Tensor largest;
+  for (const auto& p : model->named_parameters())
+    if (!largest.defined() || p.value().numel() > largest.numel()) largest = p.value();
+  const torch::Tensor data = largest.detach().contiguous();
+  const size_t nbytes = data.numel() * data.element_size();
+  std::string bytes = read_bytes(path);
+  const size_t at = bytes.find(std::string(static_cast<const char*>(data.data_ptr()), 64));
+  ASSERT_NE(at, std::string::npos);
+  bytes[at + nbytes / 2] ^= 0x40;
+  write_bytes(path, bytes);
+
+  CheckpointReader reader(path);
+  const models::ModelConfig cfg = reader.model_config();
+  auto restored = models::make_model(cfg, models::Variant::Training);
+  const std::string msg = data_error_of([&] { reader.load_model(restored); });
+  EXPECT_EQ(msg.rfind(path + ": the model weights (model/weights/...) do not match the checksum", 0), 0u)
+      << msg;
+  EXPECT_NE(msg.find("the file is damaged"), std::string::npos) << msg;
+}
+
+// Issue 9 D18: a damaged model config inside a checkpoint is a data error (exit 1) that names
+// the checkpoint, not a bare "checkpoint: ..." (or a usage error).
+TEST(Checkpoint, DamagedModelConfigNamesTheFile) {
+  TempDir dir("damaged_config");
+  auto model = models::make_model(tiny_model(), models::Variant::Training);
+  torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(1e-3));
+  const std::string path = dir.file("last.pt");
+  write_checkpoint(path, model, optimizer, sample_state(1));
+  const std::string bytes = read_bytes(path);
+  const size_t family = bytes.find("videopose3d");
+  ASSERT_NE(family, std::string::npos);
+  // dropout 0.25 as the pickle's big-endian double, after its key.
+  const size_t dropout = bytes.find(std::string("\x3F\xD0\0\0\0\0\0\0", 8),
+                                    bytes.find("model/config/dropout"));
+  ASSERT_NE(dropout, std::string::npos);
+  const std::vector<std::pair<size_t, std::string>> cases = {
+      {family + 10, ": 'model/config/family': unknown model family 'videopose3x'"},
+      {dropout + 7, ": the model config values (model/config/...) do not match the checksum"}};
+  for (const auto& [at, expected] : cases) {
+    std::string damaged = bytes;
+    damaged[at] = at == family + 10 ? 'x' : '\x01';
+    write_bytes(path, damaged);
+    CheckpointReader reader(path);
+    const std::string msg = data_error_of([&] { reader.model_config(); });
+    EXPECT_EQ(msg.rfind(path + expected, 0), 0u) << msg;
+  }
 }
 
 }  // namespace

@@ -109,7 +109,7 @@ TEST(Toml, SyntaxErrorsNameFileLineAndColumn) {
       {"a = \"\\q\"\n", "x.toml:1:", "unknown escape sequence '\\q'"},
       {"a = \"\\u12\"\n", "x.toml:1:", "expected hex digit"},
       {"a = \"\\uD800\"\n", "x.toml:1:", "surrogates"},
-      {"a = \"\xff\"\n", "x.toml:1:", "utf-8"},
+      {"a = \"\xff\"\n", "x.toml:1:", "invalid UTF-8 (byte 0xFF at column 6)"},
       {"a = [1, 2\n", "x.toml:1:", "end-of-file"},
       {"a = [1 2]\n", "x.toml:1:8: ", "expected comma or closing ']'"},
       {"a = \"x\ty\x01\"\n", "x.toml:1:", "control characters"},
@@ -306,6 +306,51 @@ TEST(Toml, FormattedValuesReadBackExactly) {
   const TomlValue arr = TomlValue::of_array({TomlValue::of_integer(-3), TomlValue::of_boolean(true),
                                              TomlValue::of_string("S11")});
   EXPECT_EQ(format_toml_value(arr), "[-3, true, \"S11\"]");
+}
+
+// Issue 9 D1: a 30,000-level array through --set is refused (not a stack overflow) with a
+// message that says what is wrong, instead of echoing 60,000 brackets back.
+TEST(Toml, DeeplyNestedSetValueIsRefusedWithAShortMessage) {
+  const int n = 30000;
+  const std::string assignment =
+      "model.filter_widths=" + std::string(n, '[') + "3" + std::string(n, ']');
+  TomlDocument doc = parse_toml("[model]\nchannels = 8\n", "x.toml");
+  std::string message;
+  try {
+    apply_toml_override(doc, assignment);
+  } catch (const UsageError& e) {
+    message = e.what();
+  }
+  EXPECT_NE(message.find("--set model.filter_widths=[[["), std::string::npos) << message.substr(0, 200);
+  EXPECT_NE(message.find("nested more than 64 levels deep"), std::string::npos) << message.substr(0, 200);
+  EXPECT_NE(message.find("(60021 characters)"), std::string::npos) << message.substr(0, 200);
+  EXPECT_LT(message.size(), 200u) << message.substr(0, 200);
+  // A short assignment is quoted whole.
+  message.clear();
+  try {
+    apply_toml_override(doc, "model.channels=[1,");
+  } catch (const UsageError& e) {
+    message = e.what();
+  }
+  EXPECT_EQ(message.rfind("--set model.channels=[1,: ", 0), 0u) << message;
+}
+
+// Issue 9 D17: TOML text must be UTF-8; a stray byte in a string or a comment is refused at
+// its file:line, in a file and through --set, before it can reach a run name or a report.
+TEST(Toml, InvalidUtf8IsRefusedAtItsLine) {
+  for (const std::string bad : {"\xFF", "\xC3", "\xC0\xAF", "\xED\xA0\x80", "\xF4\x90\x80\x80",
+                                "\xE2\x82", "\x80"}) {
+    const std::string in_string = parse_error("a = 1\ndescription = \"caf" + bad + "\"\n");
+    EXPECT_NE(in_string.find("x.toml:2: invalid UTF-8 (byte 0x"), std::string::npos) << in_string;
+    const std::string in_comment = parse_error("a = 1\n\nb = 2  # " + bad + "\n");
+    EXPECT_NE(in_comment.find("x.toml:3: invalid UTF-8"), std::string::npos) << in_comment;
+  }
+  EXPECT_NE(parse_error("a = \"x\xFFy\"\n").find("(byte 0xFF at column 7)"), std::string::npos);
+  TomlDocument doc = parse_toml("", "x.toml");
+  EXPECT_THROW(apply_toml_override(doc, "description=\"\xFF\""), UsageError);
+  // Well-formed multi-byte text of every length is fine.
+  const std::string good = "caf\xC3\xA9 \xE2\x82\xAC \xF0\x9F\x98\x80 \xEF\xBF\xBD";
+  EXPECT_EQ(parse_toml("a = \"" + good + "\"\n", "x.toml").tables[0].find("a")->value.string, good);
 }
 
 }  // namespace

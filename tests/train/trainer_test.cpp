@@ -2,13 +2,20 @@
 // tiny model overfits, and an interrupted + resumed run is bit-identical to one in one go.
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
 #include "data/error.h"
 #include "data/sampler.h"
 #include "test_util.h"
+#include "models/options.h"
 #include "train/checkpoint.h"
+#include "train/run_files.h"
 #include "train/trainer.h"
 
 namespace liftkit::train {
@@ -161,6 +168,7 @@ TEST(Trainer, ResumeIsBitIdenticalToOneGo) {
   train(cfg, ds, "tiny", o1, log_split);
   TrainOptions o2 = quiet(other.str());
   o2.resume = true;
+  o2.allow_changes = true;  // a changed train.seed is refused otherwise (RefusesChangedInputs)
   TrainResult changed = train(resume_config(other.str(), {"train.seed=8"}), ds, "tiny", o2, log_split);
   EXPECT_FALSE(testing::identical(*whole.model, *changed.model));
 }
@@ -193,6 +201,181 @@ TEST(Trainer, WritesEpochCheckpointsAndSummaries) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("differs from the config's"), std::string::npos) << e.what();
   }
+}
+
+// Issue 9 D4: a kill after last.pt and before best.pt / metrics.csv / loss.svg of the final
+// epoch. The files that a crash leaves stale are recreated here from a finished run; the
+// resume (which has nothing left to train) must repair them from last.pt.
+TEST(Trainer, ResumeRepairsFilesStaleAfterACrash) {
+  const data::Dataset ds = testing::tiny_dataset(40);
+  RunConfig cfg = testing::tiny_config();
+  cfg.train.checkpoint_every = 1;
+  TempDir dir("repair");
+  std::ostringstream log;
+  TrainResult whole = train(cfg, ds, "tiny", quiet(dir.str()), log);
+  ASSERT_EQ(whole.history.size(), 2u);
+  const bool last_is_best = whole.history[1].val_mpjpe_mm < whole.history[0].val_mpjpe_mm;
+  // The state a kill right after epoch 2's last.pt leaves: best.pt and the run files of epoch 1.
+  // best.pt, last.pt and epoch_002.pt may be one inode (hard links): unlink before copying.
+  std::filesystem::remove(dir.file("best.pt"));
+  std::filesystem::copy_file(dir.file("epoch_001.pt"), dir.file("best.pt"));
+  std::filesystem::remove(dir.file("epoch_002.pt"));
+  write_run_files(dir.str(), {whole.history[0]});
+  TrainOptions again = quiet(dir.str());
+  again.resume = true;
+  std::ostringstream resumed_log;
+  train(cfg, ds, "tiny", again, resumed_log);
+  EXPECT_NE(resumed_log.str().find("nothing to train"), std::string::npos) << resumed_log.str();
+  EXPECT_EQ(read_file(dir.file("metrics.csv")), metrics_csv(whole.history));
+  EXPECT_EQ(CheckpointReader(dir.file("epoch_002.pt")).state().epochs_done, 2);
+  EXPECT_EQ(CheckpointReader(dir.file("best.pt")).state().epochs_done, last_is_best ? 2 : 1)
+      << resumed_log.str();
+  if (last_is_best) {
+    EXPECT_NE(resumed_log.str().find("repaired best.pt"), std::string::npos);
+  }
+}
+
+// Issue 9 D5: a fresh run refuses a directory holding another run's files but no last.pt.
+TEST(Trainer, FreshRunRefusesAnotherRunsFiles) {
+  const data::Dataset ds = testing::tiny_dataset(40);
+  RunConfig cfg = testing::tiny_config();
+  cfg.train.epochs = 1;
+  TempDir dir("fresh_refuses");
+  std::ofstream(dir.file("best.pt")) << "precious";
+  std::ofstream(dir.file("metrics.csv")) << "precious";
+  std::ofstream(dir.file("notes.txt")) << "not ours";
+  std::ostringstream log;
+  try {
+    train(cfg, ds, "tiny", quiet(dir.str()), log);
+    FAIL() << "expected a refusal";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("best.pt, metrics.csv"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(read_file(dir.file("best.pt")), "precious");
+  // Files liftkit does not write, and the same config.toml (a run killed in epoch 1), are fine.
+  TempDir ok("fresh_ok");
+  std::ofstream(ok.file("notes.txt")) << "not ours";
+  std::ofstream(ok.file("config.toml")) << config_to_toml(cfg);
+  EXPECT_NO_THROW(train(cfg, ds, "tiny", quiet(ok.str()), log));
+}
+
+// Issue 9 D15 and D14: the run directory is locked; stale temporary files are removed.
+TEST(Trainer, LocksTheRunDirectoryAndRemovesStaleTempFiles) {
+  const data::Dataset ds = testing::tiny_dataset(40);
+  RunConfig cfg = testing::tiny_config();
+  cfg.train.epochs = 1;
+  TempDir dir("lock");
+  {
+    // Another process's lock (flock conflicts between two open() descriptions in one process too).
+    const int fd = ::open(dir.str().c_str(), O_RDONLY | O_DIRECTORY);
+    ASSERT_GE(fd, 0);
+    ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0);
+    std::ostringstream log;
+    try {
+      train(cfg, ds, "tiny", quiet(dir.str()), log);
+      FAIL() << "expected a refusal";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("another liftkit process"), std::string::npos) << e.what();
+    }
+    ::close(fd);
+  }
+  EXPECT_EQ(dir.files(), std::vector<std::string>{});
+  // pid 999999999 is above every pid_max: its temporary file is stale; ours is kept.
+  const std::string stale = dir.file("last.pt.tmp-999999999");
+  const std::string live = dir.file("notes.tmp-" + std::to_string(::getpid()));
+  std::ofstream(stale) << "half a checkpoint";
+  std::ofstream(live) << "being written";
+  std::ostringstream log;
+  train(cfg, ds, "tiny", quiet(dir.str()), log);
+  EXPECT_FALSE(std::filesystem::exists(stale));
+  EXPECT_TRUE(std::filesystem::exists(live));
+  EXPECT_NE(log.str().find("removed " + stale), std::string::npos) << log.str();
+}
+
+// Issue 9 D6 and D13: a resume that would train on other data or another recipe is refused
+// naming the keys (unless allowed); another thread count only warns.
+TEST(Trainer, ResumeRefusesChangedInputsAndWarnsOnThreads) {
+  const data::Dataset ds = testing::tiny_dataset(40);
+  RunConfig cfg = testing::tiny_config();
+  TempDir dir("changed");
+  TrainOptions first = quiet(dir.str());
+  first.stop_after_epochs = 1;
+  std::ostringstream log;
+  train(cfg, ds, "tiny", first, log);
+  EXPECT_NE(CheckpointReader(dir.file("last.pt")).state().config_toml.find("# run: intra_op_threads = "),
+            std::string::npos);
+  TrainOptions again = quiet(dir.str());
+  again.resume = true;
+  again.stop_after_epochs = 1;
+  for (const auto& [key, change] : std::vector<std::pair<std::string, std::string>>{
+           {"train.lr", "train.lr=0.01"}, {"data.downsample", "data.downsample=2"}}) {
+    try {
+      train(resume_config(dir.str(), {change}), ds, "tiny", again, log);
+      ADD_FAILURE() << "expected a refusal of " << change;
+    } catch (const UsageError& e) {
+      EXPECT_NE(std::string(e.what()).find(key), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("--allow-changes"), std::string::npos) << e.what();
+    }
+  }
+  // train.epochs may be raised; a new thread count is reported.
+  const int threads = torch::get_num_threads();
+  torch::set_num_threads(threads == 1 ? 2 : 1);
+  std::ostringstream warned;
+  again.stop_after_epochs = 2;
+  EXPECT_NO_THROW(train(resume_config(dir.str(), {"train.epochs=3"}), ds, "tiny", again, warned));
+  torch::set_num_threads(threads);
+  EXPECT_NE(warned.str().find("will not be bit-identical"), std::string::npos) << warned.str();
+  again.allow_changes = true;
+  again.stop_after_epochs = 3;
+  std::ostringstream allowed;
+  EXPECT_NO_THROW(train(resume_config(dir.str(), {"train.lr=0.01", "train.epochs=3"}), ds, "tiny", again, allowed));
+  EXPECT_NE(allowed.str().find("train.lr"), std::string::npos) << allowed.str();
+}
+
+// Issue 9 D11 / D8: a huge value in the data is reported as a data problem, with its place.
+TEST(Trainer, RefusesNonFiniteOrHugeDataValues) {
+  RunConfig cfg = testing::tiny_config();
+  cfg.train.epochs = 1;
+  for (const float bad : {1e30f, std::numeric_limits<float>::quiet_NaN()}) {
+    data::Dataset ds = testing::tiny_dataset(40);
+    auto& actions = ds.subjects.at("S1").actions;
+    auto walking = std::find_if(actions.begin(), actions.end(),
+                                [](const auto& a) { return a.first.rfind("Walking", 0) == 0; });
+    ASSERT_NE(walking, actions.end());
+    walking->second.keypoints_2d.values[7] = bad;
+    TempDir dir("huge");
+    std::ostringstream log;
+    try {
+      train(cfg, ds, "tiny.h5", quiet(dir.str()), log);
+      ADD_FAILURE() << "expected an error for " << bad;
+    } catch (const Error& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("tiny.h5: training data, subject S1 action '" + walking->first), std::string::npos)
+          << what;
+      EXPECT_EQ(what.find("lower train.lr"), std::string::npos) << what;
+    }
+  }
+}
+
+// Issue 9 D8: absurd model sizes are refused up front, naming the key and the limit.
+TEST(Trainer, AbsurdModelSizesAreRefused) {
+  models::VideoPose3DOptions o;
+  o.channels = 1000000000;
+  auto problem = models::find_options_problem(o);
+  ASSERT_TRUE(problem.has_value());
+  EXPECT_EQ(problem->key, "channels");
+  EXPECT_NE(problem->message.find("limit"), std::string::npos) << problem->message;
+  o.channels = 20000;  // under the channel limit, but ~4e9 parameters
+  problem = models::find_options_problem(o);
+  ASSERT_TRUE(problem.has_value());
+  EXPECT_NE(problem->message.find("parameters"), std::string::npos) << problem->message;
+  o.channels = 1024;
+  o.filter_widths = std::vector<int64_t>(12, 3);  // 531441 frames
+  problem = models::find_options_problem(o);
+  ASSERT_TRUE(problem.has_value());
+  EXPECT_EQ(problem->key, "filter_widths");
+  o.filter_widths = {3, 3, 3, 3, 3};
+  EXPECT_FALSE(models::find_options_problem(o).has_value());  // the published 243-frame model
 }
 
 }  // namespace
