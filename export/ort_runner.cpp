@@ -21,12 +21,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string quoted(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
 void write_raw(const std::string& path, const torch::Tensor& t) {
   const torch::Tensor c = t.to(torch::kCPU).to(torch::kFloat32).contiguous();
   std::ofstream f(path, std::ios::binary);
@@ -49,7 +43,7 @@ nlohmann::json run_node(const std::string& runner, const std::string& mode, cons
   const std::string job_path = (fs::path(work_dir) / fmt::format("job-{}.json", mode)).string();
   std::ofstream(job_path) << job.dump();
   const std::string err_path = (fs::path(work_dir) / "node.stderr").string();
-  const std::string cmd = fmt::format("node {} {} {} 2>{}", quoted(runner), mode, quoted(job_path), quoted(err_path));
+  const std::string cmd = fmt::format("node {} {} {} 2>{}", shell_quoted(runner), mode, shell_quoted(job_path), shell_quoted(err_path));
   FILE* pipe = popen(cmd.c_str(), "r");
   if (!pipe) throw Error("cannot start node for ONNX Runtime");
   std::string out;
@@ -80,6 +74,12 @@ nlohmann::json cases_for(const std::string& work_dir, const std::vector<torch::T
 }
 
 }  // namespace
+
+std::string shell_quoted(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
 
 TempDir::TempDir(const std::string& prefix) {
   const char* tmp = std::getenv("TMPDIR");

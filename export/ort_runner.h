@@ -23,6 +23,9 @@ class TempDir {
   std::string path_;
 };
 
+// `s` as one single-quoted POSIX shell word, for the commands export/ runs (node, python3).
+std::string shell_quoted(const std::string& s);
+
 // requested, else $LIFTKIT_ORT_RUNNER, else <source tree>/export/ort/run_onnx.js; throws
 // liftkit::Error naming what is missing (the script, node, or onnxruntime-node).
 std::string find_ort_runner(const std::string& requested);

@@ -22,17 +22,11 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string quoted(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
 // Runs the embedded reader: bin -> HDF5 of the state dict. Its stderr already names the file.
 void convert_with_python(const std::string& bin_path, const std::string& script, const std::string& h5_path,
                          const std::string& err_path) {
-  const std::string cmd = fmt::format("/usr/bin/python3 {} {} {} >/dev/null 2>{}", quoted(script), quoted(bin_path),
-                                      quoted(h5_path), quoted(err_path));
+  const std::string cmd = fmt::format("/usr/bin/python3 {} {} {} >/dev/null 2>{}", shell_quoted(script), shell_quoted(bin_path),
+                                      shell_quoted(h5_path), shell_quoted(err_path));
   if (std::system(cmd.c_str()) == 0) return;
   std::ifstream e(err_path);
   std::string err((std::istreambuf_iterator<char>(e)), std::istreambuf_iterator<char>());
