@@ -1,5 +1,5 @@
 # liftkit: 3D human pose lifting on LibTorch. One library per top-level folder,
-# dependencies one way: data <- models <- train / eval <- export, the CLI on top.
+# dependencies one way: core <- data <- models <- train / eval <- export, the CLI on top.
 cmake_minimum_required(VERSION 3.20)
 project(liftkit VERSION 0.1 LANGUAGES C CXX)
 
@@ -16,6 +16,7 @@ option(LIFTKIT_USE_PCH "Share one precompiled torch header between targets" ON)
 option(LIFTKIT_USE_CCACHE "Use ccache when it is installed" ON)
 option(LIFTKIT_SANITIZE "Build everything with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(LIFTKIT_WERROR "Treat compiler warnings in liftkit's own code as errors" OFF)
+option(LIFTKIT_FUZZ "Build the libFuzzer targets in tests/fuzz (needs clang)" OFF)
 
 if(LIFTKIT_SANITIZE)
   # Every target, so that inlined code from our headers is instrumented wherever it lands.
@@ -37,12 +38,19 @@ if(LIFTKIT_USE_CCACHE)
 endif()
 
 find_package(Torch REQUIRED)
-find_package(HDF5 REQUIRED COMPONENTS C CXX)
+find_package(HDF5 REQUIRED COMPONENTS C)   # the C API only (data/hdf5_handles.h wraps it)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(tomlplusplus 3 REQUIRED)     # compiled mode: tomlplusplus::tomlplusplus
 find_package(nlohmann_json 3 REQUIRED)
+# Python runs the VideoPose3D checkpoint reader (python3-torch) and the test helpers
+# (python3-numpy/h5py/onnx). Debian's own interpreter is preferred over whatever python3 comes
+# first on PATH (a pyenv or venv shim lacks those packages); -DPython3_EXECUTABLE overrides it.
+if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python 3 with numpy, h5py, torch, onnx")
+endif()
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
 
 # Warnings for our own code; third-party headers come in as system includes.
 add_library(liftkit_warnings INTERFACE)
@@ -65,6 +73,7 @@ function(liftkit_use_torch target)
   endif()
 endfunction()
 
+add_subdirectory(core)
 add_subdirectory(data)
 add_subdirectory(models)
 add_subdirectory(train)
@@ -76,4 +85,7 @@ add_subdirectory(cli)
 if(LIFTKIT_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(LIFTKIT_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

@@ -7,13 +7,7 @@ add_executable(liftkit
   export_commands.cpp
   motion_commands.cpp
 )
-target_link_libraries(liftkit PRIVATE liftkit_data liftkit_models CLI11::CLI11 fmt::fmt
+target_link_libraries(liftkit PRIVATE liftkit_core liftkit_data liftkit_models liftkit_train liftkit_eval
+                      liftkit_experiments liftkit_export CLI11::CLI11 fmt::fmt
                       nlohmann_json::nlohmann_json liftkit_warnings liftkit_include)
-if(TARGET liftkit_train)
-  target_link_libraries(liftkit PRIVATE liftkit_train)
-endif()
-if(TARGET liftkit_eval)
-  target_link_libraries(liftkit PRIVATE liftkit_eval)
-endif()
-target_link_libraries(liftkit PRIVATE liftkit_experiments liftkit_export)
 liftkit_use_torch(liftkit)

@@ -19,7 +19,7 @@
 #include "cli/commands.h"
 #include "data/bench_data.h"
 #include "data/dataset.h"
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "data/synth.h"
 

@@ -8,9 +8,9 @@
 #include <vector>
 
 #include "cli/commands.h"
-#include "data/atomic_file.h"
+#include "core/atomic_file.h"
 #include "data/dataset.h"
-#include "data/error.h"
+#include "core/error.h"
 #include "data/predictions.h"
 #include "eval/evaluate.h"
 #include "eval/report.h"
@@ -37,12 +37,12 @@ void check_outputs(const EvalArgs& args) {
   for (size_t i = 0; i < outputs.size(); ++i) {
     const auto& [out_name, out_path] = outputs[i];
     for (const auto& [in_name, in_path] : inputs)
-      if (data::same_file(*out_path, *in_path))
+      if (core::same_file(*out_path, *in_path))
         throw UsageError(std::string(out_name) + " '" + *out_path + "' is the same file as " +
                          in_name + " '" + *in_path +
                          "'; writing it would destroy the input: choose another path");
     for (size_t k = 0; k < i; ++k)
-      if (data::same_file(*out_path, *outputs[k].second))
+      if (core::same_file(*out_path, *outputs[k].second))
         throw UsageError(std::string(out_name) + " and " + outputs[k].first + " both name '" +
                          *out_path + "'; expected two different files");
   }

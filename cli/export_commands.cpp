@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "cli/commands.h"
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "eval/evaluate.h"
 #include "export/bench_export.h"

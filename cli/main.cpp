@@ -14,7 +14,7 @@
 #include <torch/torch.h>
 
 #include "cli/commands.h"
-#include "data/error.h"
+#include "core/error.h"
 
 namespace {
 
@@ -105,6 +105,22 @@ int main(int argc, char** argv) {
     return 2;
   } catch (const liftkit::Error& e) {
     std::cerr << "error: " << e.what() << "\n";
+    return 1;
+  } catch (const c10::Error& e) {
+    // LibTorch's own message without its 20-line C++ backtrace. liftkit checks its inputs
+    // before LibTorch sees them, so reaching this is a bug (or a LibTorch limit) to report.
+    std::string message = e.what_without_backtrace();
+    if (const size_t end = message.find('\n'); end != std::string::npos) message.resize(end);
+    std::cerr << "error: LibTorch failed: " << message
+              << "\n(liftkit should have refused this input with a clearer message: please report "
+                 "the command line)\n";
+    return 1;
+  } catch (const std::bad_alloc&) {
+    std::cerr << "error: out of memory (a request larger than this machine's memory); lower the "
+                 "batch size, the model size or the sequence length\n";
+    return 1;
+  } catch (const liftkit::InternalError& e) {
+    std::cerr << "error: " << e.what() << " (a bug in liftkit: please report it)\n";
     return 1;
   } catch (const std::exception& e) {
     std::cerr << "error: " << e.what() << "\n";

@@ -16,7 +16,7 @@
 
 #include "cli/commands.h"
 #include "data/dataset.h"
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "eval/bench_eval.h"
 #include "models/model.h"

@@ -2,7 +2,6 @@
 # Torch-free; HDF5 is private to this library.
 add_library(liftkit_data
   array.cpp
-  atomic_file.cpp
   dataset_io.cpp
   natural_order.cpp
   text.cpp
@@ -13,11 +12,10 @@ add_library(liftkit_data
   sequence_set.cpp
   chunk_sampler.cpp
   bench_data.cpp
-  bench_stats.cpp
   predictions.cpp
   videopose3d_weights.cpp
   keypoints_2d.cpp
 )
 target_link_libraries(liftkit_data
-  PUBLIC liftkit_include
-  PRIVATE liftkit_warnings HDF5::HDF5 Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json)
+  PUBLIC liftkit_core liftkit_include
+  PRIVATE liftkit_warnings HDF5::HDF5 fmt::fmt nlohmann_json::nlohmann_json)

@@ -6,8 +6,8 @@
 #include <algorithm>
 #include <chrono>
 
-#include "data/bench_stats.h"
-#include "data/error.h"
+#include "core/bench_stats.h"
+#include "core/error.h"
 #include "data/sampler.h"
 
 namespace liftkit::data {
@@ -109,9 +109,9 @@ void bench_data(const Dataset& dataset, const BenchDataOptions& options, std::os
     out << fmt::format(
         "R={:<4d} batch {}: {:.0f} samples/s (median of {}; min {:.0f}, max {:.0f}), {:.0f} MB/s; "
         "{} chunks per epoch, start_epoch {:.1f} ms\n",
-        receptive_field, options.batch_size, median(samples_per_s), options.repeats,
+        receptive_field, options.batch_size, core::median(samples_per_s), options.repeats,
         *std::min_element(samples_per_s.begin(), samples_per_s.end()),
-        *std::max_element(samples_per_s.begin(), samples_per_s.end()), median(mb_per_s),
+        *std::max_element(samples_per_s.begin(), samples_per_s.end()), core::median(mb_per_s),
         sampler.num_chunks(), epoch_ms);
   }
 }

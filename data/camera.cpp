@@ -6,7 +6,7 @@
 #include <cmath>
 #include <string>
 
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::data {
 namespace {

@@ -10,7 +10,7 @@
 #include <limits>
 #include <sstream>
 
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::data {
 namespace {

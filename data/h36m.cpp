@@ -5,7 +5,7 @@
 #include <array>
 #include <sstream>
 
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::data {
 namespace {

@@ -20,9 +20,9 @@
 #include <vector>
 
 #include "data/array.h"
-#include "data/atomic_file.h"
+#include "core/atomic_file.h"
 #include "data/dataset.h"
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::data::h5 {
 
@@ -574,7 +574,7 @@ inline void write_atomically(const std::string& path, const std::function<void(h
   if (H5Fget_file_image(file.get(), image.data(), image.size()) != size)
     fail(file_at, "cannot build the HDF5 file image", true);
   if (!file.close()) fail(file_at, "cannot close the in-memory HDF5 file", true);
-  AtomicFile out(path);  // throws naming the temp file when it cannot be created
+  core::AtomicFile out(path);  // throws naming the temp file when it cannot be created
   out.write(image.data(), image.size());
   out.commit();  // throws with the first write error (e.g. "No space left on device")
 }

@@ -10,7 +10,7 @@
 #include <map>
 #include <optional>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/hdf5_handles.h"
 
 namespace liftkit::data {

@@ -12,7 +12,7 @@
 #include <set>
 
 #include "data/camera.h"
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::data {
 namespace {

@@ -13,7 +13,7 @@
 #include <sstream>
 
 #include "data/camera.h"
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "data/synth_motion.h"
 

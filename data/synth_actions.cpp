@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/synth_blocks.h"
 
 namespace liftkit::data::synth {

@@ -1,7 +1,7 @@
 // MetricAccumulator: per-window metric sums, one device-to-host transfer per window.
 #include "eval/accumulator.h"
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "eval/metrics.h"
 

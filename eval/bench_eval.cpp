@@ -10,8 +10,8 @@
 #include <utility>
 #include <vector>
 
-#include "data/bench_stats.h"
-#include "data/error.h"
+#include "core/bench_stats.h"
+#include "core/error.h"
 #include "data/sampler.h"
 #include "eval/evaluate.h"
 #include "eval/predict.h"
@@ -49,7 +49,7 @@ std::pair<double, double> median_seconds(int repeats, A&& run_a, B&& run_b) {
     a.push_back(time(run_a));
     b.push_back(time(run_b));
   }
-  return {data::median(a), data::median(b)};
+  return {core::median(a), core::median(b)};
 }
 
 }  // namespace
@@ -76,9 +76,9 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
   eval_options.window_frames = options.window_frames;
 
   const auto set = random_sequence(options.frames, J, options.seed);
-  const double baseline_mb = data::proc_status_mib("VmRSS");
+  const double baseline_mb = core::proc_status_mib("VmRSS");
   BenchEvalResult result;
-  result.peak_reset = data::reset_peak_rss();
+  result.peak_reset = core::reset_peak_rss();
 
   // (a) The windowed Dense forward alone, on the iterator's padded inputs.
   data::SequenceIterator iterator(set, model->pad(), model->causal_shift());
@@ -99,7 +99,7 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
     LIFTKIT_ASSERT(report.total_frames() == options.frames, "evaluate skipped frames");
   };
   const auto [forward_s, evaluate_s] = median_seconds(options.repeats, forward, evaluation);
-  result.peak_rss_mb = data::proc_status_mib("VmHWM");
+  result.peak_rss_mb = core::proc_status_mib("VmHWM");
 
   const double flops = models::dense_flops_per_frame(cfg);
   const double frames = static_cast<double>(options.frames);
@@ -110,10 +110,10 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
 
   if (options.long_frames > 0) {
     const auto long_set = random_sequence(options.long_frames, J, options.seed + 1);
-    if (result.peak_reset) result.peak_reset = data::reset_peak_rss();
+    if (result.peak_reset) result.peak_reset = core::reset_peak_rss();
     const auto report = evaluate(model, long_set, eval_options);
     LIFTKIT_ASSERT(report.total_frames() == options.long_frames, "evaluate skipped frames");
-    result.long_peak_rss_mb = data::proc_status_mib("VmHWM");
+    result.long_peak_rss_mb = core::proc_status_mib("VmHWM");
   }
 
   out << fmt::format(

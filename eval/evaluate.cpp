@@ -10,7 +10,7 @@
 #include <map>
 #include <utility>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "eval/accumulator.h"
 #include "eval/predict.h"
 

@@ -3,7 +3,7 @@
 
 #include <string>
 
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::eval {
 

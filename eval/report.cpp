@@ -9,8 +9,8 @@
 #include <cmath>
 #include <limits>
 
-#include "data/atomic_file.h"
-#include "data/error.h"
+#include "core/atomic_file.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "data/text.h"
 
@@ -237,7 +237,7 @@ std::string to_json(const EvalReport& report) {
 }
 
 void write_json(const EvalReport& report, const std::string& path) {
-  data::write_text_atomically(path, to_json(report));
+  core::write_text_atomically(path, to_json(report));
 }
 
 }  // namespace liftkit::eval

@@ -9,7 +9,7 @@
 #include <filesystem>
 #include <map>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "train/model_table.h"
 #include "train/toml.h"
 

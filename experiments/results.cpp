@@ -13,8 +13,8 @@
 #include <limits>
 #include <sstream>
 
-#include "data/atomic_file.h"
-#include "data/error.h"
+#include "core/atomic_file.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "train/plot_svg.h"
 
@@ -197,15 +197,15 @@ std::string results_json(const ExperimentResults& results) {
 }
 
 void write_results(const ExperimentResults& results, const std::string& dir) {
-  data::write_text_atomically(dir + "/mpjpe.md", markdown_table(results, &eval::Errors::mpjpe_mm,
+  core::write_text_atomically(dir + "/mpjpe.md", markdown_table(results, &eval::Errors::mpjpe_mm,
                                                                 "MPJPE (Protocol #1)"));
-  data::write_text_atomically(dir + "/p_mpjpe.md", markdown_table(results, &eval::Errors::p_mpjpe_mm,
+  core::write_text_atomically(dir + "/p_mpjpe.md", markdown_table(results, &eval::Errors::p_mpjpe_mm,
                                                                   "P-MPJPE (Protocol #2)"));
-  data::write_text_atomically(dir + "/results.csv", results_csv(results));
-  data::write_text_atomically(dir + "/results.json", results_json(results));
+  core::write_text_atomically(dir + "/results.csv", results_csv(results));
+  core::write_text_atomically(dir + "/results.json", results_json(results));
   std::vector<train::LossCurve> curves;
   for (const auto& run : results.runs) curves.push_back({run.label, run.train_mm, run.val_mm});
-  data::write_text_atomically(dir + "/loss.svg", train::loss_curves_svg(curves));
+  core::write_text_atomically(dir + "/loss.svg", train::loss_curves_svg(curves));
 }
 
 }  // namespace liftkit::experiments

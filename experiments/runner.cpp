@@ -9,7 +9,7 @@
 #include <map>
 #include <optional>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "eval/evaluate.h"
 #include "eval/report.h"
 #include "models/model.h"

@@ -3,10 +3,22 @@
 # and `liftkit bench export`.
 find_package(Protobuf REQUIRED)  # before ONNX, whose targets link it
 find_package(ONNX REQUIRED)
-file(GLOB LIFTKIT_EXPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
-add_library(liftkit_export ${LIFTKIT_EXPORT_SOURCES})
+add_library(liftkit_export
+  onnx_graph.cpp
+  onnx_families.cpp
+  onnx_export.cpp
+  ort_runner.cpp
+  bench_export.cpp
+  triton_config.cpp
+  videopose3d_import.cpp
+  bvh.cpp
+  bvh_solve.cpp
+  motion_files.cpp
+  infer.cpp
+  viewer.cpp
+)
 target_link_libraries(liftkit_export
-  PUBLIC liftkit_train liftkit_eval liftkit_models liftkit_data liftkit_include onnx onnx_proto protobuf::libprotobuf
+  PUBLIC liftkit_train liftkit_eval liftkit_models liftkit_data liftkit_core liftkit_include onnx onnx_proto protobuf::libprotobuf
          Eigen3::Eigen
   PRIVATE liftkit_warnings fmt::fmt nlohmann_json::nlohmann_json)
 liftkit_use_torch(liftkit_export)
@@ -26,8 +38,11 @@ file(CONFIGURE OUTPUT ${generated}/export/videopose3d_checkpoint_script.h
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/videopose3d_checkpoint.py)
 
 # The ONNX Runtime runner (export/ort/run_onnx.js) is found in the source tree by default.
-set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/ort_runner.cpp PROPERTIES
+set_source_files_properties(ort_runner.cpp PROPERTIES
                             COMPILE_DEFINITIONS LIFTKIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# import videopose3d reads the PyTorch pickle with this Python (python3-torch).
+set_source_files_properties(videopose3d_import.cpp PROPERTIES
+                            COMPILE_DEFINITIONS LIFTKIT_PYTHON="${Python3_EXECUTABLE}")
 
 # The viewer page (export/viewer/viewer.html) travels inside the binary too.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/viewer/viewer.html LIFTKIT_VIEWER_TEMPLATE)

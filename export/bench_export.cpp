@@ -11,8 +11,8 @@
 #include <filesystem>
 #include <fstream>
 
-#include "data/bench_stats.h"
-#include "data/error.h"
+#include "core/bench_stats.h"
+#include "core/error.h"
 #include "export/onnx_export.h"
 #include "export/ort_runner.h"
 
@@ -62,14 +62,14 @@ BenchExportResult bench_export(models::LiftingModel& model, const BenchExportOpt
       seq_ms.push_back(time_ms([&] { model->forward(seq); }));
     }
   }
-  r.torch_latency_ms = data::median(lat);
-  r.torch_fps = static_cast<double>(out_frames) / (data::median(seq_ms) / 1000.0);
+  r.torch_latency_ms = core::median(lat);
+  r.torch_fps = static_cast<double>(out_frames) / (core::median(seq_ms) / 1000.0);
 
   const auto ort_win = run_ort(runner, onnx_path, dir.path(), {win}, options.threads);
   r.max_abs_diff_m = (ort_win.at(0) - torch_win).abs().max().item<double>();
   const auto timings = bench_ort(runner, onnx_path, dir.path(), {win, seq}, options.threads, options.repeats);
-  r.ort_latency_ms = data::median(timings.at(0));
-  r.ort_fps = static_cast<double>(out_frames) / (data::median(timings.at(1)) / 1000.0);
+  r.ort_latency_ms = core::median(timings.at(0));
+  r.ort_fps = static_cast<double>(out_frames) / (core::median(timings.at(1)) / 1000.0);
 
   out << fmt::format("bench export: {} (R = {}), {} thread(s), medians of {} runs\n", models::describe(cfg), R,
                      options.threads, options.repeats);

@@ -19,8 +19,8 @@
 #include <unordered_map>
 #include <unordered_set>
 
-#include "data/atomic_file.h"
-#include "data/error.h"
+#include "core/atomic_file.h"
+#include "core/error.h"
 
 namespace liftkit::exporting {
 namespace {
@@ -376,7 +376,7 @@ void write_bvh(const BvhMotion& motion, const std::string& path) {
   } catch (const Error& e) {
     throw Error(path + ": " + e.what());
   }
-  data::write_text_atomically(path, text);
+  core::write_text_atomically(path, text);
 }
 
 BvhMotion parse_bvh(const std::string& text, const std::string& source) {

@@ -12,7 +12,7 @@
 #include <cmath>
 #include <optional>
 
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::exporting {
 namespace {

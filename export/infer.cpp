@@ -6,7 +6,7 @@
 
 #include "data/camera.h"
 #include "data/dataset.h"
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "data/keypoints_2d.h"
 #include "data/predictions.h"

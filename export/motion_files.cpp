@@ -5,7 +5,7 @@
 #include <algorithm>
 
 #include "data/dataset.h"
-#include "data/error.h"
+#include "core/error.h"
 #include "data/predictions.h"
 
 namespace liftkit::exporting {

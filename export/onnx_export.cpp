@@ -7,8 +7,8 @@
 
 #include <algorithm>
 
-#include "data/atomic_file.h"
-#include "data/error.h"
+#include "core/atomic_file.h"
+#include "core/error.h"
 #include "eval/evaluate.h"
 #include "eval/predict.h"
 #include "export/onnx_families.h"
@@ -163,7 +163,7 @@ OnnxModel export_checkpoint(const std::string& checkpoint_path, const OnnxOption
 }
 
 void write_onnx(const OnnxModel& model, const std::string& path) {
-  data::AtomicFile file(path);
+  core::AtomicFile file(path);
   file.write(model.bytes.data(), model.bytes.size());
   file.commit();
 }

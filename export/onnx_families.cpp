@@ -7,7 +7,7 @@
 
 #include <limits>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "models/gcn_attention.h"
 
 namespace liftkit::exporting {

@@ -4,7 +4,7 @@
 
 #include <set>
 
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::exporting {
 namespace {

@@ -10,7 +10,7 @@
 #include <filesystem>
 #include <fstream>
 
-#include "data/error.h"
+#include "core/error.h"
 
 #ifndef LIFTKIT_SOURCE_DIR
 #define LIFTKIT_SOURCE_DIR ""

@@ -8,7 +8,7 @@
 #include <fstream>
 #include <set>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "data/videopose3d_weights.h"
 #include "export/ort_runner.h"
@@ -25,7 +25,7 @@ namespace fs = std::filesystem;
 // Runs the embedded reader: bin -> HDF5 of the state dict. Its stderr already names the file.
 void convert_with_python(const std::string& bin_path, const std::string& script, const std::string& h5_path,
                          const std::string& err_path) {
-  const std::string cmd = fmt::format("/usr/bin/python3 {} {} {} >/dev/null 2>{}", shell_quoted(script), shell_quoted(bin_path),
+  const std::string cmd = fmt::format(LIFTKIT_PYTHON " {} {} {} >/dev/null 2>{}", shell_quoted(script), shell_quoted(bin_path),
                                       shell_quoted(h5_path), shell_quoted(err_path));
   if (std::system(cmd.c_str()) == 0) return;
   std::ifstream e(err_path);

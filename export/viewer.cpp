@@ -7,8 +7,8 @@
 #include <fstream>
 #include <sstream>
 
-#include "data/atomic_file.h"
-#include "data/error.h"
+#include "core/atomic_file.h"
+#include "core/error.h"
 #include "export/bvh.h"
 #include "export/viewer_template.h"  // generated from export/viewer/viewer.html: kViewerTemplate
 
@@ -100,7 +100,7 @@ void write_viewer(const std::string& bvh_path, const std::string& html_path) {
   // "PATH:LINE: expected ..., found ..." instead of in the page.
   parse_bvh(text, bvh_path);
   const std::string name = std::filesystem::path(bvh_path).filename().string();
-  data::write_text_atomically(html_path, viewer_html(text, name));
+  core::write_text_atomically(html_path, viewer_html(text, name));
 }
 
 }  // namespace liftkit::exporting

@@ -13,7 +13,7 @@
 #include <optional>
 #include <utility>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "models/model.h"
 
 namespace liftkit::models {

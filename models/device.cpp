@@ -1,5 +1,5 @@
 // The --device option shared by every command that runs a model.
-#include "data/error.h"
+#include "core/error.h"
 #include "models/model.h"
 
 namespace liftkit::models {

@@ -7,7 +7,7 @@
 
 #include <cmath>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "models/graph_attention.h"
 #include "models/layers.h"
 

@@ -5,7 +5,7 @@
 
 #include <cmath>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "models/layers.h"
 
 namespace liftkit::models {

@@ -9,7 +9,7 @@
 #include <string>
 #include <type_traits>
 
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::models {
 

@@ -2,7 +2,7 @@
 // order of the FamilyOptions alternatives (options.h).
 #include <fmt/format.h>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "models/gcn_attention.h"
 #include "models/graph_attention.h"
 #include "models/model.h"

@@ -3,7 +3,7 @@
 
 #include <fmt/format.h>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "models/layers.h"
 
 namespace liftkit::models {

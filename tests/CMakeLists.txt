@@ -2,8 +2,11 @@
 # ctest (a libtorch binary needs ~0.6 s just to start), plus end-to-end CLI tests.
 find_package(GTest REQUIRED)
 
-foreach(dir data models train eval export experiments cli)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
-    add_subdirectory(${dir})
-  endif()
-endforeach()
+add_subdirectory(data)
+add_subdirectory(models)
+add_subdirectory(train)
+add_subdirectory(eval)
+add_subdirectory(experiments)
+add_subdirectory(export)
+add_subdirectory(cli)
+add_subdirectory(corpus)

@@ -9,8 +9,8 @@
 #include <chrono>
 #include <vector>
 
-#include "data/bench_stats.h"
-#include "data/error.h"
+#include "core/bench_stats.h"
+#include "core/error.h"
 #include "data/sampler.h"
 #include "train/step.h"
 #include "train/trainer.h"
@@ -61,15 +61,15 @@ BenchTrainResult bench_train(const RunConfig& config, const data::Dataset& datas
 
   BenchTrainResult r;
   r.batch_size = config.train.batch_size;
-  r.samples_per_s = data::median(rate);
-  r.step_ms = data::median(step_ms);
-  r.sampler_ms = data::median(sampler_ms);
-  r.forward_ms = data::median(forward_ms);
-  r.backward_ms = data::median(backward_ms);
-  r.optimizer_ms = data::median(optimizer_ms);
+  r.samples_per_s = core::median(rate);
+  r.step_ms = core::median(step_ms);
+  r.sampler_ms = core::median(sampler_ms);
+  r.forward_ms = core::median(forward_ms);
+  r.backward_ms = core::median(backward_ms);
+  r.optimizer_ms = core::median(optimizer_ms);
   const double flops = models::training_flops_per_frame(model_cfg);
   r.gflop_per_s = 3.0 * flops * r.samples_per_s * 1e-9;
-  r.peak_rss_mib = data::proc_status_mib("VmHWM");
+  r.peak_rss_mib = core::proc_status_mib("VmHWM");
 
   out << fmt::format("model: {}, receptive field {}, {} parameters\n", models::describe(model_cfg),
                      model->receptive_field(), models::count_parameters(*model));

@@ -3,8 +3,8 @@
 // format tag and the training state, and the per-epoch history as a [E, 7] float64 tensor.
 #include "train/checkpoint.h"
 
-#include "data/error.h"
-#include "data/atomic_file.h"
+#include "core/error.h"
+#include "core/atomic_file.h"
 
 namespace liftkit::train {
 namespace {
@@ -78,7 +78,7 @@ void write_checkpoint(const std::string& path, models::LiftingModel& model,
   meta.write("history", history_tensor(state.history));
   archive.write("liftkit", meta);
 
-  data::AtomicFile file(path);
+  core::AtomicFile file(path);
   try {
     archive.save_to([&file](const void* data, size_t bytes) -> size_t {
       // Always report success: a short count makes LibTorch throw from a destructor

@@ -9,7 +9,7 @@
 #include <map>
 #include <sstream>
 
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::train {
 namespace {

@@ -9,7 +9,7 @@
 #include <filesystem>
 #include <vector>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "train/config.h"
 

@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <sstream>
 
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::train {
 namespace {

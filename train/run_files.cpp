@@ -9,8 +9,8 @@
 #include <fstream>
 #include <sstream>
 
-#include "data/error.h"
-#include "data/atomic_file.h"
+#include "core/error.h"
+#include "core/atomic_file.h"
 #include "train/plot_svg.h"
 
 namespace liftkit::train {
@@ -28,14 +28,14 @@ std::string metrics_csv(const std::vector<EpochMetrics>& history) {
 }
 
 void write_run_files(const std::string& run_dir, const std::vector<EpochMetrics>& history) {
-  data::write_text_atomically(run_dir + "/metrics.csv", metrics_csv(history));
+  core::write_text_atomically(run_dir + "/metrics.csv", metrics_csv(history));
   if (history.empty()) return;
   std::vector<double> train_mm, val_mm;
   for (const auto& m : history) {
     train_mm.push_back(m.train_mpjpe_mm);
     val_mm.push_back(m.val_mpjpe_mm);
   }
-  data::write_text_atomically(run_dir + "/loss.svg", loss_curve_svg(train_mm, val_mm));
+  core::write_text_atomically(run_dir + "/loss.svg", loss_curve_svg(train_mm, val_mm));
 }
 
 std::string epoch_summary(const EpochMetrics& m, int64_t epochs) {
@@ -49,7 +49,7 @@ std::string epoch_summary(const EpochMetrics& m, int64_t epochs) {
 }
 
 void publish_copy(const std::string& src, const std::string& dst) {
-  const std::string temp = data::temp_path_beside(dst);
+  const std::string temp = core::temp_path_beside(dst);
   ::unlink(temp.c_str());
   if (::link(src.c_str(), temp.c_str()) == 0) {
     if (::rename(temp.c_str(), dst.c_str()) == 0) return;
@@ -60,7 +60,7 @@ void publish_copy(const std::string& src, const std::string& dst) {
   // No hard links here (e.g. some network file systems): copy the bytes.
   std::ifstream in(src, std::ios::binary);
   if (!in) throw Error(src + ": cannot open to copy to " + dst);
-  data::AtomicFile file(dst);
+  core::AtomicFile file(dst);
   char buffer[1 << 16];
   while (in) {
     in.read(buffer, sizeof buffer);

@@ -3,7 +3,7 @@
 
 #include <chrono>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "train/adam_step.h"
 
 namespace liftkit::train {

@@ -13,7 +13,7 @@
 #include <sstream>
 #include <string_view>
 
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::train {
 

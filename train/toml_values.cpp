@@ -5,7 +5,7 @@
 #include <cmath>
 #include <cstdio>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "train/toml.h"
 
 namespace liftkit::train {

@@ -23,9 +23,9 @@
 #include <map>
 #include <sstream>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/synth.h"
-#include "data/atomic_file.h"
+#include "core/atomic_file.h"
 #include "train/run_files.h"
 #include "train/schedule.h"
 
@@ -93,7 +93,7 @@ class RunDirLock {
   int fd_ = -1;
 };
 
-// Removes "<name>.tmp-<pid>" files (data::temp_path_beside) whose process is gone: what a
+// Removes "<name>.tmp-<pid>" files (core::temp_path_beside) whose process is gone: what a
 // kill in the middle of an atomic write leaves. Files of live processes are kept.
 void remove_stale_temp_files(const std::string& dir, std::ostream& out) {
   std::error_code ec;
@@ -472,7 +472,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     sampler.set_rng_state(saved_state.sampler_rng);
     repair_run_files(dir, last_path, state, tc, out);
   }
-  data::write_text_atomically(dir + "/config.toml", config_text);
+  core::write_text_atomically(dir + "/config.toml", config_text);
 
   out << fmt::format("model: {} | receptive field {} frames | {} parameters | {:.4f} GFLOP per training frame\n",
                      models::describe(model_cfg), model->receptive_field(), models::count_parameters(*model),

@@ -8,7 +8,7 @@
 #include <cmath>
 #include <set>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 
 namespace liftkit::data {

@@ -23,7 +23,7 @@
 
 #include "data/array.h"
 #include "data/dataset.h"
-#include "data/error.h"
+#include "core/error.h"
 #include "data/predictions.h"
 
 namespace liftkit::data {
@@ -801,10 +801,10 @@ TEST_F(FormatTest, ReadsH5pyConventions) {
   expect_same(want, read_dataset(p));
 }
 
-// The same through h5py itself, when the system Python has it (it does on the CI image).
+// The same through h5py itself (python3-h5py is a test dependency: its absence is a failure).
 TEST_F(FormatTest, ReadsAFileWrittenByH5py) {
-  if (std::system("/usr/bin/python3 -c 'import h5py' > /dev/null 2>&1") != 0)
-    GTEST_SKIP() << "/usr/bin/python3 with h5py not available";
+  ASSERT_EQ(std::system(LIFTKIT_PYTHON " -c 'import h5py' > /dev/null 2>&1"), 0)
+      << LIFTKIT_PYTHON " cannot import h5py; .ci/install installs python3-h5py";
   const std::string p = path("by_h5py.h5"), script = path("write.py");
   std::ofstream(script) << R"(import sys, h5py, numpy as np
 with h5py.File(sys.argv[1], "w") as f:
@@ -832,7 +832,7 @@ with h5py.File(sys.argv[1], "w") as f:
     a.create_dataset("positions_3d", data=t)
     a.create_dataset("keypoints_2d", data=(t[None, :, :, :2] * 100).astype(np.float32), compression="gzip")
 )";
-  ASSERT_EQ(std::system(("/usr/bin/python3 '" + script + "' '" + p + "'").c_str()), 0);
+  ASSERT_EQ(std::system((LIFTKIT_PYTHON " '" + script + "' '" + p + "'").c_str()), 0);
   const Dataset d = read_dataset(p);
   EXPECT_EQ(d.layout, "h36m17");
   EXPECT_EQ(d.fps, 50.0);

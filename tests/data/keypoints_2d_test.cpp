@@ -11,7 +11,7 @@
 #include <fstream>
 #include <string>
 
-#include "data/error.h"
+#include "core/error.h"
 
 namespace liftkit::data {
 namespace {

@@ -9,7 +9,7 @@
 #include <set>
 #include <tuple>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/sampler.h"
 
 namespace liftkit::data {

@@ -9,7 +9,7 @@
 #include <numeric>
 
 #include "data/camera.h"
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "data/synth_motion.h"
 

@@ -10,3 +10,4 @@ target_link_libraries(liftkit_eval_tests PRIVATE liftkit_eval GTest::gtest liftk
                       Eigen3::Eigen fmt::fmt)
 liftkit_use_torch(liftkit_eval_tests)
 add_test(NAME eval COMMAND liftkit_eval_tests)
+target_compile_definitions(liftkit_eval_tests PRIVATE LIFTKIT_PYTHON="${Python3_EXECUTABLE}")

@@ -14,7 +14,7 @@
 
 #include <fmt/format.h>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "data/synth.h"
 #include "eval/evaluate.h"
@@ -342,7 +342,7 @@ TEST(Evaluate, CheckpointAndSavedPredictionsOnSyntheticData) {
   const auto dump = (dir / "dump.txt").string();
   std::ofstream(script) << kDumpPredictions;
   const std::string command =
-      "/usr/bin/python3 " + script + " " + options.save_predictions + " " + dump;
+      LIFTKIT_PYTHON " " + script + " " + options.save_predictions + " " + dump;
   ASSERT_EQ(std::system(command.c_str()), 0) << command;
   std::ifstream in(dump);
   std::map<std::string, std::string> got_lines;

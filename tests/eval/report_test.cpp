@@ -11,7 +11,7 @@
 #include <limits>
 #include <sstream>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "eval/accumulator.h"
 #include "eval/report.h"
 #include "data/text.h"
@@ -312,7 +312,7 @@ assert a["Yoga"] == {"frames": 11, "mpjpe": 50.0, "p_mpjpe": None, "n_mpjpe": No
 assert abs(d["average"]["mpjpe"] - 38.0) < 1e-9 and d["average"]["p_mpjpe"] is None
 open(sys.argv[2], "w").write("ok")
 )PY";
-  const std::string command = "/usr/bin/python3 " + script + " " + path + " " + out;
+  const std::string command = LIFTKIT_PYTHON " " + script + " " + path + " " + out;
   ASSERT_EQ(std::system(command.c_str()), 0) << command;
   std::ifstream in(out);
   std::string ok;

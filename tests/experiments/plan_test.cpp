@@ -7,8 +7,9 @@
 #include <fstream>
 #include <string>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "experiments/plan.h"
+#include "tests/common/test_support.h"
 
 namespace liftkit::experiments {
 namespace {
@@ -16,19 +17,14 @@ namespace {
 namespace fs = std::filesystem;
 
 // A directory with two tiny configs, "a" (videopose3d) and "b" (gcn_attention), standing
-// in for configs/, and room for plans. Removed by the destructor.
+// in for configs/, and room for plans; a fresh directory per test.
 class PlanDir {
  public:
   PlanDir() {
-    dir_ = fs::temp_directory_path() / ("liftkit_plan_test_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
+    dir_ = tmp_.path();
     fs::create_directories(dir_ / "configs");
     write("configs/a.toml", "[model]\nfamily = \"videopose3d\"\nchannels = 16\n[train]\nepochs = 5\n");
     write("configs/b.toml", "[model]\nfamily = \"gcn_attention\"\nchannels = 16\n[train]\nepochs = 5\n");
-  }
-  ~PlanDir() {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
   }
   std::string write(const std::string& name, const std::string& text) const {
     std::ofstream(dir_ / name) << text;
@@ -41,6 +37,7 @@ class PlanDir {
   std::string plan_path() const { return (dir_ / "plan.toml").string(); }
 
  private:
+  liftkit::testing::ScopedTempDir tmp_{"plan"};
   fs::path dir_;
 };
 

@@ -10,8 +10,9 @@
 #include <fstream>
 #include <sstream>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "experiments/results.h"
+#include "tests/common/test_support.h"
 
 namespace liftkit::experiments {
 namespace {
@@ -118,8 +119,8 @@ TEST(Results, JsonCarriesEachRunsEvaluation) {
 }
 
 TEST(Results, ReadsWhatEvalWrote) {
-  const fs::path path =
-      fs::temp_directory_path() / ("liftkit_results_test_" + std::to_string(::getpid()) + ".json");
+  const liftkit::testing::ScopedTempDir tmp("results");
+  const fs::path path = tmp.path() / "eval.json";
   eval::EvalReport report;
   report.model_name = "videopose3d-27f";
   report.parameters = 1234;

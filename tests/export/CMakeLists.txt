@@ -10,11 +10,11 @@ add_executable(liftkit_export_tests
 target_link_libraries(liftkit_export_tests PRIVATE liftkit_export GTest::gtest liftkit_warnings fmt::fmt)
 liftkit_use_torch(liftkit_export_tests)
 add_test(NAME export COMMAND liftkit_export_tests)
-add_test(NAME export_cli COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_export_cli.py
+add_test(NAME export_cli COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_export_cli.py
                                  $<TARGET_FILE:liftkit>)
 add_test(NAME videopose3d_import
-         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_videopose3d_checkpoint.py
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_videopose3d_checkpoint.py
                  ${PROJECT_SOURCE_DIR}/export/videopose3d_checkpoint.py $<TARGET_FILE:liftkit>)
-add_test(NAME motion_cli COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_motion_cli.py
+add_test(NAME motion_cli COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_motion_cli.py
                                  $<TARGET_FILE:liftkit>)
-add_test(NAME viewer COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_viewer.py $<TARGET_FILE:liftkit>)
+add_test(NAME viewer COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_viewer.py $<TARGET_FILE:liftkit>)

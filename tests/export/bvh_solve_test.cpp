@@ -21,9 +21,10 @@
 #include <utility>
 #include <vector>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "export/bvh.h"
 #include "export/bvh_solve.h"
+#include "tests/common/test_support.h"
 
 namespace liftkit::exporting {
 namespace {
@@ -609,7 +610,8 @@ TEST(BvhSolve, WriteParseRoundTrip) {
   BvhSolveOptions o;
   o.fps = 25;
   const BvhMotion m = positions_to_bvh(x, PositionFrame::CameraYDown, o);
-  const std::string path = ::testing::TempDir() + "bvh_solve_round_trip.bvh";
+  const liftkit::testing::ScopedTempDir dir("bvh_solve");
+  const std::string path = dir.file("round_trip.bvh");
   write_bvh(m, path);
   const BvhMotion r = read_bvh(path);
   EXPECT_EQ(format_bvh(parse_bvh(format_bvh(m), "text")), format_bvh(r));

@@ -20,7 +20,8 @@
 #include <string>
 #include <vector>
 
-#include "data/error.h"
+#include "core/error.h"
+#include "tests/common/test_support.h"
 
 namespace liftkit::exporting {
 namespace {
@@ -333,8 +334,8 @@ TEST(BvhRoundTrip, RandomMotionsKeepStructureValuesAndPositions) {
 }
 
 TEST(BvhRoundTrip, WriteThenReadAFile) {
-  const fs::path dir = fs::temp_directory_path() / fmt::format("liftkit_bvh_test_{}", ::getpid());
-  fs::create_directories(dir);
+  const liftkit::testing::ScopedTempDir tmp("bvh");
+  const fs::path dir = tmp.path();
   const std::string path = (dir / "walk.bvh").string();
   const BvhMotion m = small_motion();
   write_bvh(m, path);
@@ -352,7 +353,6 @@ TEST(BvhRoundTrip, WriteThenReadAFile) {
   EXPECT_EQ(
       error_of([&] { read_bvh((dir / "broken.bvh").string()); }),
       (dir / "broken.bvh").string() + ":5: expected OFFSET z of joint 'a' (a finite number), found '}'");
-  fs::remove_all(dir);
 }
 
 // ---------------------------------------------------------------- layout variants

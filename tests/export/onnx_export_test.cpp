@@ -11,7 +11,7 @@
 
 #include <onnx/onnx_pb.h>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "eval/predict.h"
 #include "export/onnx_export.h"

@@ -14,8 +14,9 @@
 #include <string>
 #include <vector>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "export/triton_config.h"
+#include "tests/common/test_support.h"
 
 namespace liftkit::exporting {
 namespace {
@@ -83,12 +84,9 @@ void expect_error(const std::function<void()>& f, const std::vector<std::string>
 class TritonRepoTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    std::string pattern = (fs::temp_directory_path() / "liftkit_triton_XXXXXX").string();
-    ASSERT_NE(::mkdtemp(pattern.data()), nullptr);
-    root_ = pattern;
+    root_ = tmp_.path();
     repo_ = root_ / "repo";
   }
-  void TearDown() override { fs::remove_all(root_); }
 
   // A stand-in for the ONNX exporter: writes `content`, remembers the path it was given.
   std::function<void(const std::string&)> onnx_writer(const std::string& content) {
@@ -108,6 +106,7 @@ class TritonRepoTest : public ::testing::Test {
     return write_triton_model(repo_.string(), o, sequence_inputs(), sequence_outputs(), writer);
   }
 
+  liftkit::testing::ScopedTempDir tmp_{"triton"};
   fs::path root_, repo_;
   std::vector<std::string> onnx_paths_;
 };

@@ -5,7 +5,7 @@
 
 #include <sstream>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "models/model.h"
 #include "tests/models/model_test_util.h"
 

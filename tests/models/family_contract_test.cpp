@@ -7,7 +7,7 @@
 
 #include <sstream>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/h36m.h"
 #include "models/gcn_attention.h"
 #include "models/graph_attention.h"

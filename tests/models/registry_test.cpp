@@ -1,7 +1,7 @@
 // The family table: known names, unknown-name errors, construction through make_model.
 #include <gtest/gtest.h>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "models/model.h"
 #include "models/temporal_model.h"
 #include "tests/models/model_test_util.h"

@@ -5,7 +5,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "models/model.h"
 #include "tests/models/model_test_util.h"
 

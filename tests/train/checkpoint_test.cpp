@@ -10,9 +10,9 @@
 #include <utility>
 #include <vector>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "test_util.h"
-#include "data/atomic_file.h"
+#include "core/atomic_file.h"
 #include "train/checkpoint.h"
 #include "train/run_files.h"
 
@@ -147,9 +147,9 @@ TEST(Checkpoint, ErrorsNameTheFile) {
 
 TEST(Checkpoint, PublishedCopiesSurviveReplacingTheSource) {
   TempDir dir("publish");
-  data::write_text_atomically(dir.file("last.pt"), "epoch 1");
+  core::write_text_atomically(dir.file("last.pt"), "epoch 1");
   publish_copy(dir.file("last.pt"), dir.file("best.pt"));
-  data::write_text_atomically(dir.file("last.pt"), "epoch 2");
+  core::write_text_atomically(dir.file("last.pt"), "epoch 2");
   std::ifstream best(dir.file("best.pt"));
   std::string text((std::istreambuf_iterator<char>(best)), std::istreambuf_iterator<char>());
   EXPECT_EQ(text, "epoch 1");

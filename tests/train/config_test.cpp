@@ -8,7 +8,7 @@
 #include <algorithm>
 #include <filesystem>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "train/config.h"
 
 namespace liftkit::train {

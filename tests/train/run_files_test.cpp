@@ -2,7 +2,7 @@
 // names resolve to the shipped files.
 #include <gtest/gtest.h>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "train/model_table.h"
 #include "train/progress.h"
 #include "train/run_files.h"

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <limits>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "train/toml.h"
 
 namespace liftkit::train {

@@ -10,7 +10,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "data/error.h"
+#include "core/error.h"
 #include "data/sampler.h"
 #include "test_util.h"
 #include "models/options.h"

@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-namespace liftkit::data {
+namespace liftkit::core {
 
 // Median of `values` (mean of the two middle ones for an even count); requires values.
 double median(std::vector<double> values);
@@ -18,4 +18,4 @@ double proc_status_mib(const std::string& field);
 // between; false when not permitted.
 bool reset_peak_rss();
 
-}  // namespace liftkit::data
+}  // namespace liftkit::core

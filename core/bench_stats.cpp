@@ -1,12 +1,12 @@
 // Medians and /proc/self/status figures for the benchmarks (see bench_stats.h).
-#include "data/bench_stats.h"
+#include "core/bench_stats.h"
 
 #include <algorithm>
 #include <fstream>
 
-#include "data/error.h"
+#include "core/error.h"
 
-namespace liftkit::data {
+namespace liftkit::core {
 
 double median(std::vector<double> values) {
   LIFTKIT_ASSERT(!values.empty(), "median of nothing");
@@ -32,4 +32,4 @@ bool reset_peak_rss() {
   return static_cast<bool>(out);
 }
 
-}  // namespace liftkit::data
+}  // namespace liftkit::core

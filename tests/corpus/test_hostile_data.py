@@ -19,6 +19,7 @@ import stat
 import subprocess
 import sys
 import tempfile
+import unicodedata
 import unittest
 
 import h5py
@@ -29,6 +30,13 @@ from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
 
 
 LIFTKIT = None
+
+
+def display_width(text):
+    """Terminal columns: 2 for East Asian wide/fullwidth characters (kanji and kana alike), 1 else."""
+    return sum(2 if unicodedata.east_asian_width(ch) in ("W", "F") else 1 for ch in text)
+
+
 CAMERA = "54138969"  # the first Human3.6M camera, in every synthetic subject
 
 
@@ -51,14 +59,14 @@ class HostileDataTest(ExitCodeAssertions, unittest.TestCase):
         if r.returncode != 0:
             raise RuntimeError(f"data synth failed: {r.stderr}")
         # A tiny model for the eval cases: one epoch, 8 channels (a few seconds).
-        cls.run = cls.path("run")
+        cls.run_dir = cls.path("run")
         r = liftkit("--threads", "1", "train", "--config", "smoke", "--data", cls.data,
-                    "--out", cls.run, "--set", "train.epochs=1", "--set", "model.channels=8",
+                    "--out", cls.run_dir, "--set", "train.epochs=1", "--set", "model.channels=8",
                     "--set", 'data.subjects_train=["S1"]', "--set", 'data.subjects_test=["S9"]',
                     timeout=300)
         if r.returncode != 0:
             raise RuntimeError(f"train failed: {r.stdout}\n{r.stderr}")
-        cls.checkpoint = os.path.join(cls.run, "best.pt")
+        cls.checkpoint = os.path.join(cls.run_dir, "best.pt")
 
     @classmethod
     def tearDownClass(cls):
@@ -222,7 +230,7 @@ class HostileDataTest(ExitCodeAssertions, unittest.TestCase):
         rows = [line for line in r.stdout.splitlines()
                 if line.startswith("  ") and line.split()[0] in ("Größe", "歩く", "Walking")]
         self.assertEqual(len(rows), 3, r.stdout)
-        widths = {sum(2 if "\u4e00" <= ch <= "\u9fff" else 1 for ch in row) for row in rows}
+        widths = {display_width(row) for row in rows}
         self.assertEqual(len(widths), 1, "\n".join(rows))
 
         js = self.path("multibyte.json")
@@ -236,8 +244,7 @@ class HostileDataTest(ExitCodeAssertions, unittest.TestCase):
         lines = [line for line in r.stdout.splitlines() if line.startswith(("MPJPE", "   "))]
         header = next(line for line in r.stdout.splitlines() if "Avg" in line)
         mpjpe = next(line for line in r.stdout.splitlines() if line.startswith("MPJPE"))
-        width = lambda s: sum(2 if "\u4e00" <= ch <= "\u9fff" else 1 for ch in s)  # noqa: E731
-        self.assertEqual(width(header), width(mpjpe), f"{header}\n{mpjpe}\n{lines}")
+        self.assertEqual(display_width(header), display_width(mpjpe), f"{header}\n{mpjpe}\n{lines}")
 
     # ---- D16: an output that is an input ----
 

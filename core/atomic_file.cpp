@@ -1,5 +1,5 @@
 // Temp-file-then-rename writes with fsync of the file and of its directory (see atomic_file.h).
-#include "data/atomic_file.h"
+#include "core/atomic_file.h"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -9,9 +9,9 @@
 #include <cstring>
 #include <filesystem>
 
-#include "data/error.h"
+#include "core/error.h"
 
-namespace liftkit::data {
+namespace liftkit::core {
 
 AtomicFile::AtomicFile(std::string path)
     : path_(std::move(path)), temp_path_(temp_path_beside(path_)) {
@@ -95,4 +95,4 @@ void write_text_atomically(const std::string& path, const std::string& text) {
   file.commit();
 }
 
-}  // namespace liftkit::data
+}  // namespace liftkit::core

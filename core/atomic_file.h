@@ -5,7 +5,7 @@
 #include <cstddef>
 #include <string>
 
-namespace liftkit::data {
+namespace liftkit::core {
 
 class AtomicFile {
  public:
@@ -44,4 +44,4 @@ bool same_file(const std::string& a, const std::string& b);
 // Writes `text` to `path` through an AtomicFile.
 void write_text_atomically(const std::string& path, const std::string& text);
 
-}  // namespace liftkit::data
+}  // namespace liftkit::core
