@@ -9,6 +9,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/markup.h"
 #include "export/bvh.h"
 #include "export/viewer_template.h"  // generated from export/viewer/viewer.html: kViewerTemplate
 
@@ -17,23 +18,6 @@ namespace {
 
 constexpr const char* kNamePlaceholder = "__LIFTKIT_NAME__";
 constexpr const char* kBvhPlaceholder = "__LIFTKIT_BVH__";
-
-// Text safe inside an element or a quoted attribute value.
-std::string html_escaped(const std::string& s) {
-  std::string out;
-  out.reserve(s.size());
-  for (char c : s) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&#39;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
 
 // Raw text of a <script> block contains no "<" at all, so neither "</script" nor "<!--"
 // (which would make the parser skip the block's end tag); readBvhText() in the page undoes it.
@@ -91,7 +75,7 @@ std::string read_text(const std::string& path) {
 }  // namespace
 
 std::string viewer_html(const std::string& bvh_text, const std::string& file_name) {
-  return fill(kViewerTemplate, html_escaped(file_name), script_escaped(bvh_text));
+  return fill(kViewerTemplate, core::markup_escaped(file_name), script_escaped(bvh_text));
 }
 
 void write_viewer(const std::string& bvh_path, const std::string& html_path) {

@@ -2,6 +2,7 @@
 # ctest (a libtorch binary needs ~0.6 s just to start), plus end-to-end CLI tests.
 find_package(GTest REQUIRED)
 
+add_subdirectory(core)
 add_subdirectory(data)
 add_subdirectory(models)
 add_subdirectory(train)

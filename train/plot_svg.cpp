@@ -8,26 +8,13 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "core/markup.h"
 
 namespace liftkit::train {
 namespace {
 
 constexpr double kWidth = 640, kHeight = 400;
 constexpr double kLeft = 70, kRight = 20, kTop = 40, kBottom = 55;  // margins, px
-
-std::string escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
 
 std::string num(double v) {
   char buf[32];
@@ -98,7 +85,7 @@ std::string line_plot_svg(const LinePlot& plot) {
      << "\" font-family=\"sans-serif\" font-size=\"12\">\n";
   os << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
   os << "<text x=\"" << kWidth / 2 << "\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">"
-     << escape(plot.title) << "</text>\n";
+     << core::markup_escaped(plot.title) << "</text>\n";
   // Grid and ticks.
   const double step_x = xt.size() > 1 ? xt[1] - xt[0] : 1, step_y = yt.size() > 1 ? yt[1] - yt[0] : 1;
   for (double t : yt) {
@@ -117,12 +104,12 @@ std::string line_plot_svg(const LinePlot& plot) {
      << "\" height=\"" << num(ph) << "\" fill=\"none\" stroke=\"black\"/>\n";
   // Axis labels.
   os << "<text x=\"" << num(kLeft + pw / 2) << "\" y=\"" << num(kHeight - 12)
-     << "\" text-anchor=\"middle\">" << escape(plot.x_label) << "</text>\n";
+     << "\" text-anchor=\"middle\">" << core::markup_escaped(plot.x_label) << "</text>\n";
   os << "<text transform=\"translate(18 " << num(kTop + ph / 2)
-     << ") rotate(-90)\" text-anchor=\"middle\">" << escape(plot.y_label) << "</text>\n";
+     << ") rotate(-90)\" text-anchor=\"middle\">" << core::markup_escaped(plot.y_label) << "</text>\n";
   // Series: polylines broken at non-finite values, plus a dot per point.
   for (const auto& s : plot.series) {
-    const std::string style = "fill=\"none\" stroke=\"" + escape(s.color) + "\" stroke-width=\"2\"" +
+    const std::string style = "fill=\"none\" stroke=\"" + core::markup_escaped(s.color) + "\" stroke-width=\"2\"" +
                               (s.dashed ? " stroke-dasharray=\"6 4\"" : "");
     std::string points;
     auto flush = [&]() {
@@ -136,7 +123,7 @@ std::string line_plot_svg(const LinePlot& plot) {
       }
       points += (points.empty() ? "" : " ") + num(px(plot.x[i])) + "," + num(py(s.y[i]));
       os << "<circle cx=\"" << num(px(plot.x[i])) << "\" cy=\"" << num(py(s.y[i]))
-         << "\" r=\"2.5\" fill=\"" << escape(s.color) << "\"/>\n";
+         << "\" r=\"2.5\" fill=\"" << core::markup_escaped(s.color) << "\"/>\n";
     }
     flush();
   }
@@ -148,9 +135,9 @@ std::string line_plot_svg(const LinePlot& plot) {
     const auto& s = plot.series[i];
     const double y = ly + 16 + 18.0 * i;
     os << "<line x1=\"" << num(lx + 8) << "\" y1=\"" << num(y - 4) << "\" x2=\"" << num(lx + 36)
-       << "\" y2=\"" << num(y - 4) << "\" stroke=\"" << escape(s.color) << "\" stroke-width=\"2\""
+       << "\" y2=\"" << num(y - 4) << "\" stroke=\"" << core::markup_escaped(s.color) << "\" stroke-width=\"2\""
        << (s.dashed ? " stroke-dasharray=\"6 4\"" : "") << "/>\n";
-    os << "<text x=\"" << num(lx + 44) << "\" y=\"" << num(y) << "\">" << escape(s.label)
+    os << "<text x=\"" << num(lx + 44) << "\" y=\"" << num(y) << "\">" << core::markup_escaped(s.label)
        << "</text>\n";
   }
   os << "</svg>\n";

@@ -5,7 +5,6 @@ add_executable(liftkit_data_tests
   camera_test.cpp
   synth_test.cpp
   sampler_test.cpp
-  bench_stats_test.cpp
   keypoints_2d_test.cpp
 )
 target_link_libraries(liftkit_data_tests PRIVATE liftkit_data GTest::gtest liftkit_warnings
