@@ -9,6 +9,7 @@
 #include <cctype>
 #include <map>
 #include <optional>
+#include <sstream>
 
 #include "core/error.h"
 #include "data/hdf5_handles.h"
@@ -17,6 +18,8 @@ namespace liftkit::data {
 namespace {
 
 constexpr int kJoints = 17;
+// Largest |value| read as a keypoint coordinate or score (a 100-megapixel image is 12,000 wide).
+constexpr double kMaxKeypointValue = 1e7;
 
 // COCO-17: 0 nose, 1/2 left/right eye, 3/4 left/right ear, 5/6 shoulders, 7/8 elbows,
 // 9/10 wrists, 11/12 hips, 13/14 knees, 15/16 ankles (left first).
@@ -109,13 +112,24 @@ int64_t fill_gaps(FloatArray& xy, const std::vector<uint8_t>& observed, const st
 
 Keypoints2D read_alphapose(const std::string& path, const AlphaPoseOptions& options) {
   h5::require_regular_file(path, "an AlphaPose results file (JSON)");  // a FIFO would block
-  std::ifstream in(path);
+  std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path + ": cannot open the AlphaPose results file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw Error(path + ": cannot read the AlphaPose results file");
+  return parse_alphapose(text.str(), path, options);
+}
+
+Keypoints2D parse_alphapose(const std::string& text, const std::string& path,
+                            const AlphaPoseOptions& options) {
   nlohmann::json doc;
   try {
-    doc = nlohmann::json::parse(in);
+    doc = nlohmann::json::parse(text);
   } catch (const nlohmann::json::parse_error& e) {
     throw Error(fmt::format("{}: not valid JSON (byte {}): {}", path, e.byte, e.what()));
+  } catch (const nlohmann::json::exception& e) {
+    // A number beyond double's range (1e999) is an out_of_range error, not a parse_error.
+    throw Error(fmt::format("{}: not valid JSON: {}", path, e.what()));
   }
   if (!doc.is_array())
     throw Error(path + ": expected AlphaPose's results JSON, a list of detections [{image_id, keypoints, score}, ...]");
@@ -136,17 +150,24 @@ Keypoints2D read_alphapose(const std::string& path, const AlphaPoseOptions& opti
     std::vector<float> k;
     for (const auto& v : d["keypoints"]) {
       if (!v.is_number() || !std::isfinite(v.get<double>())) throw bad("'keypoints' holds a value that is not a finite number");
-      k.push_back(v.get<float>());
+      // Converted to float only when it fits (a larger double is undefined behaviour as a
+      // float); far outside any image, x and y would overflow in the joint midpoints.
+      const double x = v.get<double>();
+      if (std::abs(x) > kMaxKeypointValue)
+        throw bad(fmt::format("'keypoints' holds {}; expected pixel coordinates and scores within +-{:g}", x,
+                              kMaxKeypointValue));
+      k.push_back(static_cast<float>(x));
     }
     const double score = d.contains("score") && d["score"].is_number() ? d["score"].get<double>() : 0.0;
     if (options.person >= 0) {
       if (!d.contains("idx")) throw bad("--person needs AlphaPose's tracking ids ('idx'); this detection has none");
       const auto& idx = d["idx"];
       // AlphaPose writes idx as a number, or a list of numbers when tracking merged ids.
-      const bool match = idx.is_number() ? idx.get<int64_t>() == options.person
-                                         : idx.is_array() && std::any_of(idx.begin(), idx.end(), [&](const auto& v) {
-                                             return v.is_number() && v.template get<int64_t>() == options.person;
-                                           });
+      // Compared as numbers: get<int64_t>() of 1.5 would be 1, and of 1e30 undefined.
+      const auto is_person = [&](const nlohmann::json& v) {
+        return v.is_number() && v.get<double>() == static_cast<double>(options.person);
+      };
+      const bool match = is_person(idx) || (idx.is_array() && std::any_of(idx.begin(), idx.end(), is_person));
       if (!match) continue;
     }
     auto it = best.find(*frame);
@@ -160,6 +181,10 @@ Keypoints2D read_alphapose(const std::string& path, const AlphaPoseOptions& opti
   out.person = options.person;
   out.first_frame = best.begin()->first;
   const int64_t T = best.rbegin()->first - out.first_frame + 1;
+  if (T > kMaxAlphaPoseFrames)
+    throw Error(fmt::format("{}: detections span frames {} to {} ({} frames); at most {} frames are read (gaps "
+                            "between detections are filled)",
+                            path, out.first_frame, best.rbegin()->first, T, kMaxAlphaPoseFrames));
   out.pixels = FloatArray({T, kJoints, 2});
   std::vector<uint8_t> observed(static_cast<size_t>(T * kJoints), 0);
   out.frames_missing = T - static_cast<int64_t>(best.size());

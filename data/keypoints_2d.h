@@ -33,6 +33,12 @@ std::vector<float> coco_to_h36m(const float* coco_xys);
 // file (and the entry) when it is not such a file, has no detection of the person, or a
 // joint is never seen with enough confidence.
 Keypoints2D read_alphapose(const std::string& path, const AlphaPoseOptions& options);
+// read_alphapose on the file's text; `source` names it in errors. The frames from the first
+// to the last detection may span at most kMaxAlphaPoseFrames (gaps are filled, so the span
+// is what gets allocated).
+inline constexpr int64_t kMaxAlphaPoseFrames = 1'000'000;  // 5.5 hours at 50 fps
+Keypoints2D parse_alphapose(const std::string& text, const std::string& source,
+                            const AlphaPoseOptions& options);
 
 // Fills values whose `observed` flag is 0 by linear interpolation over time between the
 // nearest observed frames of the same joint (held constant before the first / after the

@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "data/synth.h"
-#include "models/model.h"
+#include "models/options.h"
 #include "train/toml.h"
 
 namespace liftkit::train {

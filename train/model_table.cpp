@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "data/h36m.h"
+#include "models/model.h"
 #include "train/config.h"
 
 #ifndef LIFTKIT_SOURCE_DIR

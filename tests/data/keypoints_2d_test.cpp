@@ -142,5 +142,82 @@ TEST_F(AlphaPose, BadFilesAreNamedWithTheEntry) {
   EXPECT_THROW(read_alphapose(file, {3, 0.3}), Error);  // --person without idx
 }
 
+
+// Found by fuzz_alphapose (tests/fuzz/corpus/fuzz_alphapose/crash-*): each was a crash or
+// undefined behaviour in the reader, and is now an Error naming the file, or a clean answer.
+TEST(AlphaPoseText, NumbersBeyondDoubleAreAnErrorNotAnUncaughtException) {
+  // nlohmann throws out_of_range (not parse_error) for 7.97e310.
+  const std::string text = "[" + detection("1.jpg", coco_pose(0, 0), 0.9) + "]";
+  std::string huge = text;
+  huge.replace(huge.find("\"score\": ") + 9, 8, "797.14e308");
+  EXPECT_THROW(
+      {
+        try {
+          parse_alphapose(huge, "big.json", {});
+        } catch (const Error& e) {
+          EXPECT_NE(std::string(e.what()).find("big.json: not valid JSON"), std::string::npos) << e.what();
+          throw;
+        }
+      },
+      Error);
+}
+
+TEST(AlphaPoseText, CoordinatesBeyondFloatOrAnyImageAreRefused) {
+  for (const float bad : {3e38f, -2e7f}) {
+    std::vector<float> k = coco_pose(0, 0);
+    k[3 * 11] = k[3 * 12] = bad;  // both hips' x: 3e38 + 3e38 overflowed the pelvis midpoint to inf
+    const std::string text = "[" + detection("1.jpg", k, 0.9) + "]";
+    try {
+      parse_alphapose(text, "far.json", {});
+      ADD_FAILURE() << "accepted x = " << bad;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("far.json: detection 0: 'keypoints' holds"), std::string::npos) << e.what();
+    }
+  }
+  // 1e39 does not fit a float at all (the conversion was undefined behaviour).
+  std::string text = "[" + detection("1.jpg", coco_pose(0, 0), 0.9) + "]";
+  text.replace(text.find("[0.000000") + 1, 8, "1e39");
+  EXPECT_THROW(parse_alphapose(text, "far.json", {}), Error);
+}
+
+TEST(AlphaPoseText, TrackingIdsCompareAsNumbers) {
+  // idx 1.5 is not person 1 (get<int64_t> truncated it to 1); 1e30 is no one (it was UB).
+  std::string text = "[" + detection("1.jpg", coco_pose(0, 0), 0.9, 7) + "," + detection("2.jpg", coco_pose(0, 0), 0.9, 8) + "]";
+  text.replace(text.find("\"idx\": 7") + 7, 1, "1.5");
+  text.replace(text.find("\"idx\": 8") + 7, 1, "[1e30, 2]");
+  EXPECT_THROW(parse_alphapose(text, "ids.json", {1, 0.3}), Error);  // no detection of person 1
+  const Keypoints2D two = parse_alphapose(text, "ids.json", {2, 0.3});
+  EXPECT_EQ(two.first_frame, 2);
+  EXPECT_EQ(two.pixels.dim(0), 1);
+}
+
+TEST(AlphaPoseText, AFrameSpanBeyondTheLimitIsRefusedBeforeAllocating) {
+  const std::string far = std::to_string(kMaxAlphaPoseFrames) + ".jpg";  // frames 0 .. limit: one too many
+  const std::string text = "[" + detection("0.jpg", coco_pose(0, 0), 0.9) + "," + detection(far, coco_pose(0, 0), 0.9) + "]";
+  try {
+    parse_alphapose(text, "span.json", {});
+    ADD_FAILURE() << "accepted a span of " << kMaxAlphaPoseFrames + 1 << " frames";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("span.json: detections span frames 0 to " + std::to_string(kMaxAlphaPoseFrames)),
+              std::string::npos) << e.what();
+  }
+  // 10^15 frames apart was a 10^17-byte allocation.
+  const std::string huge = "[" + detection("0.jpg", coco_pose(0, 0), 0.9) + "," +
+                           detection("999999999999999.jpg", coco_pose(0, 0), 0.9) + "]";
+  EXPECT_THROW(parse_alphapose(huge, "span.json", {}), Error);
+  const std::string ok = "[" + detection("0.jpg", coco_pose(0, 0), 0.9) + "," +
+                         detection(std::to_string(kMaxAlphaPoseFrames - 1) + ".jpg", coco_pose(0, 0), 0.9) + "]";
+  EXPECT_EQ(parse_alphapose(ok, "span.json", {}).pixels.dim(0), kMaxAlphaPoseFrames);
+}
+
+TEST_F(AlphaPose, ReadAlphaPoseIsParseAlphaPoseOnTheFile) {
+  const std::string text = "[" + detection("3.jpg", coco_pose(0, 0), 0.9) + "," + detection("5.jpg", coco_pose(20, 0), 0.9) + "]";
+  const std::string file = write(text);
+  const Keypoints2D a = read_alphapose(file, {}), b = parse_alphapose(text, file, {});
+  EXPECT_EQ(a.pixels.shape, b.pixels.shape);
+  EXPECT_EQ(a.pixels.values, b.pixels.values);
+  EXPECT_EQ(a.frames_missing, 1);
+}
+
 }  // namespace
 }  // namespace liftkit::data
