@@ -16,8 +16,18 @@ option(LIFTKIT_USE_PCH "Share one precompiled torch header between targets" ON)
 option(LIFTKIT_USE_CCACHE "Use ccache when it is installed" ON)
 option(LIFTKIT_SANITIZE "Build everything with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(LIFTKIT_WERROR "Treat compiler warnings in liftkit's own code as errors" OFF)
-option(LIFTKIT_FUZZ "Build the libFuzzer targets in tests/fuzz (needs clang)" OFF)
+option(LIFTKIT_FUZZ "Build the libFuzzer targets in tests/fuzz (needs clang; implies LIFTKIT_SANITIZE)" OFF)
 
+if(LIFTKIT_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "LIFTKIT_FUZZ needs clang's libFuzzer: configure with CC=clang CXX=clang++")
+  endif()
+  # The fuzz targets link the torch-free libraries of this build, so those carry the
+  # sanitizers and libFuzzer's coverage instrumentation too (the sanitizer runtime serves
+  # the coverage hooks in the test binaries); line tables make reports name source lines.
+  set(LIFTKIT_SANITIZE ON)
+  add_compile_options(-fsanitize=fuzzer-no-link -gline-tables-only)
+endif()
 if(LIFTKIT_SANITIZE)
   # Every target, so that inlined code from our headers is instrumented wherever it lands.
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)

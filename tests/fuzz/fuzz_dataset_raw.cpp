@@ -1,7 +1,6 @@
 // The liftkit-pose reader on raw file bytes (read_dataset on a temp file holding the input).
 // libhdf5 1.10 itself crashes on some corrupt files (which liftkit cannot fix); fuzz_dataset
 // is the structure-aware target. Seeds are valid files, so mutations start from real layouts.
-#include <hdf5.h>
 #include <unistd.h>
 
 #include <cstdio>
