@@ -43,7 +43,7 @@ BenchExportResult bench_export(models::LiftingModel& model, const BenchExportOpt
                                    : torch::randn({1, options.frames + R - 1, J, 2}) * 0.3;
   const int64_t out_frames = options.frames;
 
-  TempDir dir("liftkit-bench-export");
+  core::TempDir dir("liftkit-bench-export");
   const std::string onnx_path = (fs::path(dir.path()) / "model.onnx").string();
   {
     torch::NoGradGuard no_grad;

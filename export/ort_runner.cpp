@@ -42,21 +42,10 @@ nlohmann::json run_node(const std::string& runner, const std::string& mode, cons
                         const nlohmann::json& job) {
   const std::string job_path = (fs::path(work_dir) / fmt::format("job-{}.json", mode)).string();
   std::ofstream(job_path) << job.dump();
-  const std::string err_path = (fs::path(work_dir) / "node.stderr").string();
-  const std::string cmd = fmt::format("node {} {} {} 2>{}", shell_quoted(runner), mode, shell_quoted(job_path), shell_quoted(err_path));
-  FILE* pipe = popen(cmd.c_str(), "r");
-  if (!pipe) throw Error("cannot start node for ONNX Runtime");
-  std::string out;
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) out.append(buf.data(), n);
-  const int status = pclose(pipe);
-  if (status != 0) {
-    std::ifstream e(err_path);
-    const std::string err((std::istreambuf_iterator<char>(e)), std::istreambuf_iterator<char>());
-    throw Error(fmt::format("ONNX Runtime ({}) failed: {}", runner, err.empty() ? "no message" : err));
-  }
-  return nlohmann::json::parse(out);
+  const core::CommandResult r = core::run_command({"node", runner, mode, job_path});
+  if (r.exit_code != 0)
+    throw Error(fmt::format("ONNX Runtime ({}) failed: {}", runner, r.err.empty() ? "no message" : r.err));
+  return nlohmann::json::parse(r.out);
 }
 
 nlohmann::json cases_for(const std::string& work_dir, const std::vector<torch::Tensor>& inputs, int repeats) {
@@ -74,24 +63,6 @@ nlohmann::json cases_for(const std::string& work_dir, const std::vector<torch::T
 }
 
 }  // namespace
-
-std::string shell_quoted(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
-TempDir::TempDir(const std::string& prefix) {
-  const char* tmp = std::getenv("TMPDIR");
-  std::string pattern = (fs::path(tmp && *tmp ? tmp : "/tmp") / (prefix + "-XXXXXX")).string();
-  if (!mkdtemp(pattern.data())) throw Error(pattern + ": cannot create a temporary directory");
-  path_ = pattern;
-}
-
-TempDir::~TempDir() {
-  std::error_code ec;
-  fs::remove_all(path_, ec);
-}
 
 std::string find_ort_runner(const std::string& requested) {
   std::string path = requested;

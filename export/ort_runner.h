@@ -8,25 +8,11 @@
 
 #include <torch/torch.h>
 
+#include "core/process.h"  // core::TempDir for the work directories
+
 namespace liftkit::exporting {
 
-// A fresh directory under $TMPDIR (or /tmp), removed with everything in it on destruction.
-class TempDir {
- public:
-  explicit TempDir(const std::string& prefix);
-  ~TempDir();
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
-
-// `s` as one single-quoted POSIX shell word, for the commands export/ runs (node, python3).
-std::string shell_quoted(const std::string& s);
-
-// requested, else $LIFTKIT_ORT_RUNNER, else <source tree>/export/ort/run_onnx.js; throws
+// The runner script: `requested`, else $LIFTKIT_ORT_RUNNER, else <source tree>/export/ort/run_onnx.js; throws
 // liftkit::Error naming what is missing (the script, node, or onnxruntime-node).
 std::string find_ort_runner(const std::string& requested);
 

@@ -23,13 +23,10 @@ namespace {
 namespace fs = std::filesystem;
 
 // Runs the embedded reader: bin -> HDF5 of the state dict. Its stderr already names the file.
-void convert_with_python(const std::string& bin_path, const std::string& script, const std::string& h5_path,
-                         const std::string& err_path) {
-  const std::string cmd = fmt::format(LIFTKIT_PYTHON " {} {} {} >/dev/null 2>{}", shell_quoted(script), shell_quoted(bin_path),
-                                      shell_quoted(h5_path), shell_quoted(err_path));
-  if (std::system(cmd.c_str()) == 0) return;
-  std::ifstream e(err_path);
-  std::string err((std::istreambuf_iterator<char>(e)), std::istreambuf_iterator<char>());
+void convert_with_python(const std::string& bin_path, const std::string& script, const std::string& h5_path) {
+  const core::CommandResult r = core::run_command({LIFTKIT_PYTHON, script, bin_path, h5_path});
+  if (r.exit_code == 0) return;
+  std::string err = r.err;
   while (!err.empty() && (err.back() == '\n' || err.back() == ' ')) err.pop_back();
   if (err.rfind("error: ", 0) == 0) err = err.substr(7);
   throw Error(err.empty() ? fmt::format("{}: the VideoPose3D checkpoint reader (python3 with python3-torch) failed",
@@ -40,11 +37,11 @@ void convert_with_python(const std::string& bin_path, const std::string& script,
 }  // namespace
 
 models::ModelConfig import_videopose3d(const std::string& bin_path, const std::string& out_path, bool causal) {
-  TempDir dir("liftkit-import");
+  core::TempDir dir("liftkit-import");
   const std::string script = (fs::path(dir.path()) / "videopose3d_checkpoint.py").string();
   std::ofstream(script) << kVideoPose3DCheckpointScript;
   const std::string h5_path = (fs::path(dir.path()) / "weights.h5").string();
-  convert_with_python(bin_path, script, h5_path, (fs::path(dir.path()) / "stderr").string());
+  convert_with_python(bin_path, script, h5_path);
   const data::VideoPose3DWeights w = data::read_videopose3d_weights(h5_path);
 
   if (w.joints_in != 17 || w.joints_out != 17)

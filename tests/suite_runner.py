@@ -23,3 +23,16 @@ class ExitCodeAssertions:
         self.assertEqual(result.returncode, code,
                          f"expected exit {code}\nargs: {result.args}\nstdout: {result.stdout}\n"
                          f"stderr: {result.stderr}")
+
+
+def main_with_paths(case_class, doc, module, names=("LIFTKIT",)):
+    """The `main` of a suite whose command line is the paths it tests (the liftkit binary,
+    scripts): sets each module-level name in `names` to the absolute path given for it, runs
+    the suite, returns the exit code. Prints `doc` (the usage) and returns 2 on a wrong count."""
+    import os
+    if len(sys.argv) != len(names) + 1:
+        print(doc, file=sys.stderr)
+        return 2
+    for name, value in zip(names, sys.argv[1:]):
+        setattr(module, name, os.path.abspath(value))
+    return run_suite(case_class)

@@ -15,7 +15,7 @@ import tempfile
 import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
 LIFTKIT = None
@@ -188,14 +188,5 @@ class CliTest(ExitCodeAssertions, unittest.TestCase):
         self.assertIn("samples/s", r.stdout)
 
 
-def main():
-    global LIFTKIT
-    if len(sys.argv) != 2:
-        print(__doc__, file=sys.stderr)
-        return 2
-    LIFTKIT = os.path.abspath(sys.argv[1])
-    return run_suite(CliTest)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main_with_paths(CliTest, __doc__, sys.modules[__name__]))

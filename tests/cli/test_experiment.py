@@ -21,7 +21,7 @@ import unittest
 import xml.etree.ElementTree as ElementTree
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
 LIFTKIT = None
@@ -354,14 +354,5 @@ class ExperimentTest(ExitCodeAssertions, unittest.TestCase):
         self.assertFalse(os.path.exists(self.bad_out))
 
 
-def main():
-    global LIFTKIT
-    if len(sys.argv) != 2:
-        print(__doc__, file=sys.stderr)
-        return 2
-    LIFTKIT = os.path.abspath(sys.argv[1])
-    return run_suite(ExperimentTest)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main_with_paths(ExperimentTest, __doc__, sys.modules[__name__]))

@@ -16,7 +16,7 @@ import unittest
 import zipfile
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
 
 LIFTKIT = None
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -193,5 +193,4 @@ class HostileConfigTest(ExitCodeAssertions, unittest.TestCase):
 
 
 if __name__ == "__main__":
-    LIFTKIT = os.path.abspath(sys.argv.pop(1))
-    sys.exit(run_suite(HostileConfigTest))
+    sys.exit(main_with_paths(HostileConfigTest, __doc__, sys.modules[__name__]))

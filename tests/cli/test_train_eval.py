@@ -21,7 +21,7 @@ import unittest
 import xml.etree.ElementTree as ElementTree
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
 LIFTKIT = None
@@ -470,14 +470,5 @@ class TrainEvalTest(ExitCodeAssertions, unittest.TestCase):
         self.assertFalse(os.path.exists(self.path("cuda_run")))
 
 
-def main():
-    global LIFTKIT
-    if len(sys.argv) != 2:
-        print(__doc__, file=sys.stderr)
-        return 2
-    LIFTKIT = os.path.abspath(sys.argv[1])
-    return run_suite(TrainEvalTest)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main_with_paths(TrainEvalTest, __doc__, sys.modules[__name__]))

@@ -18,7 +18,7 @@ import h5py
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import run_suite  # noqa: E402
+from suite_runner import main_with_paths  # noqa: E402
 
 
 IMPORTER, LIFTKIT = None, None
@@ -219,14 +219,5 @@ class ImporterTest(unittest.TestCase):
         self.assert_fails_naming(r, out, missing)
 
 
-def main():
-    global IMPORTER, LIFTKIT
-    if len(sys.argv) != 3:
-        print(__doc__, file=sys.stderr)
-        return 2
-    IMPORTER, LIFTKIT = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
-    return run_suite(ImporterTest)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main_with_paths(ImporterTest, __doc__, sys.modules[__name__], names=("IMPORTER", "LIFTKIT")))

@@ -108,7 +108,7 @@ class OnnxExport : public ::testing::Test {
     for (const auto& op : m.op_types)
       EXPECT_NE(std::find(allowed_ops().begin(), allowed_ops().end(), op), allowed_ops().end())
           << label << ": operator " << op << " is not on the allow-list";
-    TempDir dir("liftkit-onnx-test");
+    core::TempDir dir("liftkit-onnx-test");
     const std::string path = (fs::path(dir.path()) / "model.onnx").string();
     write_onnx(m, path);
     const auto outputs = run_ort(*runner_, path, dir.path(), inputs, 1);

@@ -21,7 +21,7 @@ import onnx
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, ".."))
 sys.path.insert(0, HERE)
-from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
 import triton_schema  # noqa: E402
 
 LIFTKIT = None
@@ -172,14 +172,5 @@ class ExportCli(ExitCodeAssertions, unittest.TestCase):
         self.assertFalse(os.path.exists(os.path.join(self.path("t2"), "m")))
 
 
-def main():
-    global LIFTKIT
-    if len(sys.argv) != 2:
-        print(__doc__)
-        return 2
-    LIFTKIT = sys.argv[1]
-    return run_suite(ExportCli)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main_with_paths(ExportCli, __doc__, sys.modules[__name__]))

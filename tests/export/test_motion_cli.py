@@ -24,7 +24,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, ".."))
-from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
 
 LIFTKIT = None
 BVH_JOINTS = ["Hip", "RightHip", "RightKnee", "RightAnkle", "LeftHip", "LeftKnee", "LeftAnkle", "Spine", "Chest",
@@ -213,14 +213,5 @@ class MotionCli(ExitCodeAssertions, unittest.TestCase):
         self.assertFalse(os.path.exists(self.path("n.bvh")))
 
 
-def main():
-    global LIFTKIT
-    if len(sys.argv) != 2:
-        print(__doc__)
-        return 2
-    LIFTKIT = sys.argv[1]
-    return run_suite(MotionCli)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main_with_paths(MotionCli, __doc__, sys.modules[__name__]))

@@ -29,7 +29,7 @@ import unittest
 from PIL import Image
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
 LIFTKIT = None
@@ -484,7 +484,4 @@ class ViewerTest(ExitCodeAssertions, unittest.TestCase):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
-        sys.exit("usage: test_viewer.py LIFTKIT")
-    LIFTKIT = sys.argv.pop(1)
-    sys.exit(run_suite(ViewerTest))
+    sys.exit(main_with_paths(ViewerTest, __doc__, sys.modules[__name__]))
