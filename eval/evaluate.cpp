@@ -147,6 +147,15 @@ EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
                     const EvalOptions& options, const std::string& source,
                     std::vector<data::PredictionRecord>* predictions) {
   data::check_split_subjects(dataset, options.subjects, source);
+  // Before any sequence is prepared, and naming the file: the per-set check below knows
+  // neither the file nor that the skeleton, not one sequence, is what differs.
+  const auto& joints = model->config().joints;
+  const int J = dataset.skeleton.num_joints();
+  if (joints.num_joints_in != J || joints.num_joints_out != J)
+    throw Error(fmt::format("{}: /skeleton has {} joints, but the model ({}) maps {} to {} joints; "
+                            "expected data with the joint layout the model was trained on",
+                            source, J, model_name(model->config().family(), model->receptive_field()),
+                            joints.num_joints_in, joints.num_joints_out));
 
   // One action at a time: the prepared copy (inputs, camera-frame targets) then never holds
   // more than one action's cameras, however large the dataset.
@@ -188,6 +197,27 @@ EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
   return total;
 }
 
+namespace {
+
+// LibTorch's reader message, without its "(Could this error message be improved? ...)" tail,
+// plus what it most likely means: a zip without its central directory is a truncated or
+// foreign file; a zip without constants.pkl is a Python torch.save() file, not a checkpoint
+// written through torch::serialize (liftkit's).
+std::string explain_archive_error(std::string what) {
+  if (const size_t tail = what.find(" (Could this error message be improved?"); tail != std::string::npos)
+    what.resize(tail);
+  while (!what.empty() && (what.back() == ' ' || what.back() == '\n' || what.back() == '.')) what.pop_back();
+  if (what.find("central directory") != std::string::npos || what.find("not a ZIP archive") != std::string::npos)
+    return what + "; expected a checkpoint written by liftkit train (is the file truncated, or another kind "
+                  "of file?)";
+  if (what.find("constants.pkl") != std::string::npos)
+    return what + "; this is a Python torch.save() file, not a liftkit checkpoint (convert a VideoPose3D "
+                  "checkpoint with liftkit import videopose3d)";
+  return what;
+}
+
+}  // namespace
+
 models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch::Device device) {
   torch::serialize::InputArchive archive;
   try {
@@ -195,7 +225,7 @@ models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch:
     archive.load_from(checkpoint_path, torch::Device(torch::kCPU));
   } catch (const c10::Error& e) {
     throw Error(checkpoint_path + ": cannot read as a LibTorch checkpoint archive: " +
-                e.what_without_backtrace());
+                explain_archive_error(e.what_without_backtrace()));
   }
   try {
     const auto cfg = models::read_model_config(archive);
@@ -220,6 +250,12 @@ EvalReport evaluate_checkpoint(const std::string& checkpoint_path, const data::D
                                const EvalOptions& options, const std::string& source,
                                std::vector<data::PredictionRecord>* predictions) {
   auto model = load_dense_model(checkpoint_path, models::parse_device(options.device));
+  const auto& joints = model->config().joints;
+  const int J = dataset.skeleton.num_joints();
+  if (joints.num_joints_in != J || joints.num_joints_out != J)
+    throw Error(fmt::format("{}: the model maps {} to {} joints, but {} has {} (/skeleton); expected "
+                            "data with the joint layout the model was trained on",
+                            checkpoint_path, joints.num_joints_in, joints.num_joints_out, source, J));
   return evaluate(model, dataset, options, source, predictions);
 }
 

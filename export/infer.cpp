@@ -2,7 +2,9 @@
 
 #include <fmt/format.h>
 
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 
 #include "data/camera.h"
 #include "data/dataset.h"
@@ -26,13 +28,17 @@ struct VideoKeypoints {
   int64_t frames_missing = 0, joints_filled = 0;
 };
 
+// By HDF5's 8-byte signature at the start of the file (where h5py and liftkit write the
+// superblock), not by whether the file reads: a damaged liftkit-pose file must be reported
+// as one, not parsed as AlphaPose JSON. A FIFO or directory is no HDF5 file here; the JSON
+// reader then refuses it by name.
 bool is_hdf5(const std::string& path) {
-  try {
-    data::hdf5_format(path);
-    return true;
-  } catch (const Error&) {
-    return false;
-  }
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) return false;
+  std::ifstream in(path, std::ios::binary);
+  char head[8] = {};
+  in.read(head, sizeof head);
+  return in.gcount() == 8 && std::memcmp(head, "\x89HDF\r\n\x1a\n", 8) == 0;
 }
 
 VideoKeypoints from_dataset(const InferOptions& o) {

@@ -742,13 +742,14 @@ def checkpoint_cases(b):
     with zipfile.ZipFile(good_path) as z:
         infos = z.infolist()
     biggest = max((i for i in infos if i.filename.startswith("archive/data/")), key=lambda i: i.file_size)
-    ckpt("zero_length", b"", [])
+    truncated = ["is the file truncated"]
+    ckpt("zero_length", b"", truncated)
     ckpt("random_bytes", seeded("ckpt_random").integers(0, 256, 3000, dtype=np.uint8).tobytes(), [])
     ckpt("text", b"not a checkpoint\n", [])
     ckpt("hdf5_file", read(fx["data"]), [])
     for frac in (1, 10, 50, 90, 99):
-        ckpt(f"truncated_{frac}pct", good[:len(good) * frac // 100], [])
-    ckpt("truncated_no_central_directory", good[:len(good) - 22], [])
+        ckpt(f"truncated_{frac}pct", good[:len(good) * frac // 100], truncated)
+    ckpt("truncated_no_central_directory", good[:len(good) - 22], truncated)
 
     def flip_in(name_filter, at_fraction, mask=0x40):
         def write(path):
@@ -786,7 +787,7 @@ def checkpoint_cases(b):
     try:
         import torch
         state = {"model_pos": {"layer.weight": torch.zeros(3, 3)}, "epoch": 3}
-        ckpt("pytorch_state_dict", torch_save(state), [])
+        ckpt("pytorch_state_dict", torch_save(state), ["torch.save()", "liftkit import videopose3d"])
         ckpt("pytorch_tensor", torch_save(torch.ones(4)), [])
         ckpt("import_liftkit_checkpoint_as_videopose3d", good, [], argv=lambda d, p: [
             "import", "videopose3d", "--checkpoint", p[0], "--out", os.path.join(d, "out.pt")])

@@ -33,7 +33,8 @@ ONLY = ""
 FULL = os.environ.get("LIFTKIT_CORPUS_FULL") == "1"  # also make_corpus.EXTENDED
 WORKERS = 3
 FORBIDDEN = ["Exception raised from", "terminate called", "Segmentation", "internal check failed", "bad_alloc",
-             "AddressSanitizer", "runtime error:", "what():", "Aborted", "core dumped"]
+             "AddressSanitizer", "runtime error:", "what():", "Aborted", "core dumped",
+             "Could this error message be improved"]  # LibTorch's own boilerplate, passed through
 # A C++ backtrace as LibTorch (c10::Error) or glibc print one.
 BACKTRACE = re.compile(r"^(frame #\d+:|#\d+ 0x[0-9a-f]+|\s*\S+\(\+0x[0-9a-f]+\) \[0x)", re.M)
 MAX_MESSAGE_CHARS = 3000
