@@ -5,6 +5,7 @@
 
 #include <CLI/CLI.hpp>
 #include <cmath>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <iostream>
@@ -132,6 +133,16 @@ struct TrainArgs {
   bool allow_changes = false;
 };
 
+// `text` as one shell word: bare when it holds only safe characters, else in single quotes.
+std::string shell_quoted(const std::string& text) {
+  if (!text.empty() && text.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
+                                              "0123456789_-./+=:,@%") == std::string::npos)
+    return text;
+  std::string out = "'";
+  for (const char c : text) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+
 // "run directory: DIR (last.pt, best.pt, ...)": only the files that exist, and why best.pt
 // is missing when it is.
 std::string run_dir_line(const std::string& dir) {
@@ -172,8 +183,17 @@ void run_train(TrainArgs a) {
   }
   std::string source;
   const data::Dataset dataset = train::load_run_data(cfg.data, "", source);
-  train::train(cfg, dataset, source, options, std::cout);
+  const train::TrainResult result = train::train(cfg, dataset, source, options, std::cout);
   std::cout << run_dir_line(options.run_dir) << "\n";
+  if (result.stop_signal != 0) {
+    // Stopped by SIGINT/SIGTERM (train.h): say how to continue, and exit as the shell
+    // reports a signal (130, 143) so scripts see the run did not finish.
+    if (fs::exists(fs::path(options.run_dir) / "last.pt"))
+      std::cout << "to continue this run: liftkit --threads " << torch::get_num_threads() << " train --resume "
+                << shell_quoted(options.run_dir) << "\n";
+    std::cout.flush();
+    std::exit(128 + result.stop_signal);
+  }
 }
 
 }  // namespace

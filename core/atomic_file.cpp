@@ -4,14 +4,85 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
+#include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <string>
 
 #include "core/error.h"
+#include "core/fault_injection.h"
 
 namespace liftkit::core {
+namespace {
+
+// LIFTKIT_TEST_CRASH_AT, parsed once (fault_injection.h).
+struct FaultPlan {
+  bool active = false;      // the variable is set
+  bool count_only = false;  // "count": report the totals at exit
+  int op = -1;              // FaultOp of "op:N", else -1 (a named point)
+  int64_t at = 0;           // N
+  std::string name;         // the whole value, for crash_point
+};
+
+constexpr const char* kOpNames[] = {"write", "fsync", "rename", "link"};
+std::atomic<int64_t> g_calls[4];
+
+void report_counts() {
+  std::fprintf(stderr, "liftkit fault points: write=%lld fsync=%lld rename=%lld link=%lld\n",
+               static_cast<long long>(g_calls[0].load()), static_cast<long long>(g_calls[1].load()),
+               static_cast<long long>(g_calls[2].load()), static_cast<long long>(g_calls[3].load()));
+}
+
+FaultPlan parse_fault_plan() {
+  FaultPlan plan;
+  const char* value = std::getenv("LIFTKIT_TEST_CRASH_AT");
+  if (value == nullptr || *value == '\0') return plan;
+  plan.active = true;
+  plan.name = value;
+  if (plan.name == "count") {
+    plan.count_only = true;
+    std::atexit(report_counts);
+    return plan;
+  }
+  const size_t colon = plan.name.find(':');
+  if (colon == std::string::npos) return plan;  // a named crash_point
+  const std::string op = plan.name.substr(0, colon), n = plan.name.substr(colon + 1);
+  for (int i = 0; i < 4; ++i)
+    if (op == kOpNames[i]) plan.op = i;
+  char* end = nullptr;
+  const long long at = n.empty() ? 0 : std::strtoll(n.c_str(), &end, 10);
+  if (plan.op < 0 || at < 1 || end == nullptr || *end != '\0') {
+    std::fprintf(stderr, "LIFTKIT_TEST_CRASH_AT=%s: expected write:N, fsync:N, rename:N, link:N (N >= 1), "
+                         "count, or a named point such as after_last_pt\n", value);
+    ::_exit(2);
+  }
+  plan.at = at;
+  return plan;
+}
+
+const FaultPlan& fault_plan() {
+  static const FaultPlan plan = parse_fault_plan();
+  return plan;
+}
+
+}  // namespace
+
+void fault_point(FaultOp op) {
+  const FaultPlan& plan = fault_plan();
+  if (!plan.active) return;
+  const int i = static_cast<int>(op);
+  const int64_t n = ++g_calls[i];
+  if (plan.op == i && n == plan.at) ::_exit(137);
+}
+
+void crash_point(const char* name) {
+  const FaultPlan& plan = fault_plan();
+  if (plan.active && plan.op < 0 && !plan.count_only && plan.name == name) ::_exit(137);
+}
 
 AtomicFile::AtomicFile(std::string path)
     : path_(std::move(path)), temp_path_(temp_path_beside(path_)) {
@@ -29,6 +100,7 @@ AtomicFile::~AtomicFile() {
 bool AtomicFile::write(const void* data, size_t bytes) {
   if (!error_.empty()) return false;
   const char* p = static_cast<const char*>(data);
+  fault_point(FaultOp::Write);
   while (bytes > 0) {
     const ssize_t n = ::write(fd_, p, bytes);
     if (n < 0) {
@@ -51,12 +123,14 @@ void AtomicFile::commit() {
     throw Error(path_ + ": cannot write: " + what + " (the previous file, if any, is unchanged)");
   };
   if (!error_.empty()) fail(error_);
+  fault_point(FaultOp::Fsync);
   if (::fsync(fd_) != 0) fail(std::strerror(errno));
   if (::close(fd_) != 0) {
     fd_ = -1;
     fail(std::strerror(errno));
   }
   fd_ = -1;
+  fault_point(FaultOp::Rename);
   if (::rename(temp_path_.c_str(), path_.c_str()) != 0) {
     const std::string why = std::strerror(errno);
     ::unlink(temp_path_.c_str());
@@ -68,6 +142,7 @@ void AtomicFile::commit() {
   const std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path_.substr(0, slash));
   const int dir_fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dir_fd >= 0) {
+    fault_point(FaultOp::Fsync);
     ::fsync(dir_fd);
     ::close(dir_fd);
   }

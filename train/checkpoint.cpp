@@ -1,7 +1,15 @@
 // Checkpoint layout (one LibTorch archive): "model" keys from models::write_model, a nested
 // "optimizer" archive (torch::optim serialisation), a nested "liftkit" archive with the
 // format tag and the training state, and the per-epoch history as a [E, 7] float64 tensor.
+// models::write_model checksums the model's config and tensors; the rest is covered here:
+// "liftkit/optimizer_checksum" over the Adam state (per parameter: step and moments) and
+// "liftkit/state_checksum" over the training state (epoch, schedules, sampler RNG, the
+// saved config text with its "# run:" facts such as the thread count and data fingerprint,
+// the history, the mid-epoch fields). LibTorch checks no zip CRC, so without them a flipped
+// byte there would resume silently from a wrong state. Checkpoints without them read unchecked.
 #include "train/checkpoint.h"
+
+#include <cstring>
 
 #include "core/error.h"
 #include "core/atomic_file.h"
@@ -12,6 +20,85 @@ namespace {
 constexpr const char* kFormat = "liftkit-checkpoint";
 constexpr int64_t kVersion = 1;
 constexpr int64_t kHistoryColumns = 7;
+
+// The checksum of models/checkpoint.cpp's kind: 64 bits over 8-byte words (tail zero-padded),
+// each step a bijection of the state, so a change in any one word changes the result.
+class Checksum {
+ public:
+  void add_bytes(const void* data, size_t bytes) {
+    const auto* p = static_cast<const unsigned char*>(data);
+    add_word(bytes);
+    for (; bytes >= 8; p += 8, bytes -= 8) {
+      uint64_t w;
+      std::memcpy(&w, p, 8);
+      add_word(w);
+    }
+    if (bytes) {
+      uint64_t w = 0;
+      std::memcpy(&w, p, bytes);
+      add_word(w);
+    }
+  }
+  void add(const std::string& s) { add_bytes(s.data(), s.size()); }
+  void add(int64_t v) { add_bytes(&v, sizeof v); }
+  void add(double v) { add_bytes(&v, sizeof v); }
+  void add(const torch::Tensor& t) {  // dtype, shape and bytes; "undefined" when empty
+    if (!t.defined()) return add(std::string("undefined"));
+    add(int64_t{static_cast<int8_t>(t.scalar_type())});
+    const std::vector<int64_t> sizes = t.sizes().vec();
+    add_bytes(sizes.data(), sizes.size() * sizeof(int64_t));
+    const torch::Tensor c = t.detach().to(torch::kCPU).contiguous();
+    add_bytes(c.data_ptr(), static_cast<size_t>(c.numel()) * c.element_size());
+  }
+  int64_t value() const { return static_cast<int64_t>(state_); }
+
+ private:
+  void add_word(uint64_t w) {
+    state_ = (state_ ^ w) * 0x9E3779B97F4A7C15ull;
+    state_ = (state_ << 29) | (state_ >> 35);
+  }
+  uint64_t state_ = 0xCBF29CE484222325ull;
+};
+
+int64_t state_checksum(const TrainingState& s, const torch::Tensor& history) {
+  Checksum c;
+  c.add(s.epochs_done);
+  c.add(s.lr);
+  c.add(s.bn_momentum);
+  c.add(s.sampler_rng);
+  c.add(s.config_toml);
+  c.add(history);
+  c.add(s.steps_in_epoch);
+  if (s.steps_in_epoch > 0) {
+    c.add(s.epoch_loss_sum_m);
+    c.add(s.epoch_samples);
+    c.add(s.torch_rng);
+  }
+  return c.value();
+}
+
+// Over every parameter's Adam state in parameter order (a parameter without state yet adds
+// a marker). The group options are not covered: the trainer sets lr from the epoch.
+int64_t optimizer_checksum(const torch::optim::Optimizer& optimizer) {
+  Checksum c;
+  const auto& states = optimizer.state();
+  for (const auto& group : optimizer.param_groups()) {
+    for (const auto& p : group.params()) {
+      const auto it = states.find(c10::guts::to_string(p.unsafeGetTensorImpl()));
+      if (it == states.end()) {
+        c.add(std::string("no state"));
+        continue;
+      }
+      if (const auto* a = dynamic_cast<const torch::optim::AdamParamState*>(it->second.get())) {
+        c.add(a->step());
+        c.add(a->exp_avg());
+        c.add(a->exp_avg_sq());
+        c.add(a->max_exp_avg_sq());
+      }
+    }
+  }
+  return c.value();
+}
 
 torch::Tensor history_tensor(const std::vector<EpochMetrics>& history) {
   auto t = torch::empty({static_cast<int64_t>(history.size()), kHistoryColumns}, torch::kFloat64);
@@ -75,7 +162,17 @@ void write_checkpoint(const std::string& path, models::LiftingModel& model,
   meta.write("bn_momentum", c10::IValue(state.bn_momentum));
   meta.write("sampler_rng", c10::IValue(state.sampler_rng));
   meta.write("config_toml", c10::IValue(state.config_toml));
-  meta.write("history", history_tensor(state.history));
+  const torch::Tensor history = history_tensor(state.history);
+  meta.write("history", history);
+  meta.write("steps_in_epoch", c10::IValue(state.steps_in_epoch));
+  if (state.steps_in_epoch > 0) {
+    meta.write("epoch_loss_sum_m", c10::IValue(state.epoch_loss_sum_m));
+    meta.write("epoch_samples", c10::IValue(state.epoch_samples));
+    LIFTKIT_ASSERT(state.torch_rng.defined(), "a mid-epoch checkpoint needs torch's generator state");
+    meta.write("torch_rng", state.torch_rng);
+  }
+  meta.write("state_checksum", c10::IValue(state_checksum(state, history)));
+  meta.write("optimizer_checksum", c10::IValue(optimizer_checksum(optimizer)));
   archive.write("liftkit", meta);
 
   core::AtomicFile file(path);
@@ -138,6 +235,27 @@ TrainingState CheckpointReader::state() {
   torch::Tensor history;
   if (!meta.try_read("history", history)) throw Error(path_ + ": liftkit/history is missing");
   s.history = history_rows(history, path_);
+  // A mid-epoch checkpoint (SIGINT/SIGTERM); absent in checkpoints from before they existed.
+  c10::IValue steps;
+  if (meta.try_read("steps_in_epoch", steps)) {
+    if (!steps.isInt() || steps.toInt() < 0)
+      throw Error(path_ + ": liftkit/steps_in_epoch must be a non-negative integer");
+    s.steps_in_epoch = steps.toInt();
+  }
+  if (s.steps_in_epoch > 0) {
+    try {
+      s.epoch_loss_sum_m = read("epoch_loss_sum_m").toDouble();
+      s.epoch_samples = read("epoch_samples").toInt();
+    } catch (const c10::Error& e) {
+      throw Error(path_ + ": liftkit mid-epoch state has the wrong type: " + e.what_without_backtrace());
+    }
+    if (!meta.try_read("torch_rng", s.torch_rng) || s.torch_rng.scalar_type() != torch::kUInt8)
+      throw Error(path_ + ": liftkit/torch_rng (a uint8 tensor) is missing in a mid-epoch checkpoint");
+  }
+  c10::IValue stored;
+  if (meta.try_read("state_checksum", stored) && (!stored.isInt() || stored.toInt() != state_checksum(s, history)))
+    throw Error(path_ + ": the training state (liftkit/...: epoch, schedules, sampler state, saved config and "
+                        "run facts, history) does not match the checksum written with it: the file is damaged");
   return s;
 }
 
@@ -153,6 +271,12 @@ void CheckpointReader::load_optimizer(torch::optim::Optimizer& optimizer) {
   } catch (const c10::Error& e) {
     throw Error(path_ + ": optimizer state: " + e.what_without_backtrace());
   }
+  torch::serialize::InputArchive meta;
+  c10::IValue stored;
+  if (archive_.try_read("liftkit", meta) && meta.try_read("optimizer_checksum", stored) &&
+      (!stored.isInt() || stored.toInt() != optimizer_checksum(optimizer)))
+    throw Error(path_ + ": the optimizer state (optimizer/...: Adam's step and moments) does not match the "
+                        "checksum written with it: the file is damaged");
 }
 
 }  // namespace liftkit::train

@@ -31,6 +31,14 @@ struct TrainingState {
   std::string sampler_rng;          // data::ChunkSampler::rng_state() after the last epoch
   std::string config_toml;          // the resolved config (train/config.h)
   std::vector<EpochMetrics> history;  // one row per completed epoch
+  // Set when SIGINT/SIGTERM stopped training inside epoch `epochs_done` (0-based): the
+  // weights and Adam state are those after its first `steps_in_epoch` steps, and resuming
+  // replays the sampler to that step and restores torch's generator, so the run continues
+  // bit-identically. 0 at an epoch boundary (the usual case).
+  int64_t steps_in_epoch = 0;
+  double epoch_loss_sum_m = 0;  // sum over those steps of loss x output frames, metres
+  int64_t epoch_samples = 0;    // output frames of those steps
+  torch::Tensor torch_rng;      // torch's default CPU generator state (dropout masks) after them
 };
 
 // Writes model (models::write_model), optimizer and state to "<path>.tmp-<pid>", then

@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "core/atomic_file.h"
+#include "core/fault_injection.h"
 #include "train/plot_svg.h"
 
 namespace liftkit::train {
@@ -51,7 +52,9 @@ std::string epoch_summary(const EpochMetrics& m, int64_t epochs) {
 void publish_copy(const std::string& src, const std::string& dst) {
   const std::string temp = core::temp_path_beside(dst);
   ::unlink(temp.c_str());
+  core::fault_point(core::FaultOp::Link);
   if (::link(src.c_str(), temp.c_str()) == 0) {
+    core::fault_point(core::FaultOp::Rename);
     if (::rename(temp.c_str(), dst.c_str()) == 0) return;
     const std::string why = std::strerror(errno);
     ::unlink(temp.c_str());

@@ -11,7 +11,10 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <ATen/CPUGeneratorImpl.h>
+
 #include <algorithm>
+#include <csignal>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -26,6 +29,7 @@
 #include "core/error.h"
 #include "data/synth.h"
 #include "core/atomic_file.h"
+#include "core/fault_injection.h"
 #include "train/run_files.h"
 #include "train/schedule.h"
 
@@ -62,10 +66,48 @@ bool same_model(const models::ModelConfig& saved, const models::ModelConfig& wan
   return saved == wanted;
 }
 
-// Fault injection (trainer.h): ends the process as SIGKILL would at the named point.
-void crash_point(const char* point) {
-  const char* at = std::getenv("LIFTKIT_TEST_CRASH_AT");
-  if (at != nullptr && std::strcmp(at, point) == 0) ::_exit(137);
+// SIGINT / SIGTERM (trainer.h): the handler only records the signal; the loop polls it
+// after every step. SA_RESETHAND: a second signal gets the default action and kills.
+volatile std::sig_atomic_t g_stop_signal = 0;
+
+extern "C" void record_stop_signal(int signal_number) { g_stop_signal = signal_number; }
+
+class StopSignals {
+ public:
+  StopSignals() {
+    g_stop_signal = 0;
+    struct sigaction action {};
+    action.sa_handler = record_stop_signal;
+    sigemptyset(&action.sa_mask);
+    action.sa_flags = SA_RESETHAND;
+    ::sigaction(SIGINT, &action, &old_int_);
+    ::sigaction(SIGTERM, &action, &old_term_);
+  }
+  ~StopSignals() {
+    ::sigaction(SIGINT, &old_int_, nullptr);
+    ::sigaction(SIGTERM, &old_term_, nullptr);
+  }
+  StopSignals(const StopSignals&) = delete;
+  StopSignals& operator=(const StopSignals&) = delete;
+
+ private:
+  struct sigaction old_int_ {}, old_term_ {};
+};
+
+const char* signal_name(int signal_number) {
+  return signal_number == SIGINT ? "SIGINT" : signal_number == SIGTERM ? "SIGTERM" : "a signal";
+}
+
+// torch's default CPU generator, which draws the dropout masks.
+torch::Tensor torch_rng_state() {
+  auto generator = at::detail::getDefaultCPUGenerator();
+  std::lock_guard<std::mutex> lock(generator.mutex());
+  return generator.get_state();
+}
+void set_torch_rng_state(const torch::Tensor& state) {
+  auto generator = at::detail::getDefaultCPUGenerator();
+  std::lock_guard<std::mutex> lock(generator.mutex());
+  generator.set_state(state);
 }
 
 // An exclusive lock on the run directory for the lifetime of the object: flock on the
@@ -305,16 +347,27 @@ void set_learning_rate(torch::optim::Adam& optimizer, double lr) {
 struct EpochLoss {
   double sum_m = 0;     // sum over samples of the loss, metres
   int64_t samples = 0;  // output frames
+  int64_t steps = 0;    // Adam steps taken in the epoch
+  bool stopped = false;  // a stop signal ended the epoch before its last step
 };
 
-// One pass of the sampler; the caller has set lr, BN momentum, torch's seed.
+// One pass of the sampler; the caller has set lr, BN momentum, torch's seed. `resumed`
+// continues a mid-epoch checkpoint: its steps are replayed through the sampler (not
+// trained) and torch's generator is set to `rng` before the next step.
 EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer,
                       data::ChunkSampler& sampler, data::Batch& batch, torch::Device device,
-                      ProgressBar& progress, int64_t epoch) {
+                      ProgressBar& progress, int64_t epoch, const EpochLoss& resumed,
+                      const torch::Tensor& rng) {
   model->train();
   sampler.start_epoch();
-  EpochLoss loss;
-  int64_t step = 0;
+  EpochLoss loss = resumed;
+  for (int64_t i = 0; i < resumed.steps; ++i)
+    if (!sampler.next(batch))
+      throw Error(fmt::format("the mid-epoch checkpoint holds {} steps of epoch {}, which has only {}",
+                              resumed.steps, epoch + 1, i));
+  if (resumed.steps > 0) set_torch_rng_state(rng);
+  int64_t& step = loss.steps;
+  const int64_t steps_per_epoch = sampler.num_batches();
   while (sampler.next(batch)) {
     const double loss_m = train_step(model, optimizer, batch, device);
     ++step;
@@ -326,6 +379,10 @@ EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer
     loss.sum_m += loss_m * static_cast<double>(n);
     loss.samples += n;
     progress.update(step, loss.samples);
+    if (g_stop_signal != 0 && step < steps_per_epoch) {
+      loss.stopped = true;
+      break;
+    }
   }
   return loss;
 }
@@ -469,8 +526,15 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     reader.load_optimizer(optimizer);
     state.epochs_done = saved_state.epochs_done;
     state.history = saved_state.history;
+    state.steps_in_epoch = saved_state.steps_in_epoch;
+    state.epoch_loss_sum_m = saved_state.epoch_loss_sum_m;
+    state.epoch_samples = saved_state.epoch_samples;
+    state.torch_rng = saved_state.torch_rng;
     sampler.set_rng_state(saved_state.sampler_rng);
-    repair_run_files(dir, last_path, state, tc, out);
+    // A mid-epoch last.pt does not hold an epoch's final weights: nothing to publish from it
+    // (the process that wrote it repaired best.pt and epoch_NNN.pt when it started).
+    if (state.steps_in_epoch == 0) repair_run_files(dir, last_path, state, tc, out);
+    else write_run_files(dir, state.history);
   }
   core::write_text_atomically(dir + "/config.toml", config_text);
 
@@ -483,8 +547,11 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
                      test_set.total_frames(), test_set.sequences.size());
   out << fmt::format("run: {} | device {} | {} steps of {} per epoch | {}\n", dir, device.str(),
                      sampler.num_batches(), tc.batch_size,
-                     state.epochs_done > 0 ? fmt::format("resuming after epoch {}", state.epochs_done)
-                                           : std::string("fresh start"));
+                     state.steps_in_epoch > 0
+                         ? fmt::format("resuming at step {} of epoch {}", state.steps_in_epoch + 1,
+                                       state.epochs_done + 1)
+                     : state.epochs_done > 0 ? fmt::format("resuming after epoch {}", state.epochs_done)
+                                             : std::string("fresh start"));
   if (state.epochs_done >= tc.epochs)
     out << fmt::format("nothing to train: {} of {} epochs are done (raise it with --set train.epochs=N)\n",
                        state.epochs_done, tc.epochs);
@@ -493,9 +560,20 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
   double best_val = std::numeric_limits<double>::infinity();
   for (const auto& m : state.history) best_val = std::min(best_val, m.val_mpjpe_mm);
 
+  state.sampler_rng = sampler.rng_state();  // a mid-epoch checkpoint of epoch 1 needs it too
+  TrainResult result;
+  const StopSignals stop_signals;
   data::Batch batch;
   for (int64_t epoch = state.epochs_done; epoch < tc.epochs; ++epoch) {
     if (options.stop_after_epochs >= 0 && epoch >= options.stop_after_epochs) break;
+    if (g_stop_signal != 0) {  // arrived while setting up, validating or writing files
+      result.stop_signal = g_stop_signal;
+      out << fmt::format("stopped by {} before epoch {}/{}: {}\n", signal_name(g_stop_signal), epoch + 1,
+                         tc.epochs,
+                         epoch > 0 || state.steps_in_epoch > 0 ? "last.pt holds every epoch done so far"
+                                                                : "no checkpoint was written yet");
+      break;
+    }
     const auto start = Clock::now();
     const double lr = lr_at_epoch(tc, epoch), bn_momentum = bn_momentum_at_epoch(tc, epoch);
     set_learning_rate(optimizer, lr);
@@ -504,7 +582,33 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
 
     ProgressBar progress(options.progress, fmt::format("epoch {}/{}", epoch + 1, tc.epochs),
                          sampler.num_batches());
-    const EpochLoss loss = train_epoch(model, optimizer, sampler, batch, device, progress, epoch);
+    EpochLoss resumed;
+    resumed.sum_m = state.epoch_loss_sum_m;
+    resumed.samples = state.epoch_samples;
+    resumed.steps = state.steps_in_epoch;
+    const EpochLoss loss =
+        train_epoch(model, optimizer, sampler, batch, device, progress, epoch, resumed, state.torch_rng);
+    state.steps_in_epoch = 0;
+    state.epoch_loss_sum_m = 0;
+    state.epoch_samples = 0;
+    state.torch_rng = torch::Tensor();
+    if (loss.stopped) {
+      // A mid-epoch checkpoint: the sampler state stays the one this epoch started from.
+      progress.finish();
+      TrainingState partial = state;
+      partial.steps_in_epoch = loss.steps;
+      partial.epoch_loss_sum_m = loss.sum_m;
+      partial.epoch_samples = loss.samples;
+      partial.torch_rng = torch_rng_state();
+      partial.lr = lr;
+      partial.bn_momentum = bn_momentum;
+      write_checkpoint(last_path, model, optimizer, partial);
+      result.stop_signal = g_stop_signal;
+      out << fmt::format("stopped by {} after step {} of {} of epoch {}/{}: last.pt holds the run up to "
+                         "that step (a resume continues from it bit-identically)\n",
+                         signal_name(g_stop_signal), loss.steps, sampler.num_batches(), epoch + 1, tc.epochs);
+      break;
+    }
     const double train_seconds = seconds_since(start);
     progress.note(fmt::format("validating on {} frames", test_set.total_frames()));
     copy_weights(model, dense);
@@ -518,7 +622,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     m.lr = lr;
     m.bn_momentum = bn_momentum;
     m.seconds = seconds_since(start);
-    m.samples_per_s = static_cast<double>(loss.samples) / train_seconds;
+    m.samples_per_s = static_cast<double>(loss.samples - resumed.samples) / train_seconds;
     state.history.push_back(m);
     state.epochs_done = epoch + 1;
     state.lr = lr_at_epoch(tc, epoch + 1);
@@ -526,7 +630,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     state.sampler_rng = sampler.rng_state();
 
     write_checkpoint(last_path, model, optimizer, state);
-    crash_point("after_last_pt");
+    core::crash_point("after_last_pt");
     if (val_mm < best_val) {
       best_val = val_mm;
       publish_copy(last_path, dir + "/best.pt");
@@ -538,7 +642,6 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     out.flush();
   }
 
-  TrainResult result;
   result.history = state.history;
   result.model = model;
   return result;

@@ -35,6 +35,8 @@ struct TrainOptions {
 struct TrainResult {
   std::vector<EpochMetrics> history;  // every completed epoch, resumed ones included
   models::LiftingModel model{nullptr};  // the Training variant after the last epoch
+  // SIGINT or SIGTERM when one stopped training early (see train()), else 0.
+  int stop_signal = 0;
 };
 
 // Trains on `dataset` (`source` names it in messages) and writes into options.run_dir:
@@ -55,8 +57,17 @@ struct TrainResult {
 //   fingerprint ("# run: ..." comment lines); a resume with another thread count warns that
 //   the results will not be bit-identical, other changes are refused (see allow_changes).
 //
-// Fault injection for the crash-safety tests: with LIFTKIT_TEST_CRASH_AT=after_last_pt the
-// process ends with _exit(137) (as if SIGKILLed) right after an epoch's last.pt is written.
+// SIGINT / SIGTERM while training (handlers installed for the call, the previous ones
+// restored after it; a second signal kills at once): training stops after the current Adam
+// step, last.pt is written as a mid-epoch checkpoint (TrainingState::steps_in_epoch) from
+// which a resume continues bit-identically on the CPU, a line saying where it stopped is
+// written to `out`, and the result has stop_signal set. A signal during validation or the
+// epoch's file writes stops at that epoch's end instead.
+//
+// Fault injection for the crash-safety tests (core/fault_injection.h): with
+// LIFTKIT_TEST_CRASH_AT=after_last_pt the process ends with _exit(137) (as if SIGKILLed)
+// right after an epoch's last.pt is written; write:N, rename:N, link:N, fsync:N end it at a
+// file-system call of the checkpoint and run-file writers.
 TrainResult train(const RunConfig& config, const data::Dataset& dataset, const std::string& source,
                   const TrainOptions& options, std::ostream& out);
 

@@ -5,7 +5,12 @@ add_test(NAME train_eval COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DI
                                  $<TARGET_FILE:liftkit>)
 add_test(NAME experiment COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_experiment.py
                                  $<TARGET_FILE:liftkit>)
-# Work in progress (issue 9): test_run_safety.py (3 of 8 cases fail: exit codes of a refused
-# resume, a lock case) and test_hostile_data.py (never run yet) are not registered until
-# they pass; run them by hand: python3 tests/cli/test_run_safety.py build/cli/liftkit
+add_test(NAME run_safety COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_run_safety.py
+                                 $<TARGET_FILE:liftkit>)
+# Kills at every file-system call of a run (sampled), SIGINT/SIGTERM, a full disk and an
+# unwritable run directory; about a minute on 2 cores.
+add_test(NAME crash_safety COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_crash_safety.py
+                                   $<TARGET_FILE:liftkit>)
+# Work in progress (issue 9): test_hostile_data.py (never run yet) is not registered until it
+# passes; run it by hand: python3 tests/cli/test_hostile_data.py build/cli/liftkit
 add_test(NAME hostile_config COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_hostile_config.py $<TARGET_FILE:liftkit>)

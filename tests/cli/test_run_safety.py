@@ -164,12 +164,14 @@ class RunSafetyTest(ExitCodeAssertions, unittest.TestCase):
         r = liftkit("--threads", 1, "train", "--resume", run, "--set", "train.epochs=2",
                     "--stop-after", 1, cwd=self.tmp.name)
         self.assert_exit(r, 0)
-        cases = run_all({
+        # One after another: side by side, all but one would be refused by the run
+        # directory's lock (D15) before their inputs are checked.
+        cases = {name: liftkit(*args) for name, args in {
             "lr": ["--threads", 1, "train", "--resume", run, "--set", "train.lr=0.01"],
             "subjects": ["--threads", 1, "train", "--resume", run, "--subjects-train", "S9",
                          "--subjects-test", "S1"],
             "data": ["--threads", 1, "train", "--resume", run, "--data", self.other_data],
-        })
+        }.items()}
         for name, key in [("lr", "train.lr"), ("subjects", "data.subjects_train"), ("data", "data.path")]:
             with self.subTest(name):
                 self.assert_exit(cases[name], 2)
@@ -181,7 +183,10 @@ class RunSafetyTest(ExitCodeAssertions, unittest.TestCase):
         self.assert_exit(r, 2)
         self.assertIn("the data file's contents", r.stderr)
         shutil.copy(self.data, os.path.join(work, "data.h5"))
-        r = liftkit("--threads", 1, "train", "--resume", run, "--set", "train.lr=0.01", "--allow-changes")
+        # last.pt still holds train.epochs=1 (the --stop-after 1 resume above trained nothing, so
+        # wrote no checkpoint): raise it again to train the second epoch.
+        r = liftkit("--threads", 1, "train", "--resume", run, "--set", "train.lr=0.01",
+                    "--set", "train.epochs=2", "--allow-changes")
         self.assert_exit(r, 0)
         self.assertIn("warning: resuming with changes", r.stdout)
         self.assertEqual(len(metrics_rows(run)), 2)

@@ -241,5 +241,86 @@ TEST(Checkpoint, DamagedModelConfigNamesTheFile) {
   }
 }
 
+// Issue 9: the optimizer state and the run facts ("# run:" lines of the saved config: thread
+// count, data fingerprint) are covered by checksums too: a flipped byte in Adam's moments or
+// in the thread count is damage, not a resume from a silently different state.
+TEST(Checkpoint, FlippedByteInOptimizerStateOrRunFactsIsReportedAsDamage) {
+  TempDir dir("damaged_state");
+  torch::manual_seed(1);
+  auto model = models::make_model(tiny_model(), models::Variant::Training);
+  torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(1e-3).amsgrad(true));
+  step_once(model, optimizer, 3);
+  TrainingState state = sample_state(1);
+  state.config_toml += "# run: intra_op_threads = 1\n# run: data_fingerprint = synthetic\n";
+  const std::string path = dir.file("last.pt");
+  write_checkpoint(path, model, optimizer, state);
+  const std::string bytes = read_bytes(path);
+
+  // Adam's first moment of the largest parameter, found by its bytes.
+  torch::Tensor largest;
+  for (const auto& p : model->parameters())
+    if (!largest.defined() || p.numel() > largest.numel()) largest = p;
+  const auto& adam = static_cast<const torch::optim::AdamParamState&>(
+      *optimizer.state().at(c10::guts::to_string(largest.unsafeGetTensorImpl())));
+  const torch::Tensor moment = adam.exp_avg().contiguous();
+  const size_t moment_at = bytes.find(std::string(static_cast<const char*>(moment.data_ptr()), 64));
+  ASSERT_NE(moment_at, std::string::npos);
+  const size_t threads_at = bytes.find("intra_op_threads = 1");
+  ASSERT_NE(threads_at, std::string::npos);
+
+  {  // undamaged: everything loads
+    CheckpointReader reader(path);
+    auto restored = models::make_model(reader.model_config(), models::Variant::Training);
+    reader.load_model(restored);
+    torch::optim::Adam restored_optimizer(restored->parameters(), torch::optim::AdamOptions(1e-3).amsgrad(true));
+    EXPECT_EQ(data_error_of([&] { reader.load_optimizer(restored_optimizer); }), "");
+    EXPECT_EQ(data_error_of([&] { reader.state(); }), "");
+  }
+  std::string damaged = bytes;
+  damaged[moment_at + static_cast<size_t>(moment.numel() * 2)] ^= 0x40;
+  write_bytes(path, damaged);
+  {
+    CheckpointReader reader(path);
+    auto restored = models::make_model(reader.model_config(), models::Variant::Training);
+    reader.load_model(restored);
+    torch::optim::Adam restored_optimizer(restored->parameters(), torch::optim::AdamOptions(1e-3).amsgrad(true));
+    const std::string msg = data_error_of([&] { reader.load_optimizer(restored_optimizer); });
+    EXPECT_EQ(msg.rfind(path + ": the optimizer state (optimizer/...", 0), 0u) << msg;
+    EXPECT_NE(msg.find("the file is damaged"), std::string::npos) << msg;
+  }
+  damaged = bytes;
+  damaged[threads_at + 19] = '7';
+  write_bytes(path, damaged);
+  {
+    CheckpointReader reader(path);
+    const std::string msg = data_error_of([&] { reader.state(); });
+    EXPECT_EQ(msg.rfind(path + ": the training state (liftkit/...", 0), 0u) << msg;
+    EXPECT_NE(msg.find("the file is damaged"), std::string::npos) << msg;
+  }
+}
+
+// A mid-epoch checkpoint (SIGINT/SIGTERM) keeps the step, the partial loss and torch's
+// generator state exactly.
+TEST(Checkpoint, RoundTripsAMidEpochState) {
+  TempDir dir("mid_epoch");
+  auto model = models::make_model(tiny_model(), models::Variant::Training);
+  torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(1e-3));
+  TrainingState state = sample_state(1);
+  state.steps_in_epoch = 17;
+  state.epoch_loss_sum_m = 123.456789012345;
+  state.epoch_samples = 4352;
+  state.torch_rng = torch::randint(0, 256, {5056}, torch::kUInt8);
+  write_checkpoint(dir.file("last.pt"), model, optimizer, state);
+  const TrainingState back = CheckpointReader(dir.file("last.pt")).state();
+  EXPECT_EQ(back.steps_in_epoch, 17);
+  EXPECT_EQ(back.epoch_loss_sum_m, state.epoch_loss_sum_m);
+  EXPECT_EQ(back.epoch_samples, 4352);
+  ASSERT_TRUE(back.torch_rng.defined());
+  EXPECT_TRUE(torch::equal(back.torch_rng, state.torch_rng));
+  // An epoch-boundary checkpoint has none of it.
+  write_checkpoint(dir.file("last.pt"), model, optimizer, sample_state(2));
+  EXPECT_EQ(CheckpointReader(dir.file("last.pt")).state().steps_in_epoch, 0);
+}
+
 }  // namespace
 }  // namespace liftkit::train
