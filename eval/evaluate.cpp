@@ -253,7 +253,7 @@ EvalReport evaluate_checkpoint(const std::string& checkpoint_path, const data::D
   const auto& joints = model->config().joints;
   const int J = dataset.skeleton.num_joints();
   if (joints.num_joints_in != J || joints.num_joints_out != J)
-    throw Error(fmt::format("{}: the model maps {} to {} joints, but {} has {} (/skeleton); expected "
+    throw Error(fmt::format("{}: the model maps {} to {} joints, but {} has {} joints (/skeleton); expected "
                             "data with the joint layout the model was trained on",
                             checkpoint_path, joints.num_joints_in, joints.num_joints_out, source, J));
   return evaluate(model, dataset, options, source, predictions);
