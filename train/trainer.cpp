@@ -566,14 +566,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
   data::Batch batch;
   for (int64_t epoch = state.epochs_done; epoch < tc.epochs; ++epoch) {
     if (options.stop_after_epochs >= 0 && epoch >= options.stop_after_epochs) break;
-    if (g_stop_signal != 0) {  // arrived while setting up, validating or writing files
-      result.stop_signal = g_stop_signal;
-      out << fmt::format("stopped by {} before epoch {}/{}: {}\n", signal_name(g_stop_signal), epoch + 1,
-                         tc.epochs,
-                         epoch > 0 || state.steps_in_epoch > 0 ? "last.pt holds every epoch done so far"
-                                                                : "no checkpoint was written yet");
-      break;
-    }
+
     const auto start = Clock::now();
     const double lr = lr_at_epoch(tc, epoch), bn_momentum = bn_momentum_at_epoch(tc, epoch);
     set_learning_rate(optimizer, lr);
@@ -638,8 +631,17 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     if (tc.checkpoint_every > 0 && (epoch + 1) % tc.checkpoint_every == 0)
       publish_copy(last_path, dir + "/" + epoch_checkpoint_name(epoch + 1));
     write_run_files(dir, state.history);
+    // A signal that arrived while validating or writing this epoch's files stops here; one
+    // after the summary line (which a watcher may be waiting for) stops inside the next epoch.
+    const int pending_signal = g_stop_signal;
     out << epoch_summary(m, tc.epochs) << "\n";
+    if (pending_signal != 0 && epoch + 1 < tc.epochs) {
+      result.stop_signal = pending_signal;
+      out << fmt::format("stopped by {} after epoch {}/{}: last.pt holds it\n", signal_name(pending_signal),
+                         epoch + 1, tc.epochs);
+    }
     out.flush();
+    if (result.stop_signal != 0) break;
   }
 
   result.history = state.history;
