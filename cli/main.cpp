@@ -86,7 +86,7 @@ int main(int argc, char** argv) {
                 << "Run with --help for more information.\n";
       return 2;
     }
-    app.exit(e);
+    std::cerr << "error: " << e.what() << "\nRun with --help for more information.\n";
     return 2;
   }
 

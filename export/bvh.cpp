@@ -21,6 +21,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "data/text.h"
 
 namespace liftkit::exporting {
 namespace {
@@ -182,6 +183,8 @@ class Parser {
   int joint(int parent) {
     const Token name = lex_.next();
     if (name.text.empty() || name.text == "{" || name.text == "}") lex_.fail("a joint name", name);
+    if (const std::string problem = data::name_text_problem(std::string(name.text)); !problem.empty())
+      lex_.fail(name.line, "a joint name in valid UTF-8", fmt::format("'{}': {}", data::escaped(std::string(name.text)), problem));
     const auto [first, fresh] = first_line_.emplace(std::string(name.text), name.line);
     if (!fresh) {
       lex_.fail(name.line, "a unique joint name",
@@ -284,6 +287,8 @@ void validate(const BvhMotion& m) {
     const std::string which = fmt::format("joint {} '{}'", j, joint.name);
     if (joint.name.empty() || !std::all_of(joint.name.begin(), joint.name.end(), word_char))
       bad(which + ": expected a name without whitespace or braces");
+    if (const std::string problem = data::name_text_problem(joint.name); !problem.empty())
+      bad(fmt::format("joint {} '{}': {}", j, data::escaped(joint.name), problem));
     if (!names.insert(joint.name).second) bad(which + ": expected a unique name");
     if (joint.parent < -1 || joint.parent >= static_cast<int>(j)) {
       bad(fmt::format("{}: expected a parent from -1 to {} (parents precede children), found {}", which,

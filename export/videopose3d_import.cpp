@@ -22,9 +22,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Runs the embedded reader: bin -> HDF5 of the state dict. Its stderr already names the file.
+// Runs the embedded reader: bin -> HDF5 of the state dict. Its stderr already names the file;
+// Python's warnings (torch's UserWarnings about pickles) are silenced so they are not taken for it.
 void convert_with_python(const std::string& bin_path, const std::string& script, const std::string& h5_path) {
-  const core::CommandResult r = core::run_command({LIFTKIT_PYTHON, script, bin_path, h5_path});
+  const core::CommandResult r = core::run_command({LIFTKIT_PYTHON, "-W", "ignore", script, bin_path, h5_path});
   if (r.exit_code == 0) return;
   std::string err = r.err;
   while (!err.empty() && (err.back() == '\n' || err.back() == ' ')) err.pop_back();

@@ -13,6 +13,7 @@
 
 #include "core/error.h"
 #include "core/atomic_file.h"
+#include "models/checksum.h"
 
 namespace liftkit::train {
 namespace {
@@ -21,44 +22,7 @@ constexpr const char* kFormat = "liftkit-checkpoint";
 constexpr int64_t kVersion = 1;
 constexpr int64_t kHistoryColumns = 7;
 
-// The checksum of models/checkpoint.cpp's kind: 64 bits over 8-byte words (tail zero-padded),
-// each step a bijection of the state, so a change in any one word changes the result.
-class Checksum {
- public:
-  void add_bytes(const void* data, size_t bytes) {
-    const auto* p = static_cast<const unsigned char*>(data);
-    add_word(bytes);
-    for (; bytes >= 8; p += 8, bytes -= 8) {
-      uint64_t w;
-      std::memcpy(&w, p, 8);
-      add_word(w);
-    }
-    if (bytes) {
-      uint64_t w = 0;
-      std::memcpy(&w, p, bytes);
-      add_word(w);
-    }
-  }
-  void add(const std::string& s) { add_bytes(s.data(), s.size()); }
-  void add(int64_t v) { add_bytes(&v, sizeof v); }
-  void add(double v) { add_bytes(&v, sizeof v); }
-  void add(const torch::Tensor& t) {  // dtype, shape and bytes; "undefined" when empty
-    if (!t.defined()) return add(std::string("undefined"));
-    add(int64_t{static_cast<int8_t>(t.scalar_type())});
-    const std::vector<int64_t> sizes = t.sizes().vec();
-    add_bytes(sizes.data(), sizes.size() * sizeof(int64_t));
-    const torch::Tensor c = t.detach().to(torch::kCPU).contiguous();
-    add_bytes(c.data_ptr(), static_cast<size_t>(c.numel()) * c.element_size());
-  }
-  int64_t value() const { return static_cast<int64_t>(state_); }
-
- private:
-  void add_word(uint64_t w) {
-    state_ = (state_ ^ w) * 0x9E3779B97F4A7C15ull;
-    state_ = (state_ << 29) | (state_ >> 35);
-  }
-  uint64_t state_ = 0xCBF29CE484222325ull;
-};
+using models::Checksum;  // models/checksum.h
 
 int64_t state_checksum(const TrainingState& s, const torch::Tensor& history) {
   Checksum c;

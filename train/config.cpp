@@ -4,12 +4,15 @@
 #include "train/config.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <algorithm>
 #include <map>
 #include <sstream>
 
 #include "core/error.h"
+#include "data/h36m.h"
+#include "data/text.h"
 
 namespace liftkit::train {
 namespace {
@@ -183,6 +186,11 @@ RunConfig config_from_toml(const TomlDocument& doc) {
   synth.read("fps", s.fps);
   synth.finish();
   check_subjects(synth, "subjects", s.subjects, true);
+  const std::vector<std::string> known = data::h36m_subjects();
+  for (const std::string& subject : s.subjects)
+    synth.check(std::find(known.begin(), known.end(), subject) != known.end(), "subjects",
+                fmt::format("names '{}', which is not a Human3.6M subject (the synthetic subjects are {})",
+                            data::escaped(subject), fmt::join(known, ", ")));
   synth.check(s.frames >= 1, "frames", "must be >= 1, got " + std::to_string(s.frames));
   synth.check(s.noise_px >= 0.0, "noise_px", "must be >= 0");
   synth.check(s.fps > 0.0, "fps", "must be > 0");

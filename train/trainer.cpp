@@ -447,11 +447,58 @@ data::Dataset load_run_data(const DataConfig& config, const std::string& path_ov
   return data::synthesize(config.synth);
 }
 
+namespace {
+
+// A receptive field longer than every training sequence would train on windows that are
+// mostly edge padding: refused, naming the longest sequence.
+void check_receptive_field(const models::LiftingModelImpl& model, const data::SequenceSet& set,
+                           const std::string& source) {
+  int64_t longest = 0;
+  for (const data::Sequence& q : set.sequences) longest = std::max(longest, q.frames);
+  if (!set.sequences.empty() && model.receptive_field() > longest)
+    throw UsageError(fmt::format("model.filter_widths give a receptive field of {} frames, longer than every "
+                                 "training sequence of {} (the longest has {} frames); use narrower filter_widths "
+                                 "or longer sequences", model.receptive_field(), source, longest));
+}
+
+// The first line where two config texts differ, "`a` against `b`", for messages.
+std::string first_difference(const std::string& a, const std::string& b) {
+  std::istringstream sa(a), sb(b);
+  std::string la, lb;
+  while (true) {
+    const bool ga = static_cast<bool>(std::getline(sa, la)), gb = static_cast<bool>(std::getline(sb, lb));
+    if (!ga && !gb) return "";
+    if (!ga) la = "(nothing)";
+    if (!gb) lb = "(nothing)";
+    if (la != lb || !ga || !gb) return "`" + la + "` against `" + lb + "`";
+  }
+}
+
+// A last.pt copied in from another run would continue that run here and overwrite this
+// run's best.pt and metrics.csv: its saved [model], [data] and [synth] must be those of the
+// directory's config.toml ([train] may differ: a resume can extend the schedule before it
+// writes last.pt again).
+void check_checkpoint_belongs_to_run(const std::string& run_dir, const std::string& last_path,
+                                     const RunConfig& saved) {
+  const std::string toml_path = run_dir + "/config.toml";
+  if (!fs::exists(toml_path)) return;
+  RunConfig listed = config_from_toml(parse_toml(read_text(toml_path), toml_path));
+  listed.train = saved.train;
+  const std::string want = config_to_toml(listed), have = config_to_toml(saved);
+  if (want != have)
+    throw Error(fmt::format("{}: not this run's checkpoint: its model or data differ from {} ({}); was it copied "
+                            "from another run? Resume the run it came from, or start a new one with --out",
+                            last_path, toml_path, first_difference(have, want)));
+}
+
+}  // namespace
+
 RunConfig resume_config(const std::string& run_dir, const std::vector<std::string>& overrides) {
   const std::string path = run_dir + "/last.pt";
   if (!fs::exists(path)) throw Error(path + ": no checkpoint to resume from");
   CheckpointReader reader(path);
   TomlDocument doc = parse_toml(reader.state().config_toml, path + " (saved config)");
+  check_checkpoint_belongs_to_run(run_dir, path, config_from_toml(doc));
   for (const auto& o : overrides) apply_toml_override(doc, o);
   return config_from_toml(doc);
 }
@@ -489,6 +536,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
   if (sampler.num_chunks() == 0)
     throw Error(fmt::format("{}: no training frames for subjects {}", source,
                             fmt::join(config.data.subjects_train, ",")));
+  check_receptive_field(*model, train_set, source);
 
   TrainingState state;
   const int threads = torch::get_num_threads();

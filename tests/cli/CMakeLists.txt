@@ -11,6 +11,4 @@ add_test(NAME run_safety COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DI
 # unwritable run directory; about a minute on 2 cores.
 add_test(NAME crash_safety COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_crash_safety.py
                                    $<TARGET_FILE:liftkit>)
-# Work in progress (issue 9): test_hostile_data.py (never run yet) is not registered until it
-# passes; run it by hand: python3 tests/cli/test_hostile_data.py build/cli/liftkit
 add_test(NAME hostile_config COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_hostile_config.py $<TARGET_FILE:liftkit>)

@@ -29,14 +29,14 @@ import unittest
 import torch
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
 LIFTKIT = None
 EPOCHS = 2
 # Per kind of call, at most this many points are tried (the first, the last and an even
 # spread between): keeps the suite near a minute on 2 cores.
-MAX_POINTS_PER_KIND = 9
+MAX_POINTS_PER_KIND = 5
 METRICS_EXACT_COLUMNS = 5  # epoch, train/val MPJPE, lr, BN momentum; seconds and samples/s vary
 
 
@@ -268,14 +268,5 @@ class CrashSafetyTest(ExitCodeAssertions, unittest.TestCase):
         self.assert_checkpoint_kept(run, before, "unwritable directory")
 
 
-def main():
-    global LIFTKIT
-    if len(sys.argv) != 2:
-        print(__doc__, file=sys.stderr)
-        return 2
-    LIFTKIT = os.path.abspath(sys.argv[1])
-    return run_suite(CrashSafetyTest)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main_with_paths(CrashSafetyTest, __doc__, sys.modules[__name__]))

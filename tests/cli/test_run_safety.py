@@ -21,7 +21,7 @@ import tempfile
 import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
 LIFTKIT = None
@@ -207,6 +207,7 @@ class RunSafetyTest(ExitCodeAssertions, unittest.TestCase):
             "subset_inf": self.train_args(self.path("never2"), "--subset", "inf"),
             "downsample_0": self.train_args(self.path("never3"), "--downsample", 0),
             "channels": self.train_args(self.path("never4"), "--set", "model.channels=1000000000"),
+            "receptive": self.train_args(self.path("never5"), "--set", "model.filter_widths=[3,3,3,3]"),
         })
         for name in ("subset_nan", "subset_inf"):
             with self.subTest(name):
@@ -223,18 +224,14 @@ class RunSafetyTest(ExitCodeAssertions, unittest.TestCase):
         self.assertIn("channels", r.stderr)
         self.assertIn("limit", r.stderr)
         self.assertNotIn("Exception raised from", r.stderr)
-        for n in range(1, 5):
+        # 3^4 = 81 frames against sequences of 60: windows of mostly padding, refused.
+        r = cases["receptive"]
+        self.assert_exit(r, 2)
+        self.assertIn("receptive field of 81 frames, longer than every training sequence", r.stderr)
+        self.assertIn("the longest has 60 frames", r.stderr)
+        for n in range(1, 6):
             self.assertFalse(os.path.exists(os.path.join(self.path("never%d" % n), "last.pt")))
 
 
-def main():
-    global LIFTKIT
-    if len(sys.argv) != 2:
-        print(__doc__, file=sys.stderr)
-        return 2
-    LIFTKIT = os.path.abspath(sys.argv[1])
-    return run_suite(RunSafetyTest)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main_with_paths(RunSafetyTest, __doc__, sys.modules[__name__]))

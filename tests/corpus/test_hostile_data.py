@@ -26,7 +26,7 @@ import h5py
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, run_suite  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
 LIFTKIT = None
@@ -276,7 +276,4 @@ class HostileDataTest(ExitCodeAssertions, unittest.TestCase):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
-        sys.exit("usage: test_hostile_data.py LIFTKIT")
-    LIFTKIT = os.path.abspath(sys.argv[1])
-    sys.exit(run_suite(HostileDataTest))
+    sys.exit(main_with_paths(HostileDataTest, __doc__, sys.modules[__name__]))

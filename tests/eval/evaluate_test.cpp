@@ -19,6 +19,7 @@
 #include "data/synth.h"
 #include "eval/evaluate.h"
 #include "eval/predict.h"
+#include "tests/common/test_support.h"
 
 namespace liftkit::eval {
 namespace {
@@ -302,9 +303,8 @@ TEST(Evaluate, CheckpointAndSavedPredictionsOnSyntheticData) {
   torch::manual_seed(12);
   auto model = models::make_model(cfg, models::Variant::Dense);
 
-  const auto dir = std::filesystem::temp_directory_path() / "liftkit_eval_checkpoint_test";
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
+  const liftkit::testing::ScopedTempDir tmp("eval_checkpoint");
+  const std::filesystem::path dir = tmp.path();
   const auto checkpoint = (dir / "model.pt").string();
   {
     torch::serialize::OutputArchive archive;
@@ -360,11 +360,11 @@ TEST(Evaluate, CheckpointAndSavedPredictionsOnSyntheticData) {
   EXPECT_EQ(got_lines, expected_lines);
   // Anyone can recompute the metric from the file: pooled MPJPE over every frame.
   EXPECT_NEAR(recomputed_mpjpe_mm, from_checkpoint.frame_weighted().mpjpe_mm, 1e-3);
-  std::filesystem::remove_all(dir);
 }
 
 TEST(Evaluate, UnreadableCheckpointNamesTheFile) {
-  const auto path = (std::filesystem::temp_directory_path() / "liftkit_not_a_checkpoint.pt").string();
+  const liftkit::testing::ScopedTempDir tmp("eval_not_a_checkpoint");
+  const std::string path = tmp.file("not_a_checkpoint.pt");
   std::ofstream(path) << "not a torch archive";
   try {
     load_dense_model(path, torch::kCPU);

@@ -15,6 +15,7 @@
 #include "eval/accumulator.h"
 #include "eval/report.h"
 #include "data/text.h"
+#include "tests/common/test_support.h"
 
 namespace liftkit::eval {
 namespace {
@@ -287,8 +288,8 @@ TEST(Report, JsonEscapesNamesAndWritesNullForSkippedMetrics) {
   r.tta = false;
   r.groups["Odd \"name\"\\ here"] = r.groups.at("Yoga");
 
-  const auto dir = std::filesystem::temp_directory_path() / "liftkit_eval_report_test";
-  std::filesystem::create_directories(dir);
+  const liftkit::testing::ScopedTempDir tmp("eval_report");
+  const std::filesystem::path dir = tmp.path();
   const auto path = (dir / "report.json").string();
   write_json(r, path);
   // Only the report remains: the temporary file was renamed.
@@ -318,7 +319,6 @@ open(sys.argv[2], "w").write("ok")
   std::string ok;
   in >> ok;
   EXPECT_EQ(ok, "ok");
-  std::filesystem::remove_all(dir);
 }
 
 TEST(Report, WriteJsonIntoAMissingFolderThrowsNamingThePath) {

@@ -610,6 +610,8 @@ TEST(BvhReader, MalformedFilesNameTheLineAndWhatWasExpected) {
       {"empty hierarchy", "HIERARCHY\nMOTION\nFrames: 0\nFrame Time: 0.1\n", 2,
        "expected 'ROOT', found 'MOTION'"},
       {"no joint name", base_with({{6, "\tJOINT"}}), 7, "expected a joint name, found '{'"},
+      {"invalid UTF-8 in a joint name", base_with({{6, "\tJOINT Ch\xffst"}}), 6,
+       "expected a joint name in valid UTF-8, found 'Ch\\xffst': byte 2 (0xff) is not valid UTF-8"},
       {"repeated joint name", base_with({{6, "\tJOINT Hips"}}), 6,
        "expected a unique joint name, found 'Hips' again (first on line 2)"},
       {"no OFFSET", base_with({{8, ""}}), 9, "expected 'OFFSET', found 'CHANNELS'"},

@@ -139,6 +139,8 @@ TEST(Config, TypeAndRangeErrorsNameTheLine) {
       {"[data]\npath = 3\n", "data.path must be a string, got integer 3"},
       {"[synth]\nframes = 0\n", "synth.frames must be >= 1"},
       {"[synth]\nnoise_px = -1\n", "synth.noise_px must be >= 0"},
+      {"[synth]\n\nsubjects = [\"S1\", \"S99\"]\n",
+       "run.toml:3: synth.subjects names 'S99', which is not a Human3.6M subject (the synthetic subjects are S1, "},
   };
   for (const auto& c : cases) {
     const std::string m = config_error(c.text);

@@ -66,7 +66,9 @@ TEST(Trainer, CopiedWeightsGiveTheSameOutputsInBothVariants) {
   EXPECT_TRUE(torch::allclose(training->forward(x), dense->forward(x), 1e-4, 1e-5));
 }
 
-TEST(Trainer, TinyModelOverfitsAndValidationFollows) {
+// validation_mpjpe_mm is the dense model's per-epoch score; here it runs on the training set
+// itself, so this checks that the dense copy follows the overfit, not generalisation.
+TEST(Trainer, TinyModelOverfitsAndTheDenseScoreOnTheTrainingSetFollows) {
   const data::Dataset ds = testing::tiny_dataset(40);
   data::SplitOptions split;
   split.subjects = {"S1"};
