@@ -257,9 +257,16 @@ class CrashSafetyTest(ExitCodeAssertions, unittest.TestCase):
         run, before = self.stopped_after_one_epoch("readonly")
         as_root = os.geteuid() == 0
         os.chmod(run, 0o755 if as_root else 0o555)
+        binary = LIFTKIT
+        if as_root:
+            # nobody may not reach the build tree (a clone under a 0700 directory): run a copy
+            # from the test's own directory (0755; the binary links liftkit statically).
+            binary = self.path("liftkit-copy")
+            shutil.copy2(LIFTKIT, binary)
         try:
-            r = liftkit("--threads", 1, "train", "--resume", run, env=clean_env(),
-                        preexec_fn=(lambda: os.setuid(65534)) if as_root else None)
+            r = subprocess.run([binary, "--threads", "1", "train", "--resume", run], capture_output=True,
+                               text=True, timeout=300, env=clean_env(),
+                               preexec_fn=(lambda: os.setuid(65534)) if as_root else None)
         finally:
             os.chmod(run, 0o755)
         self.assert_exit(r, 1)
