@@ -8,9 +8,9 @@ set(src ${PROJECT_SOURCE_DIR})
 # Torch-free sources of the torch libraries, one object library per reader family.
 add_library(liftkit_fuzz_toml OBJECT
   ${src}/train/toml.cpp ${src}/train/toml_values.cpp ${src}/train/config.cpp ${src}/models/options.cpp)
-target_link_libraries(liftkit_fuzz_toml PUBLIC fmt::fmt tomlplusplus::tomlplusplus)
+target_link_libraries(liftkit_fuzz_toml PUBLIC liftkit_data fmt::fmt tomlplusplus::tomlplusplus)  # h36m subjects, name checks
 add_library(liftkit_fuzz_bvh OBJECT ${src}/export/bvh.cpp)
-target_link_libraries(liftkit_fuzz_bvh PUBLIC Eigen3::Eigen fmt::fmt)
+target_link_libraries(liftkit_fuzz_bvh PUBLIC liftkit_data Eigen3::Eigen fmt::fmt)  # joint-name checks (data/text.h)
 foreach(lib liftkit_fuzz_toml liftkit_fuzz_bvh)
   target_link_libraries(${lib} PUBLIC liftkit_include)
 endforeach()
