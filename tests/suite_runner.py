@@ -36,3 +36,12 @@ def main_with_paths(case_class, doc, module, names=("LIFTKIT",)):
     for name, value in zip(names, sys.argv[1:]):
         setattr(module, name, os.path.abspath(value))
     return run_suite(case_class)
+
+
+def run_side_by_side(run, cases, workers=3):
+    """{name: args} -> {name: run(*args)}, up to `workers` at a time (each liftkit process
+    spends about a second loading LibTorch, so independent runs overlap well)."""
+    import concurrent.futures
+    with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = {name: pool.submit(run, *args) for name, args in cases.items()}
+        return {name: f.result() for name, f in futures.items()}

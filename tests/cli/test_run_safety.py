@@ -9,7 +9,6 @@ then ends with _exit(137), as a SIGKILL would, right after writing an epoch's la
 Ends with "N passed, N failed".
 """
 
-import concurrent.futures
 import csv
 import fcntl
 import filecmp
@@ -21,7 +20,7 @@ import tempfile
 import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
 
 
 LIFTKIT = None
@@ -33,10 +32,7 @@ def liftkit(*args, env=None, cwd=None):
 
 
 def run_all(cases):
-    """{name: args} -> {name: CompletedProcess}, side by side."""
-    with concurrent.futures.ThreadPoolExecutor(max_workers=3) as pool:
-        futures = {name: pool.submit(liftkit, *args) for name, args in cases.items()}
-        return {name: f.result() for name, f in futures.items()}
+    return run_side_by_side(liftkit, cases)
 
 
 def metrics_rows(run_dir):

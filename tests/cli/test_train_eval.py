@@ -7,7 +7,6 @@ shared by the checks. Exit codes under test: 0 success, 1 data/runtime error, 2 
 Ends with "N passed, N failed".
 """
 
-import concurrent.futures
 import csv
 import glob
 import json
@@ -21,7 +20,7 @@ import unittest
 import xml.etree.ElementTree as ElementTree
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
 
 
 LIFTKIT = None
@@ -46,10 +45,7 @@ def liftkit(*args):
 
 
 def run_all(cases):
-    """{name: args} -> {name: CompletedProcess}, side by side: each run loads LibTorch (~1 s)."""
-    with concurrent.futures.ThreadPoolExecutor(max_workers=3) as pool:
-        futures = {name: pool.submit(liftkit, *args) for name, args in cases.items()}
-        return {name: f.result() for name, f in futures.items()}
+    return run_side_by_side(liftkit, cases)
 
 
 def read_metrics(run_dir):
