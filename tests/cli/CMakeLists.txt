@@ -12,3 +12,7 @@ add_test(NAME run_safety COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DI
 add_test(NAME crash_safety COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_crash_safety.py
                                    $<TARGET_FILE:liftkit>)
 add_test(NAME hostile_config COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_hostile_config.py $<TARGET_FILE:liftkit>)
+# Data-parallel training on loopback (--nproc 2, a torchrun-style launch, killed and hung
+# ranks, resume across N); about two minutes on 2 cores.
+add_test(NAME distributed COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_distributed.py
+                                  $<TARGET_FILE:liftkit>)
