@@ -55,8 +55,12 @@ int main(int argc, char** argv) {
   CLI::App app{"liftkit: train, evaluate and export 3D human pose lifting models"};
   app.require_subcommand(1);
   app.set_help_all_flag("--help-all", "Show help for every subcommand");
+  // A data-parallel rank (--nproc, torchrun) shares the cores with LOCAL_WORLD_SIZE - 1 others.
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  app.add_option("--threads", threads, "LibTorch intra-op threads (default: all cores)")
+  if (const char* local = std::getenv("LOCAL_WORLD_SIZE"); local != nullptr && std::atoi(local) > 1)
+    threads = std::max(1, threads / std::atoi(local));
+  app.add_option("--threads", threads,
+                 "LibTorch intra-op threads (default: all cores; each of N data-parallel ranks on a machine: 1/N)")
       ->check(CLI::Range(1, 1024));
 
   CLI::App* bench = app.add_subcommand("bench", "Benchmarks: throughput and memory");

@@ -150,9 +150,11 @@ bool ChunkSampler::next(Batch& batch) {
   if (remaining <= 0) return false;
   const int J = set_.num_joints;
   const int64_t L = options_.chunk_length, W = L + 2 * options_.pad;
-  const int64_t B = std::min(options_.batch_size, remaining);
+  const int64_t global = std::min(options_.batch_size, remaining);
+  const int64_t first = global * rank_ / world_, B = global * (rank_ + 1) / world_ - first;
   const bool with_3d = set_.has_3d();
   batch.size = B;
+  batch.global_size = global;
   batch.input_frames = W;
   batch.output_frames = L;
   batch.num_joints = J;
@@ -161,7 +163,7 @@ bool ChunkSampler::next(Batch& batch) {
 
   const std::vector<int> mirror = mirror_permutation(J, set_.joints_left, set_.joints_right);
   for (int64_t b = 0; b < B; ++b) {
-    const Chunk& chunk = chunks_[static_cast<size_t>(order_[static_cast<size_t>(cursor_ + b)])];
+    const Chunk& chunk = chunks_[static_cast<size_t>(order_[static_cast<size_t>(cursor_ + first + b)])];
     const Sequence& seq = set_.sequences[static_cast<size_t>(chunk.sequence)];
     const int* flip = chunk.flip ? mirror.data() : nullptr;
     // Input window of output frames [s, s + L): [s - pad - shift, s + L + pad - shift).
@@ -171,8 +173,14 @@ bool ChunkSampler::next(Batch& batch) {
       fill_window(batch.targets.data() + b * L * J * 3, set_.targets_3d.data() + seq.offset * J * 3,
                   seq.frames, chunk.start, L, J, 3, flip);
   }
-  cursor_ += B;
+  cursor_ += global;
   return true;
+}
+
+void ChunkSampler::set_shard(int rank, int world) {
+  LIFTKIT_ASSERT(world >= 1 && rank >= 0 && rank < world, fmt::format("shard {} of {}", rank, world));
+  rank_ = rank;
+  world_ = world;
 }
 
 std::string ChunkSampler::rng_state() const {

@@ -72,6 +72,7 @@ struct ChunkOptions {
 
 struct Batch {
   int64_t size = 0;            // chunks in this batch (the last one may be short)
+  int64_t global_size = 0;     // chunks of the whole step over every rank (= size unsharded)
   int64_t input_frames = 0;    // chunk_length + 2 * pad
   int64_t output_frames = 0;   // chunk_length
   int num_joints = 0;
@@ -90,6 +91,11 @@ class ChunkSampler {
   void start_epoch();           // reshuffles (when shuffle) and rewinds
   bool next(Batch& batch);      // false at the end of the epoch; reuses batch's buffers
 
+  // Data-parallel training: every rank draws the same shuffled batches (same seed), and
+  // next() fills only this rank's contiguous share of each, chunks
+  // [B rank / world, B (rank + 1) / world) of a batch of B. Default: rank 0 of 1.
+  void set_shard(int rank, int world);
+
   // The RNG state as text, to save in checkpoints and restore on resume.
   std::string rng_state() const;
   void set_rng_state(const std::string& state);
@@ -105,6 +111,7 @@ class ChunkSampler {
   std::vector<Chunk> chunks_;
   std::vector<int64_t> order_;
   int64_t cursor_ = 0;
+  int rank_ = 0, world_ = 1;
   std::mt19937_64 rng_;
 };
 

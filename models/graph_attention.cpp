@@ -100,7 +100,7 @@ torch::Tensor GraphAttentionModelImpl::bn_attend_relu(const torch::Tensor& rows,
   if (block < 0) return batch_norm_relu_dropout_rows(rows, bn, p, train);
   const int64_t c = opts_.channels;
   auto& attend = frame_attention->at<FrameFieldAttentionImpl>(static_cast<size_t>(block));
-  const torch::Tensor mixed = attend.forward(bn(rows).view({-1, frames, c}));  // [N, T', C]
+  const torch::Tensor mixed = attend.forward(batch_norm_rows(rows, bn).view({-1, frames, c}));  // [N, T', C]
   return relu_dropout(mixed.reshape({-1, c}), p, train);
 }
 

@@ -6,6 +6,7 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <functional>
 
 namespace liftkit::models {
 
@@ -39,6 +40,34 @@ torch::Tensor relu_dropout_seeded(const torch::Tensor& x, double p, uint64_t see
 // x: [N, C] with C = bn's num_features -> [N, C].
 torch::Tensor batch_norm_relu_dropout_rows(const torch::Tensor& x, torch::nn::BatchNorm1d& bn,
                                            double p, bool training);
+
+// ---- BatchNorm across data-parallel ranks (train.sync_bn) --------------------------
+// Sums `t` in place over every rank (an all-reduce). The trainer installs one for a
+// data-parallel run with train.sync_bn; training-mode BatchNorm then normalises with the
+// statistics of all ranks' rows, and its backward all-reduces the sums that dx needs.
+using AllReduceSum = std::function<void(torch::Tensor&)>;
+
+// The installed all-reduce, or nullptr (statistics per process, the default).
+const AllReduceSum* batch_norm_sync();
+
+// Installs `sync` for the process for the lifetime of the object (forward and backward of
+// every step run inside it); the previous one is restored after it.
+class ScopedBatchNormSync {
+ public:
+  explicit ScopedBatchNormSync(AllReduceSum sync);
+  ~ScopedBatchNormSync();
+  ScopedBatchNormSync(const ScopedBatchNormSync&) = delete;
+  ScopedBatchNormSync& operator=(const ScopedBatchNormSync&) = delete;
+
+ private:
+  AllReduceSum sync_;
+  const AllReduceSum* previous_;
+};
+
+// bn(x) for rows x [N, C], except that in training with a batch_norm_sync() installed the
+// statistics are those of every rank's rows (LibTorch ops with a differentiable
+// all-reduce: any device, any floating type) -> [N, C].
+torch::Tensor batch_norm_rows(const torch::Tensor& x, torch::nn::BatchNorm1d& bn);
 
 // ---- Graph mixing ----------------------------------------------------------------
 // out[n] = m[n] x[n] for N small graphs of V nodes with C channels each, as the attention

@@ -7,6 +7,8 @@ add_library(liftkit_train
   schedule.cpp
   adam_step.cpp
   step.cpp
+  distributed.cpp
+  launcher.cpp
   checkpoint.cpp
   run_files.cpp
   plot_svg.cpp

@@ -207,6 +207,8 @@ RunConfig config_from_toml(const TomlDocument& doc) {
   train.read("augment_flip", t.augment_flip);
   train.read("seed", t.seed);
   train.read("checkpoint_every", t.checkpoint_every);
+  train.read("sync_bn", t.sync_bn);
+  train.read("precision", t.precision);
   train.finish();
   train.check(t.epochs >= 1, "epochs", "must be >= 1, got " + std::to_string(t.epochs));
   train.check(t.batch_size >= 1, "batch_size", "must be >= 1, got " + std::to_string(t.batch_size));
@@ -217,6 +219,8 @@ RunConfig config_from_toml(const TomlDocument& doc) {
   train.check(t.bn_momentum_end > 0.0 && t.bn_momentum_end <= 1.0, "bn_momentum_end",
               "must be in (0, 1]");
   train.check(t.checkpoint_every >= 0, "checkpoint_every", "must be >= 0 (0 = never)");
+  train.check(t.precision == "fp32" || t.precision == "bf16", "precision",
+              "must be \"fp32\" or \"bf16\", got \"" + data::escaped(t.precision) + "\"");
   return cfg;
 }
 
@@ -289,6 +293,8 @@ std::string config_to_toml(const RunConfig& c) {
   line("augment_flip", boolean(c.train.augment_flip), "");
   line("seed", i64(static_cast<int64_t>(c.train.seed)), "");
   line("checkpoint_every", i64(c.train.checkpoint_every), "0 = never");
+  line("sync_bn", boolean(c.train.sync_bn), "data-parallel runs: BatchNorm statistics over the global batch");
+  line("precision", str(c.train.precision), "fp32 or bf16 (matmuls and convolutions)");
   return os.str();
 }
 

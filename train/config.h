@@ -33,6 +33,13 @@ struct TrainConfig {
   bool augment_flip = true;           // every chunk also appears mirrored
   uint64_t seed = 1234;               // weights init, shuffling, dropout
   int64_t checkpoint_every = 0;       // keep epoch_NNN.pt every N epochs; 0 = never
+  // Data-parallel runs (--nproc N): false keeps BatchNorm statistics per rank (each over
+  // its batch_size / N chunks); true all-reduces them so every rank normalises with the
+  // statistics of the whole global batch, as one process would.
+  bool sync_bn = false;
+  // "fp32", or "bf16": matmuls and convolutions in bfloat16 (oneDNN), with fp32 master
+  // weights, fp32 BatchNorm statistics and an fp32 loss.
+  std::string precision = "fp32";
 };
 
 struct RunConfig {

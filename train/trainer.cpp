@@ -24,12 +24,15 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <memory>
 #include <sstream>
+#include <cstdio>
 
 #include "core/error.h"
 #include "data/synth.h"
 #include "core/atomic_file.h"
 #include "core/fault_injection.h"
+#include "models/layers.h"
 #include "train/run_files.h"
 #include "train/schedule.h"
 
@@ -345,11 +348,59 @@ void set_learning_rate(torch::optim::Adam& optimizer, double lr) {
 }
 
 struct EpochLoss {
-  double sum_m = 0;     // sum over samples of the loss, metres
-  int64_t samples = 0;  // output frames
-  int64_t steps = 0;    // Adam steps taken in the epoch
+  double sum_m = 0;     // sum over samples of the loss, metres (all ranks)
+  int64_t samples = 0;  // output frames (all ranks)
+  int64_t steps = 0;    // sampler batches consumed in the epoch (Adam steps, and skipped ones)
   bool stopped = false;  // a stop signal ended the epoch before its last step
 };
+
+// LIFTKIT_TEST_RANK_FAULT=R:kill:S or R:hang:S (tests/cli/test_distributed.py): rank R
+// ends with _exit(137), or stops answering, at the start of its S-th step in this process.
+struct RankFault {
+  int rank = -1;
+  bool hang = false;
+  int64_t step = 0;
+  static RankFault from_environment() {
+    RankFault f;
+    const char* text = std::getenv("LIFTKIT_TEST_RANK_FAULT");
+    if (text == nullptr) return f;
+    char kind[8] = {};
+    long long step = 0;
+    if (std::sscanf(text, "%d:%7[a-z]:%lld", &f.rank, kind, &step) != 3 ||
+        (std::strcmp(kind, "kill") != 0 && std::strcmp(kind, "hang") != 0))
+      throw UsageError(std::string("LIFTKIT_TEST_RANK_FAULT=") + text + ": expected RANK:kill:STEP or RANK:hang:STEP");
+    f.hang = std::strcmp(kind, "hang") == 0;
+    f.step = step;
+    return f;
+  }
+  void at_step(int rank_now, int64_t step_now) const {
+    if (rank_now != rank || step_now != step) return;
+    if (!hang) ::_exit(137);
+    while (true) ::pause();
+  }
+};
+
+// Everything train_epoch needs to take part in a data-parallel step (all null/1 alone).
+struct Parallel {
+  ProcessGroup* group = nullptr;
+  GradientAllReduce* gradients = nullptr;
+  RankFault fault;
+  int64_t steps_run = 0;  // steps this process has started (for the fault)
+  int rank() const { return group ? group->rank() : 0; }
+  int world() const { return group ? group->size() : 1; }
+};
+
+// Sums (loss x samples, samples, stop requests) over the ranks of one step, so that every
+// rank logs the same loss and all stop after the same step.
+void reduce_step(Parallel& parallel, double& loss_sum_m, int64_t& samples, bool& stop) {
+  if (parallel.group == nullptr) return;
+  torch::Tensor t = torch::tensor({loss_sum_m, static_cast<double>(samples), stop ? 1.0 : 0.0}, torch::kDouble);
+  parallel.group->all_reduce_sum(t);
+  const double* v = t.data_ptr<double>();
+  loss_sum_m = v[0];
+  samples = static_cast<int64_t>(std::llround(v[1]));
+  stop = v[2] > 0.0;
+}
 
 // One pass of the sampler; the caller has set lr, BN momentum, torch's seed. `resumed`
 // continues a mid-epoch checkpoint: its steps are replayed through the sampler (not
@@ -357,7 +408,7 @@ struct EpochLoss {
 EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer,
                       data::ChunkSampler& sampler, data::Batch& batch, torch::Device device,
                       ProgressBar& progress, int64_t epoch, const EpochLoss& resumed,
-                      const torch::Tensor& rng) {
+                      const torch::Tensor& rng, Parallel& parallel) {
   model->train();
   sampler.start_epoch();
   EpochLoss loss = resumed;
@@ -365,21 +416,32 @@ EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer
     if (!sampler.next(batch))
       throw Error(fmt::format("the mid-epoch checkpoint holds {} steps of epoch {}, which has only {}",
                               resumed.steps, epoch + 1, i));
-  if (resumed.steps > 0) set_torch_rng_state(rng);
+  if (resumed.steps > 0 && rng.defined()) set_torch_rng_state(rng);
   int64_t& step = loss.steps;
   const int64_t steps_per_epoch = sampler.num_batches();
+  const int world = parallel.world();
   while (sampler.next(batch)) {
-    const double loss_m = train_step(model, optimizer, batch, device);
     ++step;
+    // A rank needs at least two chunks (training-mode BatchNorm): a last batch smaller than
+    // that on some rank is skipped by every rank (at most 2 x ranks - 1 chunks per epoch).
+    const bool skip = world > 1 && batch.global_size < 2 * world;
+    double loss_m = 0.0;
+    if (!skip) {
+      parallel.fault.at_step(parallel.rank(), ++parallel.steps_run);
+      loss_m = train_step(model, optimizer, batch, device, nullptr, parallel.gradients);
+    }
     if (!std::isfinite(loss_m))
       throw Error(fmt::format("epoch {} step {}: the training loss is {} although every data value is "
                               "finite and within +-1e4; lower train.lr",
                               epoch + 1, step, loss_m));
-    const int64_t n = batch.size * batch.output_frames;
-    loss.sum_m += loss_m * static_cast<double>(n);
+    int64_t n = skip ? 0 : batch.size * batch.output_frames;
+    double sum_m = loss_m * static_cast<double>(n);
+    bool stop = g_stop_signal != 0;
+    reduce_step(parallel, sum_m, n, stop);
+    loss.sum_m += sum_m;
     loss.samples += n;
     progress.update(step, loss.samples);
-    if (g_stop_signal != 0 && step < steps_per_epoch) {
+    if (stop && step < steps_per_epoch) {
       loss.stopped = true;
       break;
     }
@@ -407,7 +469,7 @@ void copy_weights(models::LiftingModel& from, models::LiftingModel& to) {
 }
 
 double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet& set,
-                           torch::Device device) {
+                           torch::Device device, ProcessGroup* group) {
   LIFTKIT_ASSERT(set.has_3d(), "validation needs 3D targets");
   torch::NoGradGuard no_grad;
   model->eval();
@@ -416,7 +478,14 @@ double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet&
   data::EvalSequence seq;
   double sum_m = 0;
   int64_t count = 0;
+  // This rank's sequences: those whose first frame falls in its share of all frames.
+  const int rank = group ? group->rank() : 0, world = group ? group->size() : 1;
+  const int64_t total = set.total_frames();
+  int64_t first_frame = 0;
   while (sequences.next(seq)) {
+    const int64_t owner = world == 1 ? 0 : first_frame * world / std::max<int64_t>(total, 1);
+    first_frame += seq.frames;
+    if (owner != rank) continue;
     // inputs: [1, T + 2 pad, J, 2] -> predicted: [1, T, J, 3]
     auto inputs = torch::from_blob(seq.inputs.data(), {1, seq.frames + 2 * pad, joints, 2}).to(device);
     auto target = torch::from_blob(const_cast<float*>(seq.targets), {1, seq.frames, joints, 3}).to(device);
@@ -424,6 +493,12 @@ double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet&
     LIFTKIT_ASSERT(predicted.sizes() == target.sizes(), "Dense output must cover every frame");
     sum_m += (predicted - target).norm(2, {-1}).sum().item<double>();
     count += seq.frames * joints;
+  }
+  if (group != nullptr) {
+    torch::Tensor t = torch::tensor({sum_m, static_cast<double>(count)}, torch::kDouble);
+    group->all_reduce_sum(t);
+    sum_m = t[0].item<double>();
+    count = static_cast<int64_t>(std::llround(t[1].item<double>()));
   }
   LIFTKIT_ASSERT(count > 0, "no validation frames");
   return 1000.0 * sum_m / static_cast<double>(count);
@@ -505,9 +580,17 @@ RunConfig resume_config(const std::string& run_dir, const std::vector<std::strin
 
 namespace {
 
+// Dropout seeds differ per rank (rank 0 keeps the single-process seed).
+uint64_t rank_seed(uint64_t seed, int rank) {
+  return rank == 0 ? seed : epoch_seed(seed ^ 0x5bd1e995ULL, -1 - static_cast<int64_t>(rank));
+}
+
 TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, const std::string& source,
                          const TrainOptions& options, std::ostream& out) {
   const TrainConfig& tc = config.train;
+  ProcessGroup* const group = options.group;
+  const int rank = group ? group->rank() : 0, world = group ? group->size() : 1;
+  const bool writer = rank == 0;  // rank 0 alone writes the run's files
   const torch::Device device = options.device;
   const std::string& dir = options.run_dir;
   const std::string last_path = dir + "/last.pt";
@@ -516,7 +599,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
                      " or choose another --out");
   const std::string config_text = config_to_toml(config);
   if (!options.resume) check_fresh_run_dir(dir, config_text);
-  remove_stale_temp_files(dir, out);
+  if (writer) remove_stale_temp_files(dir, out);
 
   // Data: sequences prepared once; batches are views of the sampler's reused buffers.
   const data::SequenceSet train_set = data::prepare_sequences(dataset, split_options(config, false), source);
@@ -533,6 +616,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
   torch::optim::Adam optimizer(model->parameters(),
                                torch::optim::AdamOptions(tc.lr).amsgrad(tc.amsgrad));
   data::ChunkSampler sampler(train_set, chunk_options(config, *model));
+  sampler.set_shard(rank, world);
   if (sampler.num_chunks() == 0)
     throw Error(fmt::format("{}: no training frames for subjects {}", source,
                             fmt::join(config.data.subjects_train, ",")));
@@ -541,7 +625,8 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
   TrainingState state;
   const int threads = torch::get_num_threads();
   state.config_toml = config_text + "\n" + run_note_line("intra_op_threads", std::to_string(threads)) +
-                      run_note_line("data_fingerprint", data_fingerprint(config.data.path));
+                      run_note_line("data_fingerprint", data_fingerprint(config.data.path)) +
+                      run_note_line("processes", std::to_string(world));
   if (options.resume) {
     CheckpointReader reader(last_path, device);
     const models::ModelConfig saved = reader.model_config();
@@ -564,6 +649,12 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
                                      last_path, list));
       out << "warning: resuming with changes (--allow-changes): " << list << "\n";
     }
+    const std::string saved_world = run_note(saved_state.config_toml, "processes");
+    if (saved_world != std::to_string(world) && !(saved_world.empty() && world == 1))
+      out << fmt::format("warning: this run was trained with {} processes and resumes with {}: it continues "
+                         "from the same global batches, but the results will not be bit-identical to an "
+                         "uninterrupted run\n",
+                         saved_world.empty() ? "1" : saved_world, world);
     const std::string saved_threads = run_note(saved_state.config_toml, "intra_op_threads");
     if (!saved_threads.empty() && saved_threads != std::to_string(threads))
       out << fmt::format("warning: this run was trained with {} intra-op threads and resumes with {}: the "
@@ -577,14 +668,35 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     state.steps_in_epoch = saved_state.steps_in_epoch;
     state.epoch_loss_sum_m = saved_state.epoch_loss_sum_m;
     state.epoch_samples = saved_state.epoch_samples;
-    state.torch_rng = saved_state.torch_rng;
+    state.torch_rng = writer ? saved_state.torch_rng : torch::Tensor();  // rank 0's dropout stream
     sampler.set_rng_state(saved_state.sampler_rng);
     // A mid-epoch last.pt does not hold an epoch's final weights: nothing to publish from it
     // (the process that wrote it repaired best.pt and epoch_NNN.pt when it started).
-    if (state.steps_in_epoch == 0) repair_run_files(dir, last_path, state, tc, out);
-    else write_run_files(dir, state.history);
+    if (!writer) {
+    } else if (state.steps_in_epoch == 0) {
+      repair_run_files(dir, last_path, state, tc, out);
+    } else {
+      write_run_files(dir, state.history);
+    }
   }
-  core::write_text_atomically(dir + "/config.toml", config_text);
+  if (writer) core::write_text_atomically(dir + "/config.toml", config_text);
+
+  // Data parallel: identical replicas to start from (rank 0's), the gradient all-reduce,
+  // and BatchNorm statistics over all ranks with train.sync_bn.
+  std::unique_ptr<GradientAllReduce> gradients;
+  std::unique_ptr<models::ScopedBatchNormSync> bn_sync;
+  Parallel parallel;
+  if (group != nullptr) {
+    torch::NoGradGuard no_grad;
+    for (auto& p : model->parameters()) group->broadcast_from_rank0(p);
+    for (auto& b : model->buffers()) group->broadcast_from_rank0(b);
+    gradients = std::make_unique<GradientAllReduce>(model->parameters(), *group);
+    if (tc.sync_bn)
+      bn_sync = std::make_unique<models::ScopedBatchNormSync>([group](torch::Tensor& t) { group->all_reduce_sum(t); });
+    parallel.group = group;
+    parallel.gradients = gradients.get();
+    parallel.fault = RankFault::from_environment();
+  }
 
   out << fmt::format("model: {} | receptive field {} frames | {} parameters | {:.4f} GFLOP per training frame\n",
                      models::describe(model_cfg), model->receptive_field(), models::count_parameters(*model),
@@ -593,7 +705,13 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
                      source, fmt::join(config.data.subjects_train, ","), train_set.total_frames(),
                      train_set.sequences.size(), fmt::join(config.data.subjects_test, ","),
                      test_set.total_frames(), test_set.sequences.size());
-  out << fmt::format("run: {} | device {} | {} steps of {} per epoch | {}\n", dir, device.str(),
+  out << fmt::format("run: {} | device {}{} | {} steps of {} per epoch | {}\n", dir, device.str(),
+                     group == nullptr ? std::string()
+                                      : fmt::format(" | {} processes ({}, {} threads each, {} MiB of gradients "
+                                                    "all-reduced per step in {} buckets{})",
+                                                    world, group->backend(), threads,
+                                                    gradients->bytes_per_step() >> 20, gradients->buckets(),
+                                                    tc.sync_bn ? ", BatchNorm synchronised" : ""),
                      sampler.num_batches(), tc.batch_size,
                      state.steps_in_epoch > 0
                          ? fmt::format("resuming at step {} of epoch {}", state.steps_in_epoch + 1,
@@ -619,16 +737,18 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     const double lr = lr_at_epoch(tc, epoch), bn_momentum = bn_momentum_at_epoch(tc, epoch);
     set_learning_rate(optimizer, lr);
     model->set_bn_momentum(bn_momentum);
-    torch::manual_seed(epoch_seed(tc.seed, epoch));
+    torch::manual_seed(epoch_seed(rank_seed(tc.seed, rank), epoch));
+    if (!writer && state.steps_in_epoch > 0)  // rank 0 restores its saved stream; the others reseed
+      torch::manual_seed(epoch_seed(rank_seed(tc.seed, rank), epoch) ^ static_cast<uint64_t>(state.steps_in_epoch));
 
-    ProgressBar progress(options.progress, fmt::format("epoch {}/{}", epoch + 1, tc.epochs),
-                         sampler.num_batches());
+    ProgressBar progress(writer ? options.progress : ProgressBar::Mode::Off,
+                         fmt::format("epoch {}/{}", epoch + 1, tc.epochs), sampler.num_batches());
     EpochLoss resumed;
     resumed.sum_m = state.epoch_loss_sum_m;
     resumed.samples = state.epoch_samples;
     resumed.steps = state.steps_in_epoch;
     const EpochLoss loss =
-        train_epoch(model, optimizer, sampler, batch, device, progress, epoch, resumed, state.torch_rng);
+        train_epoch(model, optimizer, sampler, batch, device, progress, epoch, resumed, state.torch_rng, parallel);
     state.steps_in_epoch = 0;
     state.epoch_loss_sum_m = 0;
     state.epoch_samples = 0;
@@ -643,17 +763,17 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
       partial.torch_rng = torch_rng_state();
       partial.lr = lr;
       partial.bn_momentum = bn_momentum;
-      write_checkpoint(last_path, model, optimizer, partial);
-      result.stop_signal = g_stop_signal;
+      if (writer) write_checkpoint(last_path, model, optimizer, partial);
+      result.stop_signal = g_stop_signal != 0 ? g_stop_signal : SIGTERM;  // another rank's signal
       out << fmt::format("stopped by {} after step {} of {} of epoch {}/{}: last.pt holds the run up to "
                          "that step (a resume continues from it bit-identically)\n",
-                         signal_name(g_stop_signal), loss.steps, sampler.num_batches(), epoch + 1, tc.epochs);
+                         signal_name(result.stop_signal), loss.steps, sampler.num_batches(), epoch + 1, tc.epochs);
       break;
     }
     const double train_seconds = seconds_since(start);
     progress.note(fmt::format("validating on {} frames", test_set.total_frames()));
     copy_weights(model, dense);
-    const double val_mm = validation_mpjpe_mm(dense, test_set, device);
+    const double val_mm = validation_mpjpe_mm(dense, test_set, device, group);
     progress.finish();
 
     EpochMetrics m;
@@ -670,18 +790,24 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     state.bn_momentum = bn_momentum_at_epoch(tc, epoch + 1);
     state.sampler_rng = sampler.rng_state();
 
-    write_checkpoint(last_path, model, optimizer, state);
-    core::crash_point("after_last_pt");
-    if (val_mm < best_val) {
-      best_val = val_mm;
-      publish_copy(last_path, dir + "/best.pt");
+    if (writer) {
+      write_checkpoint(last_path, model, optimizer, state);
+      core::crash_point("after_last_pt");
+      if (val_mm < best_val) publish_copy(last_path, dir + "/best.pt");
+      if (tc.checkpoint_every > 0 && (epoch + 1) % tc.checkpoint_every == 0)
+        publish_copy(last_path, dir + "/" + epoch_checkpoint_name(epoch + 1));
+      write_run_files(dir, state.history);
     }
-    if (tc.checkpoint_every > 0 && (epoch + 1) % tc.checkpoint_every == 0)
-      publish_copy(last_path, dir + "/" + epoch_checkpoint_name(epoch + 1));
-    write_run_files(dir, state.history);
+    best_val = std::min(best_val, val_mm);
     // A signal that arrived while validating or writing this epoch's files stops here; one
     // after the summary line (which a watcher may be waiting for) stops inside the next epoch.
-    const int pending_signal = g_stop_signal;
+    // Ranks agree: one rank's signal stops them all.
+    int pending_signal = g_stop_signal;
+    if (group != nullptr) {
+      torch::Tensor t = torch::tensor({static_cast<double>(pending_signal)}, torch::kDouble);
+      group->all_reduce_sum(t);
+      if (pending_signal == 0 && t.item<double>() > 0) pending_signal = SIGTERM;
+    }
     out << epoch_summary(m, tc.epochs) << "\n";
     if (pending_signal != 0 && epoch + 1 < tc.epochs) {
       result.stop_signal = pending_signal;
@@ -703,16 +829,27 @@ TrainResult train(const RunConfig& config, const data::Dataset& dataset, const s
                   const TrainOptions& options, std::ostream& out) {
   const std::string& dir = options.run_dir;
   if (dir.empty()) throw UsageError("train: no run directory given");
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw Error(dir + ": cannot create the run directory: " + ec.message());
-  const RunDirLock lock(dir);
+  const bool writer = options.group == nullptr || options.group->rank() == 0;
+  std::unique_ptr<RunDirLock> lock;
+  if (writer) {
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    if (ec) throw Error(dir + ": cannot create the run directory: " + ec.message());
+    lock = std::make_unique<RunDirLock>(dir);
+  }
+  std::ostringstream discarded;  // ranks other than 0 write nothing
   try {
-    return train_locked(config, dataset, source, options, out);
-  } catch (const c10::Error& e) {
-    // LibTorch's own message names no file or key and carries a C++ backtrace.
-    throw Error(fmt::format("{}: training failed inside LibTorch (model {}, data {}): {}", dir,
-                            config.model.family(), source, e.what_without_backtrace()));
+    try {
+      return train_locked(config, dataset, source, options, writer ? out : discarded);
+    } catch (const c10::Error& e) {
+      // LibTorch's own message names no file or key and carries a C++ backtrace.
+      throw Error(fmt::format("{}: training failed inside LibTorch (model {}, data {}): {}", dir,
+                              config.model.family(), source, e.what_without_backtrace()));
+    }
+  } catch (const std::exception& e) {
+    // The other ranks are waiting for this one: tell them why it stops.
+    if (options.group != nullptr) options.group->report_failure(e.what());
+    throw;
   }
 }
 

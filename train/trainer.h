@@ -15,6 +15,7 @@
 #include "models/model.h"
 #include "train/checkpoint.h"
 #include "train/config.h"
+#include "train/distributed.h"
 #include "train/progress.h"
 #include "train/step.h"
 
@@ -30,6 +31,11 @@ struct TrainOptions {
   // train.checkpoint_every aside, which are always allowed) that differ from the run's, and
   // a data file whose fingerprint changed. Without it such a resume is refused, naming them.
   bool allow_changes = false;
+  // Data-parallel training (train/distributed.h): this process is one rank of `group`
+  // (not owned; nullptr: a single process). Every rank calls train() with the same config;
+  // each trains on its share of every global batch; rank 0 alone writes run files and
+  // `out` (the others write nothing).
+  ProcessGroup* group = nullptr;
 };
 
 struct TrainResult {
@@ -84,9 +90,11 @@ RunConfig resume_config(const std::string& run_dir, const std::vector<std::strin
 models::ModelConfig model_config_for(const RunConfig& config, const data::Dataset& dataset);
 
 // Mean per-joint position error in mm of the Dense variant `model` (eval mode, no test-time
-// flips) over every sequence of `set`, which must have 3D.
+// flips) over every sequence of `set`, which must have 3D. With `group`, each rank
+// evaluates a contiguous share of the sequences (split by frames) and the sums are
+// all-reduced: every rank returns the same figure.
 double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet& set,
-                           torch::Device device);
+                           torch::Device device, ProcessGroup* group = nullptr);
 
 // Copies every parameter and buffer of `from` into `to` by name (the two variants share
 // names and shapes).
