@@ -29,9 +29,9 @@ namespace {
 volatile std::sig_atomic_t g_signal = 0;
 extern "C" void record_signal(int s) { g_signal = s; }
 
-// A TCP port nothing listens on now (the kernel's pick for port 0). Another process could
-// take it before rank 0 binds it; rank 0 then fails naming the address.
-int free_port() {
+}  // namespace
+
+int free_loopback_port() {
   const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
   if (fd < 0) throw Error(std::string("--nproc: cannot open a socket to pick a port: ") + std::strerror(errno));
   sockaddr_in addr{};
@@ -48,6 +48,8 @@ int free_port() {
   ::close(fd);
   return ntohs(addr.sin_port);
 }
+
+namespace {
 
 std::string describe_status(int status) {
   if (WIFEXITED(status)) return fmt::format("exited with status {}", WEXITSTATUS(status));
@@ -87,7 +89,7 @@ std::vector<std::string> own_command_line() {
 
 int launch_local_ranks(const LaunchOptions& options, std::ostream& err) {
   LIFTKIT_ASSERT(options.nproc >= 1 && !options.argv.empty(), "launch: ranks and a command line");
-  const int port = free_port();
+  const int port = free_loopback_port();
   const pid_t launcher = ::getpid();
   std::vector<std::string> args = options.argv;
   std::vector<char*> argv;

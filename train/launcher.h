@@ -24,6 +24,10 @@ struct LaunchOptions {
 // LIFTKIT_LAUNCHER_PID (so it does not launch again), and dies with this process.
 int launch_local_ranks(const LaunchOptions& options, std::ostream& err);
 
+// A loopback TCP port nothing listens on now (the kernel's pick for port 0). Another
+// process could take it before rank 0 binds it; rank 0 then fails naming the address.
+int free_loopback_port();
+
 // Whether this process was started by launch_local_ranks.
 bool launched_as_rank();
 

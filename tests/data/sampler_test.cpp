@@ -550,3 +550,47 @@ TEST(PrepareSequences, ErrorsNameTheFileAndTheProblem) {
 
 }  // namespace
 }  // namespace liftkit::data
+
+namespace liftkit::data {
+namespace {
+
+// Data-parallel shards: the ranks' shares of each batch, put side by side in rank order,
+// are exactly the unsharded batch (same chunks, same order, same flips), for batch sizes
+// that do and do not divide by the number of ranks, over two epochs of shuffling.
+TEST(ChunkSampler, ShardsTileEveryBatchInRankOrder) {
+  const SequenceSet set = encoded_set({10, 7});
+  for (const int world : {2, 3}) {
+    for (const int64_t batch_size : {5, 6, 34}) {
+      ChunkSampler whole(set, options(batch_size, 1, 2, true, true));
+      std::vector<ChunkSampler> ranks;
+      for (int r = 0; r < world; ++r) {
+        ranks.emplace_back(set, options(batch_size, 1, 2, true, true));
+        ranks.back().set_shard(r, world);
+      }
+      for (int epoch = 0; epoch < 2; ++epoch) {
+        const std::vector<Batch> expected = whole_epoch(whole);
+        std::vector<std::vector<Batch>> shards;
+        for (auto& s : ranks) shards.push_back(whole_epoch(s));
+        for (size_t b = 0; b < expected.size(); ++b) {
+          std::vector<float> inputs, targets;
+          int64_t size = 0;
+          for (int r = 0; r < world; ++r) {
+            ASSERT_EQ(shards[r].size(), expected.size());
+            const Batch& part = shards[r][b];
+            EXPECT_EQ(part.global_size, expected[b].size);
+            EXPECT_EQ(part.size, expected[b].size * (r + 1) / world - expected[b].size * r / world);
+            size += part.size;
+            inputs.insert(inputs.end(), part.inputs.begin(), part.inputs.end());
+            targets.insert(targets.end(), part.targets.begin(), part.targets.end());
+          }
+          EXPECT_EQ(size, expected[b].size);
+          EXPECT_EQ(inputs, expected[b].inputs) << "world " << world << " batch " << b;
+          EXPECT_EQ(targets, expected[b].targets) << "world " << world << " batch " << b;
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+}  // namespace liftkit::data
