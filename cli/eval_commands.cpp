@@ -14,12 +14,13 @@
 #include "data/predictions.h"
 #include "eval/evaluate.h"
 #include "eval/report.h"
+#include "models/precision.h"
 
 namespace liftkit::cli {
 namespace {
 
 struct EvalArgs {
-  std::string checkpoint, data, json;
+  std::string checkpoint, data, json, precision = "fp32";
   eval::EvalOptions options;
   bool no_tta = false;
   bool mpjpe_only = false;
@@ -53,6 +54,7 @@ void run_eval(const EvalArgs& args) {
   const auto dataset = data::read_dataset(args.data);
   eval::EvalOptions options = args.options;
   options.tta = !args.no_tta;
+  options.precision = models::parse_precision(args.precision);
   options.full_metrics = !args.mpjpe_only;
   const bool save = !options.save_predictions.empty();
   std::vector<data::PredictionRecord> records;
@@ -104,6 +106,10 @@ void register_eval_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<Com
   app->add_flag("--no-tta", args->no_tta, "Disable test-time flip augmentation");
   app->add_flag("--mpjpe-only", args->mpjpe_only, "Skip P-MPJPE, N-MPJPE and MPJVE");
   app->add_option("--device", args->options.device, "cpu, cuda or cuda:N")->capture_default_str();
+  app->add_option("--precision", args->precision,
+                  "fp32, or bf16: the forward's matmuls and convolutions in bfloat16 (metrics in fp32)")
+      ->check(CLI::IsMember({"fp32", "bf16"}))
+      ->capture_default_str();
   app->add_option("--window-frames", args->options.window_frames,
                   "Output frames per forward pass (bounds memory; results do not depend on it)")
       ->check(CLI::PositiveNumber)

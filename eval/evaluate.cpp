@@ -111,7 +111,11 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
     for (int64_t start = 0; start < T; start += options.window_frames) {
       const int64_t w = std::min(options.window_frames, T - start);
       const auto x = inputs.narrow(0, start, w + R - 1).to(device);  // [w + R - 1, J, 2]
-      const auto pred = predict_window(model, x, perm);                // [w, J, 3]
+      torch::Tensor pred;  // [w, J, 3], float32
+      {
+        models::ScopedPrecision guard(options.precision, device);  // the forward only
+        pred = predict_window(model, x, perm);
+      }
       accumulator.add(pred, targets.narrow(0, start, w));
       if (record != nullptr) {
         const auto host = pred.to(torch::kCPU, torch::kFloat32).contiguous();

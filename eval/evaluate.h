@@ -13,6 +13,7 @@
 #include "data/sampler.h"
 #include "eval/report.h"
 #include "models/model.h"
+#include "models/precision.h"
 
 namespace liftkit::eval {
 
@@ -25,6 +26,9 @@ struct EvalOptions {
   // activation memory independently of the sequence length; results do not depend on it.
   int64_t window_frames = 4096;
   std::string device = "cpu";    // evaluate_checkpoint only: "cpu", "cuda" or "cuda:N"
+  // The forward pass's matmuls and convolutions (models/precision.h); predictions are
+  // converted to float32 before scoring, and the metrics are computed in float32/double.
+  models::Precision precision = models::Precision::kFp32;
   std::string save_predictions;  // Dataset overloads only: HDF5 output path, "" for none
 };
 

@@ -46,7 +46,9 @@ torch::Tensor predict_window(models::LiftingModel& model, const torch::Tensor& i
   auto x = inputs.unsqueeze(0);  // [1, T_in, J, 2]
   const bool tta = perm.defined();
   if (tta) x = torch::cat({x, mirror_poses(x, perm)});  // [2, T_in, J, 2]
-  const auto y = model->forward(x);                      // [B, T_out, J_out, 3]
+  // float32 even when the forward ran in bf16 (models::ScopedPrecision): TTA's mean and
+  // the metrics stay in float.
+  const auto y = model->forward(x).to(torch::kFloat);    // [B, T_out, J_out, 3]
   LIFTKIT_ASSERT(y.dim() == 4 && y.size(0) == x.size(0) && y.size(1) == T_out &&
                      y.size(2) == J_out && y.size(3) == 3,
                  "model output has shape " + std::string(c10::str(y.sizes())) +

@@ -23,7 +23,8 @@ torch::Tensor mirror_poses(const torch::Tensor& poses, const torch::Tensor& perm
 // Runs `model` in its current mode; the caller sets eval mode and no-grad.
 // With perm defined the input and its mirror go through as one batch of 2 and the
 // result is (f(x) + mirror(f(mirror(x)))) / 2.
-// inputs: [T_in, J_in, 2] on the model's device -> [T_in - R + 1, J_out, 3]
+// inputs: [T_in, J_in, 2] on the model's device -> [T_in - R + 1, J_out, 3], float32 (also
+// when the forward runs in bf16 under models::ScopedPrecision)
 torch::Tensor predict_window(models::LiftingModel& model, const torch::Tensor& inputs,
                              const torch::Tensor& perm);
 

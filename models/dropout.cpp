@@ -17,37 +17,52 @@ namespace {
 
 using namespace detail;
 
-
-
-
-
-// y[i] = keep(i) ? x[i] * scale : 0, optionally after relu.
-template <typename T, bool kRelu>
-__attribute__((always_inline)) inline void masked_scale(const T* x, T* y, int64_t begin,
+// y[i] = keep(i) ? x[i] * scale : 0, optionally after relu; S the storage type (float,
+// double or bf16 bits), computed in T.
+template <typename S, bool kRelu, typename T = Compute<S>>
+__attribute__((always_inline)) inline void masked_scale(const S* x, S* y, int64_t begin,
                                                         int64_t end, uint64_t seed,
                                                         uint32_t threshold, T scale) {
   for (int64_t i = begin; i < end; ++i) {
     const T m = mask_hash(seed, static_cast<uint64_t>(i)) >= threshold ? scale : T(0);
-    const T v = kRelu ? (x[i] > T(0) ? x[i] : T(0)) : x[i];
-    y[i] = v * m;
+    const T xi = load(x[i]);
+    const T v = kRelu ? (xi > T(0) ? xi : T(0)) : xi;
+    y[i] = store<S>(v * m);
   }
 }
 
+template <typename S>
+__attribute__((always_inline)) inline void masked_scale_any(const S* x, S* y, int64_t b, int64_t e, uint64_t seed, uint32_t thr,
+                      Compute<S> scale, bool relu) {
+  if (relu) {
+    masked_scale<S, true>(x, y, b, e, seed, thr, scale);
+  } else {
+    masked_scale<S, false>(x, y, b, e, seed, thr, scale);
+  }
+}
 LIFTKIT_SIMD_CLONES void masked_scale_f(const float* x, float* y, int64_t b, int64_t e,
                                         uint64_t seed, uint32_t thr, float scale, bool relu) {
-  if (relu) {
-    masked_scale<float, true>(x, y, b, e, seed, thr, scale);
-  } else {
-    masked_scale<float, false>(x, y, b, e, seed, thr, scale);
-  }
+  masked_scale_any<float>(x, y, b, e, seed, thr, scale, relu);
+}
+LIFTKIT_SIMD_CLONES void masked_scale_bf(const Bf16Bits* x, Bf16Bits* y, int64_t b, int64_t e,
+                                         uint64_t seed, uint32_t thr, float scale, bool relu) {
+  masked_scale_any<Bf16Bits>(x, y, b, e, seed, thr, scale, relu);
 }
 LIFTKIT_SIMD_CLONES void masked_scale_d(const double* x, double* y, int64_t b, int64_t e,
                                         uint64_t seed, uint32_t thr, double scale, bool relu) {
-  if (relu) {
-    masked_scale<double, true>(x, y, b, e, seed, thr, scale);
-  } else {
-    masked_scale<double, false>(x, y, b, e, seed, thr, scale);
-  }
+  masked_scale_any<double>(x, y, b, e, seed, thr, scale, relu);
+}
+void run_masked_scale(const float* x, float* y, int64_t b, int64_t e, uint64_t seed, uint32_t thr,
+                      double scale, bool relu) {
+  masked_scale_f(x, y, b, e, seed, thr, static_cast<float>(scale), relu);
+}
+void run_masked_scale(const Bf16Bits* x, Bf16Bits* y, int64_t b, int64_t e, uint64_t seed,
+                      uint32_t thr, double scale, bool relu) {
+  masked_scale_bf(x, y, b, e, seed, thr, static_cast<float>(scale), relu);
+}
+void run_masked_scale(const double* x, double* y, int64_t b, int64_t e, uint64_t seed, uint32_t thr,
+                      double scale, bool relu) {
+  masked_scale_d(x, y, b, e, seed, thr, scale, relu);
 }
 
 LIFTKIT_SIMD_CLONES void keep_mask_u8(uint8_t* m, int64_t b, int64_t e, uint64_t seed,
@@ -57,31 +72,38 @@ LIFTKIT_SIMD_CLONES void keep_mask_u8(uint8_t* m, int64_t b, int64_t e, uint64_t
 
 // Backward of relu+dropout from its output alone: y > 0 exactly where the element
 // passed both the relu and the mask.
-template <typename T>
-void relu_dropout_grad(const T* y, const T* g, T* gx, int64_t b, int64_t e, T scale) {
-  for (int64_t i = b; i < e; ++i) gx[i] = g[i] * (y[i] > T(0) ? scale : T(0));
+template <typename S, typename T = Compute<S>>
+__attribute__((always_inline)) inline void relu_dropout_grad(const S* y, const S* g, S* gx,
+                                                             int64_t b, int64_t e, T scale) {
+  for (int64_t i = b; i < e; ++i) gx[i] = store<S>(load(g[i]) * (load(y[i]) > T(0) ? scale : T(0)));
+}
+LIFTKIT_SIMD_CLONES void relu_dropout_grad_bf(const Bf16Bits* y, const Bf16Bits* g, Bf16Bits* gx,
+                                              int64_t b, int64_t e, float scale) {
+  relu_dropout_grad<Bf16Bits>(y, g, gx, b, e, scale);
+}
+template <typename S>
+void run_relu_dropout_grad(const S* y, const S* g, S* gx, int64_t b, int64_t e, double scale) {
+  if constexpr (std::is_same_v<S, Bf16Bits>)
+    relu_dropout_grad_bf(y, g, gx, b, e, static_cast<float>(scale));
+  else
+    relu_dropout_grad<S>(y, g, gx, b, e, static_cast<S>(scale));
 }
 
-
-// out = keep-masked, scaled (and optionally relu'd) copy of x; x: any shape, CPU.
+// out = keep-masked, scaled (and optionally relu'd) copy of x; x: any shape, CPU, float,
+// double or bf16 (out in x's dtype).
 torch::Tensor apply_mask(const torch::Tensor& x_in, double p, uint64_t seed, bool relu) {
   const torch::Tensor x = x_in.contiguous();
   torch::Tensor y = torch::empty_like(x);
   const uint32_t thr = drop_threshold(p);
   const double scale = 1.0 / (1.0 - p);
-  if (x.scalar_type() == torch::kFloat) {
-    const float* xp = x.data_ptr<float>();
-    float* yp = y.data_ptr<float>();
+  dispatch_storage(x.scalar_type(), "hash dropout", [&](auto tag) {
+    using S = decltype(tag);
+    const S* xp = data_as<S>(x);
+    S* yp = data_as<S>(y);
     at::parallel_for(0, x.numel(), kGrain, [&](int64_t b, int64_t e) {
-      masked_scale_f(xp, yp, b, e, seed, thr, static_cast<float>(scale), relu);
+      run_masked_scale(xp, yp, b, e, seed, thr, scale, relu);
     });
-  } else {
-    const double* xp = x.data_ptr<double>();
-    double* yp = y.data_ptr<double>();
-    at::parallel_for(0, x.numel(), kGrain, [&](int64_t b, int64_t e) {
-      masked_scale_d(xp, yp, b, e, seed, thr, scale, relu);
-    });
-  }
+  });
   return y;
 }
 
@@ -92,12 +114,14 @@ struct DropoutFn : public torch::autograd::Function<DropoutFn> {
                                int64_t seed) {
     ctx->saved_data["p"] = p;
     ctx->saved_data["seed"] = seed;
+    ctx->saved_data["type"] = x.scalar_type();
     return apply_mask(x, p, static_cast<uint64_t>(seed), /*relu=*/false);
   }
   // The mask is regenerated from the seed: nothing of the size of x is stored.
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
     const double p = ctx->saved_data["p"].toDouble();
-    return {apply_mask(grads[0], p, seed_of(ctx->saved_data["seed"]), false), torch::Tensor(),
+    const torch::ScalarType type = ctx->saved_data["type"].toScalarType();
+    return {apply_mask(grads[0].to(type), p, seed_of(ctx->saved_data["seed"]), false), torch::Tensor(),
             torch::Tensor()};
   }
 };
@@ -112,15 +136,16 @@ struct ReluDropoutFn : public torch::autograd::Function<ReluDropoutFn> {
   }
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
     const torch::Tensor y = ctx->get_saved_variables()[0];
-    const torch::Tensor g = grads[0].contiguous();
+    const torch::Tensor g = grads[0].to(y.scalar_type()).contiguous();
     const double scale = 1.0 / (1.0 - ctx->saved_data["p"].toDouble());
     torch::Tensor gx = torch::empty_like(y);
-    AT_DISPATCH_FLOATING_TYPES(y.scalar_type(), "relu_dropout_backward", [&] {
-      const scalar_t* yp = y.data_ptr<scalar_t>();
-      const scalar_t* gp = g.data_ptr<scalar_t>();
-      scalar_t* gxp = gx.data_ptr<scalar_t>();
+    dispatch_storage(y.scalar_type(), "relu_dropout_backward", [&](auto tag) {
+      using S = decltype(tag);
+      const S* yp = data_as<S>(y);
+      const S* gp = data_as<S>(g);
+      S* gxp = data_as<S>(gx);
       at::parallel_for(0, y.numel(), kGrain, [&](int64_t b, int64_t e) {
-        relu_dropout_grad<scalar_t>(yp, gp, gxp, b, e, static_cast<scalar_t>(scale));
+        run_relu_dropout_grad<S>(yp, gp, gxp, b, e, scale);
       });
     });
     return {gx, torch::Tensor(), torch::Tensor()};

@@ -10,6 +10,8 @@
 #include <type_traits>
 #include <vector>
 
+#include "core/error.h"
+
 namespace liftkit::models {
 
 using namespace detail;
@@ -51,17 +53,18 @@ void for_rows(int64_t n, const Body& body) {
   });
 }
 
-// Per-row kernels over x [N, C]; the float versions are cloned for AVX-512/AVX2.
-template <typename T>
-__attribute__((always_inline)) inline void col_sum(const T* x, int64_t r0, int64_t r1, int64_t c,
+// Per-row kernels over x [N, C] of storage type S (float, double or bf16 bits), computed in
+// T = Compute<S>; the float and bf16 versions are cloned for AVX-512/AVX2.
+template <typename S>
+__attribute__((always_inline)) inline void col_sum(const S* x, int64_t r0, int64_t r1, int64_t c,
                                                    const double* mean, double* acc) {
   for (int64_t r = r0; r < r1; ++r) {
-    const T* xr = x + r * c;
+    const S* xr = x + r * c;
     if (mean == nullptr) {
-      for (int64_t j = 0; j < c; ++j) acc[j] += static_cast<double>(xr[j]);
+      for (int64_t j = 0; j < c; ++j) acc[j] += static_cast<double>(load(xr[j]));
     } else {
       for (int64_t j = 0; j < c; ++j) {
-        const double d = static_cast<double>(xr[j]) - mean[j];
+        const double d = static_cast<double>(load(xr[j])) - mean[j];
         acc[j] += d * d;
       }
     }
@@ -69,24 +72,24 @@ __attribute__((always_inline)) inline void col_sum(const T* x, int64_t r0, int64
 }
 
 // y = relu(x * a + b), then keep-masked and scaled when `mask`.
-template <typename T>
-__attribute__((always_inline)) inline void bn_forward(const T* x, T* y, int64_t r0, int64_t r1,
+template <typename S, typename T = Compute<S>>
+__attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t r0, int64_t r1,
                                                       int64_t c, const T* a, const T* b, bool mask,
                                                       uint64_t seed, uint32_t thr, T scale) {
   for (int64_t r = r0; r < r1; ++r) {
-    const T* xr = x + r * c;
-    T* yr = y + r * c;
+    const S* xr = x + r * c;
+    S* yr = y + r * c;
     if (!mask) {
       for (int64_t j = 0; j < c; ++j) {
-        const T z = xr[j] * a[j] + b[j];
-        yr[j] = z > T(0) ? z : T(0);
+        const T z = load(xr[j]) * a[j] + b[j];
+        yr[j] = store<S>(z > T(0) ? z : T(0));
       }
     } else {
       const uint64_t base = static_cast<uint64_t>(r * c);
       for (int64_t j = 0; j < c; ++j) {
-        const T z = xr[j] * a[j] + b[j];
+        const T z = load(xr[j]) * a[j] + b[j];
         const T m = mask_hash(seed, base + static_cast<uint64_t>(j)) >= thr ? scale : T(0);
-        yr[j] = (z > T(0) ? z : T(0)) * m;
+        yr[j] = store<S>((z > T(0) ? z : T(0)) * m);
       }
     }
   }
@@ -96,86 +99,84 @@ __attribute__((always_inline)) inline void bn_forward(const T* x, T* y, int64_t 
 // element passed ReLU and mask), xhat = (x - mean) * invstd.
 //   sums:  acc[j] += gz, acc[C + j] += gz * xhat       (dbeta, dgamma)
 //   input: dx = k * (gz - dbeta / N - xhat * dgamma / N), k = gamma * invstd
-template <typename T>
-__attribute__((always_inline)) inline void bn_backward_sums(const T* x, const T* y, const T* g,
+template <typename S, typename T = Compute<S>>
+__attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S* y, const S* g,
                                                             int64_t r0, int64_t r1, int64_t c,
                                                             const T* mean, const T* invstd, T scale,
                                                             double* acc) {
   for (int64_t r = r0; r < r1; ++r) {
-    const T *xr = x + r * c, *yr = y + r * c, *gr = g + r * c;
+    const S *xr = x + r * c, *yr = y + r * c, *gr = g + r * c;
     for (int64_t j = 0; j < c; ++j) {
-      const T gz = gr[j] * (yr[j] > T(0) ? scale : T(0));
+      const T gz = load(gr[j]) * (load(yr[j]) > T(0) ? scale : T(0));
       acc[j] += static_cast<double>(gz);
-      acc[c + j] += static_cast<double>(gz * (xr[j] - mean[j]) * invstd[j]);
+      acc[c + j] += static_cast<double>(gz * (load(xr[j]) - mean[j]) * invstd[j]);
     }
   }
 }
 
-template <typename T>
+template <typename S, typename T = Compute<S>>
 __attribute__((always_inline)) inline void bn_backward_input(
-    const T* x, const T* y, const T* g, T* dx, int64_t r0, int64_t r1, int64_t c, const T* mean,
+    const S* x, const S* y, const S* g, S* dx, int64_t r0, int64_t r1, int64_t c, const T* mean,
     const T* invstd, const T* k, const T* dbeta_n, const T* dgamma_n, T scale) {
   for (int64_t r = r0; r < r1; ++r) {
-    const T *xr = x + r * c, *yr = y + r * c, *gr = g + r * c;
-    T* dxr = dx + r * c;
+    const S *xr = x + r * c, *yr = y + r * c, *gr = g + r * c;
+    S* dxr = dx + r * c;
     for (int64_t j = 0; j < c; ++j) {
-      const T gz = gr[j] * (yr[j] > T(0) ? scale : T(0));
-      const T xhat = (xr[j] - mean[j]) * invstd[j];
-      dxr[j] = k[j] * (gz - dbeta_n[j] - xhat * dgamma_n[j]);
+      const T gz = load(gr[j]) * (load(yr[j]) > T(0) ? scale : T(0));
+      const T xhat = (load(xr[j]) - mean[j]) * invstd[j];
+      dxr[j] = store<S>(k[j] * (gz - dbeta_n[j] - xhat * dgamma_n[j]));
     }
   }
 }
 
-LIFTKIT_SIMD_CLONES void col_sum_f(const float* x, int64_t r0, int64_t r1, int64_t c,
-                                   const double* mean, double* acc) {
-  col_sum<float>(x, r0, r1, c, mean, acc);
-}
-LIFTKIT_SIMD_CLONES void bn_forward_f(const float* x, float* y, int64_t r0, int64_t r1, int64_t c,
-                                      const float* a, const float* b, bool mask, uint64_t seed,
-                                      uint32_t thr, float scale) {
-  bn_forward<float>(x, y, r0, r1, c, a, b, mask, seed, thr, scale);
-}
-LIFTKIT_SIMD_CLONES void bn_backward_sums_f(const float* x, const float* y, const float* g,
-                                            int64_t r0, int64_t r1, int64_t c, const float* mean,
-                                            const float* invstd, float scale, double* acc) {
-  bn_backward_sums<float>(x, y, g, r0, r1, c, mean, invstd, scale, acc);
-}
-LIFTKIT_SIMD_CLONES void bn_backward_input_f(const float* x, const float* y, const float* g,
-                                             float* dx, int64_t r0, int64_t r1, int64_t c,
-                                             const float* mean, const float* invstd, const float* k,
-                                             const float* dbeta_n, const float* dgamma_n,
-                                             float scale) {
-  bn_backward_input<float>(x, y, g, dx, r0, r1, c, mean, invstd, k, dbeta_n, dgamma_n, scale);
-}
+// The cloned instances: float (`_f`) and bf16 bits (`_bf`), whose parameters are float.
+#define LIFTKIT_BN_KERNELS(SUFFIX, S)                                                              \
+  LIFTKIT_SIMD_CLONES void col_sum##SUFFIX(const S* x, int64_t r0, int64_t r1, int64_t c,          \
+                                           const double* mean, double* acc) {                      \
+    col_sum<S>(x, r0, r1, c, mean, acc);                                                           \
+  }                                                                                                \
+  LIFTKIT_SIMD_CLONES void bn_forward##SUFFIX(const S* x, S* y, int64_t r0, int64_t r1, int64_t c, \
+                                              const float* a, const float* b, bool mask,           \
+                                              uint64_t seed, uint32_t thr, float scale) {          \
+    bn_forward<S>(x, y, r0, r1, c, a, b, mask, seed, thr, scale);                                  \
+  }                                                                                                \
+  LIFTKIT_SIMD_CLONES void bn_backward_sums##SUFFIX(const S* x, const S* y, const S* g, int64_t r0, \
+                                                    int64_t r1, int64_t c, const float* mean,      \
+                                                    const float* invstd, float scale,              \
+                                                    double* acc) {                                 \
+    bn_backward_sums<S>(x, y, g, r0, r1, c, mean, invstd, scale, acc);                             \
+  }                                                                                                \
+  LIFTKIT_SIMD_CLONES void bn_backward_input##SUFFIX(                                              \
+      const S* x, const S* y, const S* g, S* dx, int64_t r0, int64_t r1, int64_t c,                \
+      const float* mean, const float* invstd, const float* k, const float* dbeta_n,                \
+      const float* dgamma_n, float scale) {                                                        \
+    bn_backward_input<S>(x, y, g, dx, r0, r1, c, mean, invstd, k, dbeta_n, dgamma_n, scale);       \
+  }
+LIFTKIT_BN_KERNELS(_f, float)
+LIFTKIT_BN_KERNELS(_bf, Bf16Bits)
+#undef LIFTKIT_BN_KERNELS
 
-// Dispatch: float goes to the cloned kernels, double (tests) to the plain templates.
-template <typename T, typename... A>
-void run_col_sum(const T* x, A... a) {
-  if constexpr (std::is_same_v<T, float>)
-    col_sum_f(x, a...);
-  else
-    col_sum<T>(x, a...);
-}
-template <typename T, typename... A>
-void run_bn_forward(const T* x, A... a) {
-  if constexpr (std::is_same_v<T, float>)
-    bn_forward_f(x, a...);
-  else
-    bn_forward<T>(x, a...);
-}
-template <typename T, typename... A>
-void run_bn_backward_sums(const T* x, A... a) {
-  if constexpr (std::is_same_v<T, float>)
-    bn_backward_sums_f(x, a...);
-  else
-    bn_backward_sums<T>(x, a...);
-}
-template <typename T, typename... A>
-void run_bn_backward_input(const T* x, A... a) {
-  if constexpr (std::is_same_v<T, float>)
-    bn_backward_input_f(x, a...);
-  else
-    bn_backward_input<T>(x, a...);
+// Dispatch: float and bf16 go to the cloned kernels, double (tests) to the plain templates.
+#define LIFTKIT_BN_DISPATCH(NAME)                         \
+  template <typename S, typename... A>                    \
+  void run_##NAME(const S* x, A... a) {                   \
+    if constexpr (std::is_same_v<S, float>)               \
+      NAME##_f(x, a...);                                  \
+    else if constexpr (std::is_same_v<S, Bf16Bits>)       \
+      NAME##_bf(x, a...);                                 \
+    else                                                  \
+      NAME<S>(x, a...);                                   \
+  }
+LIFTKIT_BN_DISPATCH(col_sum)
+LIFTKIT_BN_DISPATCH(bn_forward)
+LIFTKIT_BN_DISPATCH(bn_backward_sums)
+LIFTKIT_BN_DISPATCH(bn_backward_input)
+#undef LIFTKIT_BN_DISPATCH
+
+// Sums `v` across ranks in place through the installed all-reduce.
+void all_reduce_sum_doubles(const AllReduceSum& sync, std::vector<double>& v) {
+  torch::Tensor t = torch::from_blob(v.data(), {static_cast<int64_t>(v.size())}, torch::kDouble);
+  sync(t);
 }
 
 // A copy (never a view: v is usually a local) of v[offset, offset + n) as `type`.
@@ -194,39 +195,55 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
                                double momentum, double eps, double p, int64_t seed) {
     const torch::Tensor x = x_in.contiguous();
     const int64_t n = x.size(0), c = x.size(1);
+    const AllReduceSum* sync = batch_norm_sync();
+    int64_t rows = n;  // rows the statistics cover: n, or every rank's with sync
+    // bf16 x: y is bf16 too; the statistics and every [C] vector are float.
+    const torch::ScalarType ctype = compute_type(x.scalar_type());
     torch::Tensor y = torch::empty_like(x), mean, invstd, var;
-    AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "batch_norm_relu_dropout_rows", [&] {
-      const scalar_t* xp = x.data_ptr<scalar_t>();
+    dispatch_storage(x.scalar_type(), "batch_norm_relu_dropout_rows", [&](auto tag) {
+      using S = decltype(tag);
+      using T = Compute<S>;
+      const S* xp = data_as<S>(x);
       std::vector<double> m = reduce_columns(n, c, 1, [&](int64_t r0, int64_t r1, double* acc) {
-        run_col_sum<scalar_t>(xp, r0, r1, c, static_cast<const double*>(nullptr), acc);
+        run_col_sum<S>(xp, r0, r1, c, static_cast<const double*>(nullptr), acc);
       });
-      for (auto& v : m) v /= static_cast<double>(n);
+      // train.sync_bn: the statistics of every rank's rows together (two all-reduces: the
+      // variance is taken about the global mean, as one process would).
+      if (sync) {
+        m.push_back(static_cast<double>(n));
+        all_reduce_sum_doubles(*sync, m);
+        rows = static_cast<int64_t>(std::llround(m.back()));
+        m.pop_back();
+      }
+      for (auto& v : m) v /= static_cast<double>(rows);
       std::vector<double> v = reduce_columns(n, c, 1, [&](int64_t r0, int64_t r1, double* acc) {
-        run_col_sum<scalar_t>(xp, r0, r1, c, static_cast<const double*>(m.data()), acc);
+        run_col_sum<S>(xp, r0, r1, c, static_cast<const double*>(m.data()), acc);
       });
-      for (auto& e : v) e /= static_cast<double>(n);  // biased, as BN normalises with
-      mean = to_tensor(m, 0, c, x.scalar_type());
-      var = to_tensor(v, 0, c, x.scalar_type());
+      if (sync) all_reduce_sum_doubles(*sync, v);
+      for (auto& e : v) e /= static_cast<double>(rows);  // biased, as BN normalises with
+      mean = to_tensor(m, 0, c, ctype);
+      var = to_tensor(v, 0, c, ctype);
       invstd = torch::rsqrt(var + eps);
-      const torch::Tensor a = (weight.detach() * invstd).contiguous();
-      const torch::Tensor b = (bias.detach() - mean * a).contiguous();
-      const scalar_t* ap = a.data_ptr<scalar_t>();
-      const scalar_t* bp = b.data_ptr<scalar_t>();
-      scalar_t* yp = y.data_ptr<scalar_t>();
+      const torch::Tensor a = (weight.detach().to(ctype) * invstd).contiguous();
+      const torch::Tensor b = (bias.detach().to(ctype) - mean * a).contiguous();
+      const T* ap = a.data_ptr<T>();
+      const T* bp = b.data_ptr<T>();
+      S* yp = data_as<S>(y);
       const uint32_t thr = drop_threshold(p);
-      const auto scale = static_cast<scalar_t>(1.0 / (1.0 - p));
+      const auto scale = static_cast<T>(1.0 / (1.0 - p));
       for_rows(n, [&](int64_t r0, int64_t r1) {
-        run_bn_forward<scalar_t>(xp, yp, r0, r1, c, ap, bp, p > 0.0, static_cast<uint64_t>(seed),
-                                 thr, scale);
+        run_bn_forward<S>(xp, yp, r0, r1, c, ap, bp, p > 0.0, static_cast<uint64_t>(seed), thr, scale);
       });
     });
     {
       torch::NoGradGuard no_grad;
       running_mean.mul_(1.0 - momentum).add_(mean.to(running_mean.scalar_type()), momentum);
-      const double unbiased = static_cast<double>(n) / static_cast<double>(n - 1);
+      const double unbiased = static_cast<double>(rows) / static_cast<double>(rows - 1);
       running_var.mul_(1.0 - momentum).add_(var.to(running_var.scalar_type()), momentum * unbiased);
     }
     ctx->saved_data["p"] = p;
+    ctx->saved_data["rows"] = rows;
+    ctx->saved_data["sync"] = sync != nullptr;
     ctx->save_for_backward({x, y, weight, mean, invstd});
     return y;
   }
@@ -235,29 +252,41 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
     const auto saved = ctx->get_saved_variables();
     const torch::Tensor &x = saved[0], &y = saved[1], &weight = saved[2];
     const torch::Tensor &mean = saved[3], &invstd = saved[4];
-    const torch::Tensor g = grads[0].contiguous();
     const int64_t n = x.size(0), c = x.size(1);
     const double p = ctx->saved_data["p"].toDouble();
+    const int64_t rows = ctx->saved_data["rows"].toInt();
+    // With sync_bn, dx needs the sums of every rank (the parameter gradients stay this
+    // rank's: the gradient all-reduce adds them up).
+    const AllReduceSum* sync = ctx->saved_data["sync"].toBool() ? batch_norm_sync() : nullptr;
+    LIFTKIT_ASSERT(!ctx->saved_data["sync"].toBool() || sync != nullptr,
+                   "sync_bn backward outside the data-parallel step that ran forward");
+    // g arrives in x's dtype (bf16 from a bf16 matmul's backward, else float/double).
+    const torch::ScalarType ctype = compute_type(x.scalar_type());
+    const torch::Tensor g = grads[0].to(x.scalar_type()).contiguous();
     torch::Tensor dx = torch::empty_like(x), dgamma, dbeta;
-    AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "batch_norm_relu_dropout_rows_backward", [&] {
-      const scalar_t *xp = x.data_ptr<scalar_t>(), *yp = y.data_ptr<scalar_t>();
-      const scalar_t* gp = g.data_ptr<scalar_t>();
-      const scalar_t *mp = mean.data_ptr<scalar_t>(), *ip = invstd.data_ptr<scalar_t>();
-      const auto scale = static_cast<scalar_t>(1.0 / (1.0 - p));
+    dispatch_storage(x.scalar_type(), "batch_norm_relu_dropout_rows_backward", [&](auto tag) {
+      using S = decltype(tag);
+      using T = Compute<S>;
+      const S *xp = data_as<S>(x), *yp = data_as<S>(y);
+      const S* gp = data_as<S>(g);
+      const T *mp = mean.data_ptr<T>(), *ip = invstd.data_ptr<T>();
+      const auto scale = static_cast<T>(1.0 / (1.0 - p));
       const std::vector<double> sums =
           reduce_columns(n, c, 2, [&](int64_t r0, int64_t r1, double* acc) {
-            run_bn_backward_sums<scalar_t>(xp, yp, gp, r0, r1, c, mp, ip, scale, acc);
+            run_bn_backward_sums<S>(xp, yp, gp, r0, r1, c, mp, ip, scale, acc);
           });
-      dbeta = to_tensor(sums, 0, c, x.scalar_type());
-      dgamma = to_tensor(sums, c, c, x.scalar_type());
-      const torch::Tensor k = (weight.detach() * invstd).contiguous();
-      const torch::Tensor dbeta_n = dbeta / static_cast<double>(n);
-      const torch::Tensor dgamma_n = dgamma / static_cast<double>(n);
-      const scalar_t* kp = k.data_ptr<scalar_t>();
-      const scalar_t *dbp = dbeta_n.data_ptr<scalar_t>(), *dgp = dgamma_n.data_ptr<scalar_t>();
-      scalar_t* dxp = dx.data_ptr<scalar_t>();
+      dbeta = to_tensor(sums, 0, c, weight.scalar_type());
+      dgamma = to_tensor(sums, c, c, weight.scalar_type());
+      std::vector<double> all = sums;
+      if (sync) all_reduce_sum_doubles(*sync, all);
+      const torch::Tensor k = (weight.detach().to(ctype) * invstd).contiguous();
+      const torch::Tensor dbeta_n = to_tensor(all, 0, c, ctype) / static_cast<double>(rows);
+      const torch::Tensor dgamma_n = to_tensor(all, c, c, ctype) / static_cast<double>(rows);
+      const T* kp = k.data_ptr<T>();
+      const T *dbp = dbeta_n.data_ptr<T>(), *dgp = dgamma_n.data_ptr<T>();
+      S* dxp = data_as<S>(dx);
       for_rows(n, [&](int64_t r0, int64_t r1) {
-        run_bn_backward_input<scalar_t>(xp, yp, gp, dxp, r0, r1, c, mp, ip, kp, dbp, dgp, scale);
+        run_bn_backward_input<S>(xp, yp, gp, dxp, r0, r1, c, mp, ip, kp, dbp, dgp, scale);
       });
     });
     return {dx,
@@ -282,8 +311,8 @@ torch::Tensor batch_norm_relu_dropout_rows(const torch::Tensor& x, torch::nn::Ba
               x.sizes());
   const bool fused = bn->is_training() && fast_path(x) && bn->options.affine() &&
                      bn->options.track_running_stats() &&
-                     x.scalar_type() == bn->weight.scalar_type();
-  if (!fused) return relu_dropout(bn(x), p, training);
+                     compute_type(x.scalar_type()) == bn->weight.scalar_type();
+  if (!fused) return relu_dropout(batch_norm_rows(x, bn), p, training);
   TORCH_CHECK(x.size(0) > 1,
               "batch_norm_relu_dropout_rows: training-mode batch norm needs "
               "more than one row");

@@ -10,6 +10,7 @@
 #include "core/error.h"
 #include "models/graph_attention.h"
 #include "models/layers.h"
+#include "models/precision.h"
 
 namespace liftkit::models {
 namespace {
@@ -75,9 +76,12 @@ GraphConvImpl::GraphConvImpl(int64_t in, int64_t out, const ModelConfig& cfg)
   if (o.skeleton) adjacency = register_buffer("adjacency", skeleton_adjacency(cfg.joints.parents));
 }
 
-torch::Tensor graph_conv_mixing(const torch::Tensor& z, const torch::Tensor& intrinsic, const torch::Tensor& a,
+torch::Tensor graph_conv_mixing(const torch::Tensor& z_in, const torch::Tensor& intrinsic, const torch::Tensor& a,
                                 const torch::Tensor& adjacency, double negative_slope) {
-  TORCH_CHECK(z.dim() == 3, "graph conv: expected z [F, J, C], got ", z.sizes());
+  TORCH_CHECK(z_in.dim() == 3, "graph conv: expected z [F, J, C], got ", z_in.sizes());
+  // bf16 runs: the logits and the softmax in float32 (models/precision.h).
+  ScopedFullPrecision fp32;
+  const torch::Tensor z = full_precision(z_in);
   const int64_t j = z.size(1);
   torch::Tensor logits;  // [F, J, J] or [J, J]
   auto add = [&](const torch::Tensor& t) { logits = logits.defined() ? logits + t : t; };

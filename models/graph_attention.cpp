@@ -7,6 +7,7 @@
 
 #include "core/error.h"
 #include "models/layers.h"
+#include "models/precision.h"
 
 namespace liftkit::models {
 namespace {
@@ -58,9 +59,12 @@ FrameFieldAttentionImpl::FrameFieldAttentionImpl(int64_t frames, int64_t channel
   }
 }
 
-torch::Tensor frame_field_mixing(const torch::Tensor& x, const torch::Tensor& intrinsic,
+torch::Tensor frame_field_mixing(const torch::Tensor& x_in, const torch::Tensor& intrinsic,
                                  const torch::Tensor& a, double negative_slope) {
   TORCH_CHECK(intrinsic.defined() || a.defined(), "frame-field attention: no term is on");
+  // bf16 runs: the logits and the softmax in float32 (models/precision.h).
+  ScopedFullPrecision fp32;
+  const torch::Tensor x = full_precision(x_in);
   if (!a.defined()) return torch::softmax(intrinsic, -1);  // [T', T']
   torch::Tensor m = torch::softmax(pair_attention_logits(x, a, negative_slope), -1);  // Atten
   if (intrinsic.defined()) m = torch::softmax(m * intrinsic, -1);  // [N, T', T']

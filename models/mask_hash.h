@@ -4,6 +4,8 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstring>
+#include <type_traits>
 
 #include <torch/torch.h>
 
@@ -47,10 +49,71 @@ inline uint32_t drop_threshold(double p) {
 #define LIFTKIT_SIMD_CLONES
 #endif
 
-// The hand-written kernels cover CPU float and double; anything else takes ATen's path.
+// The hand-written kernels cover CPU float, double and bfloat16 (train.precision = bf16:
+// read and written as bf16, computed in float); anything else takes ATen's path.
 inline bool fast_path(const torch::Tensor& x) {
-  return x.device().is_cpu() &&
-         (x.scalar_type() == torch::kFloat || x.scalar_type() == torch::kDouble);
+  return x.device().is_cpu() && (x.scalar_type() == torch::kFloat || x.scalar_type() == torch::kDouble ||
+                                 x.scalar_type() == torch::kBFloat16);
+}
+
+// ---- bfloat16 storage -------------------------------------------------------------
+// The kernels see bf16 as its raw bits (uint16_t) and convert with integer operations that
+// GCC vectorises (c10::BFloat16's conversions do not vectorise). Storage type S, compute
+// type Compute<S>: float for bf16, S itself for float and double.
+using Bf16Bits = uint16_t;
+template <typename S>
+struct ComputeOf {
+  using type = S;
+};
+template <>
+struct ComputeOf<Bf16Bits> {
+  using type = float;
+};
+template <typename S>
+using Compute = typename ComputeOf<S>::type;
+
+__attribute__((always_inline)) inline float load(Bf16Bits h) {
+  const uint32_t u = static_cast<uint32_t>(h) << 16;
+  float f;
+  std::memcpy(&f, &u, sizeof f);
+  return f;
+}
+__attribute__((always_inline)) inline float load(float f) { return f; }
+__attribute__((always_inline)) inline double load(double d) { return d; }
+
+// Round to nearest even, as c10::BFloat16 does; NaN stays a (quiet) NaN.
+__attribute__((always_inline)) inline Bf16Bits to_bf16(float f) {
+  uint32_t u;
+  std::memcpy(&u, &f, sizeof u);
+  const uint32_t rounded = (u + 0x7FFFu + ((u >> 16) & 1u)) >> 16;
+  return static_cast<Bf16Bits>((u & 0x7FFFFFFFu) > 0x7F800000u ? (u >> 16) | 0x40u : rounded);
+}
+template <typename S>
+__attribute__((always_inline)) inline S store(Compute<S> v) {
+  if constexpr (std::is_same_v<S, Bf16Bits>)
+    return to_bf16(v);
+  else
+    return v;
+}
+
+// Calls body(S{}) with the storage type of `type`: float, double or Bf16Bits.
+template <typename Body>
+void dispatch_storage(torch::ScalarType type, const char* what, const Body& body) {
+  switch (type) {
+    case torch::kFloat: body(float{}); break;
+    case torch::kDouble: body(double{}); break;
+    case torch::kBFloat16: body(Bf16Bits{}); break;
+    default: TORCH_CHECK(false, what, ": expected float, double or bfloat16, got ", type);
+  }
+}
+// t's data as storage type S (the caller has dispatched on t's dtype).
+template <typename S>
+S* data_as(const torch::Tensor& t) {
+  return static_cast<S*>(t.data_ptr());
+}
+// The dtype the kernels compute (and keep parameters-sized results) in for storage `type`.
+inline torch::ScalarType compute_type(torch::ScalarType type) {
+  return type == torch::kBFloat16 ? torch::kFloat : type;
 }
 
 // The seed travels through IValue as int64; the bits are what matter.

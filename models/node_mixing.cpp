@@ -153,7 +153,17 @@ torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x) {
   TORCH_CHECK((m.dim() == 2 && m.size(0) == v && m.size(1) == v) ||
                   (m.dim() == 3 && m.size(0) == n && m.size(1) == v && m.size(2) == v),
               "mix_nodes: m must be [", v, ", ", v, "] or [", n, ", ", v, ", ", v, "], got ", m.sizes());
-  const bool kernel = x.device().is_cpu() && m.device().is_cpu() && x.scalar_type() == m.scalar_type() &&
+  const bool cpu = x.device().is_cpu() && m.device().is_cpu();
+  // bf16 (train.precision = bf16): the float kernel after a cast of the bf16 operand(s),
+  // against ATen's per-graph bf16 matmuls (where autocast would send matmul). The result
+  // stays float32: the BatchNorm that follows in both attention families normalises
+  // features that the (near-uniform) mixing has made alike across nodes, and bf16 rounding
+  // of its input would be most of what it sees of their differences.
+  if (cpu && (x.scalar_type() == torch::kBFloat16 || m.scalar_type() == torch::kBFloat16) &&
+      (x.scalar_type() == torch::kBFloat16 || x.scalar_type() == torch::kFloat) &&
+      (m.scalar_type() == torch::kBFloat16 || m.scalar_type() == torch::kFloat))
+    return MixNodesFn::apply(m.to(torch::kFloat).contiguous(), x.to(torch::kFloat).contiguous());
+  const bool kernel = cpu && x.scalar_type() == m.scalar_type() &&
                       (x.scalar_type() == torch::kFloat || x.scalar_type() == torch::kDouble);
   if (!kernel) return torch::matmul(m, x);  // CUDA and other dtypes: ATen's batched matmul
   return MixNodesFn::apply(m.contiguous(), x.contiguous());

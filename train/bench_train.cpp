@@ -7,39 +7,78 @@
 
 #include <algorithm>
 #include <chrono>
+#include <memory>
 #include <vector>
 
 #include "core/bench_stats.h"
 #include "core/error.h"
 #include "data/sampler.h"
+#include "models/precision.h"
 #include "train/step.h"
 #include "train/trainer.h"
 
 namespace liftkit::train {
 
-BenchTrainResult bench_train(const RunConfig& config, const data::Dataset& dataset,
+namespace {
+
+// One precision's model, optimizer and per-step readings.
+struct Lane {
+  explicit Lane(models::Precision p) : precision(p) {}
+  models::Precision precision;
+  models::LiftingModel model{nullptr};
+  std::unique_ptr<torch::optim::Adam> optimizer;
+  std::vector<double> step_ms, forward_ms, backward_ms, optimizer_ms, rate;
+};
+
+BenchTrainResult summarise(const Lane& lane, const std::vector<double>& sampler_ms, int64_t batch_size,
+                           double flops) {
+  BenchTrainResult r;
+  r.precision = models::precision_name(lane.precision);
+  r.batch_size = batch_size;
+  r.samples_per_s = core::median(lane.rate);
+  r.step_ms = core::median(lane.step_ms);
+  r.sampler_ms = core::median(sampler_ms);
+  r.forward_ms = core::median(lane.forward_ms);
+  r.backward_ms = core::median(lane.backward_ms);
+  r.optimizer_ms = core::median(lane.optimizer_ms);
+  r.gflop_per_s = 3.0 * flops * r.samples_per_s * 1e-9;
+  r.peak_rss_mib = core::proc_status_mib("VmHWM");
+  return r;
+}
+
+}  // namespace
+
+BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& dataset,
                              const std::string& source, const BenchTrainOptions& options,
                              std::ostream& out) {
   if (options.batches < 1) throw UsageError("bench train: --batches must be >= 1");
   if (options.warmup < 0) throw UsageError("bench train: --warmup must be >= 0");
   const torch::Device device = options.device;
   const data::SequenceSet set = data::prepare_sequences(dataset, split_options(config, false), source);
+  const models::Precision precision = models::parse_precision(config.train.precision);
 
   const models::ModelConfig model_cfg = model_config_for(config, dataset);
-  torch::manual_seed(config.train.seed);
-  models::LiftingModel model = models::make_model(model_cfg, models::Variant::Training);
-  model->to(device);
-  model->train();
-  model->set_bn_momentum(config.train.bn_momentum_start);
-  torch::optim::Adam optimizer(model->parameters(),
-                               torch::optim::AdamOptions(config.train.lr).amsgrad(config.train.amsgrad));
+  // bf16 runs an fp32 lane beside it: the same initial weights, the same batches.
+  std::vector<Lane> lanes;
+  if (precision != models::Precision::kFp32) lanes.emplace_back(models::Precision::kFp32);
+  lanes.emplace_back(precision);
+  for (Lane& lane : lanes) {
+    torch::manual_seed(config.train.seed);
+    lane.model = models::make_model(model_cfg, models::Variant::Training);
+    lane.model->to(device);
+    lane.model->train();
+    lane.model->set_bn_momentum(config.train.bn_momentum_start);
+    lane.optimizer = std::make_unique<torch::optim::Adam>(
+        lane.model->parameters(), torch::optim::AdamOptions(config.train.lr).amsgrad(config.train.amsgrad));
+  }
+  const models::LiftingModel& model = lanes.back().model;
   data::ChunkSampler sampler(set, chunk_options(config, *model));
   if (sampler.num_chunks() == 0) throw Error(source + ": no training frames");
   sampler.start_epoch();
 
   using Clock = std::chrono::steady_clock;
   data::Batch batch;
-  std::vector<double> step_ms, sampler_ms, forward_ms, backward_ms, optimizer_ms, rate;
+  std::vector<double> sampler_ms;
   for (int64_t i = 0; i < options.warmup + options.batches; ++i) {
     const auto t0 = Clock::now();
     if (!sampler.next(batch)) {  // wrap around: a new epoch
@@ -47,44 +86,56 @@ BenchTrainResult bench_train(const RunConfig& config, const data::Dataset& datas
       sampler.next(batch);
     }
     const double sample_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-    StepTimes t;
-    train_step(model, optimizer, batch, device, &t);
-    if (i < options.warmup) continue;
-    const double total_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-    step_ms.push_back(total_ms);
-    sampler_ms.push_back(sample_ms);
-    forward_ms.push_back(t.forward_ms);
-    backward_ms.push_back(t.backward_ms);
-    optimizer_ms.push_back(t.optimizer_ms);
-    rate.push_back(static_cast<double>(batch.size * batch.output_frames) / (total_ms * 1e-3));
+    if (i >= options.warmup) sampler_ms.push_back(sample_ms);
+    for (size_t k = 0; k < lanes.size(); ++k) {
+      Lane& lane = lanes[(k + static_cast<size_t>(i)) % lanes.size()];  // alternate who goes first
+      const auto s0 = Clock::now();
+      StepTimes t;
+      train_step(lane.model, *lane.optimizer, batch, device, &t, /*gradients=*/nullptr, lane.precision);
+      if (i < options.warmup) continue;
+      // A step's time includes the sampler's, as a training run's does.
+      const double total_ms =
+          sample_ms + std::chrono::duration<double, std::milli>(Clock::now() - s0).count();
+      lane.step_ms.push_back(total_ms);
+      lane.forward_ms.push_back(t.forward_ms);
+      lane.backward_ms.push_back(t.backward_ms);
+      lane.optimizer_ms.push_back(t.optimizer_ms);
+      lane.rate.push_back(static_cast<double>(batch.size * batch.output_frames) / (total_ms * 1e-3));
+    }
   }
 
-  BenchTrainResult r;
-  r.batch_size = config.train.batch_size;
-  r.samples_per_s = core::median(rate);
-  r.step_ms = core::median(step_ms);
-  r.sampler_ms = core::median(sampler_ms);
-  r.forward_ms = core::median(forward_ms);
-  r.backward_ms = core::median(backward_ms);
-  r.optimizer_ms = core::median(optimizer_ms);
   const double flops = models::training_flops_per_frame(model_cfg);
-  r.gflop_per_s = 3.0 * flops * r.samples_per_s * 1e-9;
-  r.peak_rss_mib = core::proc_status_mib("VmHWM");
+  BenchTrainReport report;
+  report.result = summarise(lanes.back(), sampler_ms, config.train.batch_size, flops);
+  if (lanes.size() > 1) {
+    report.fp32 = summarise(lanes.front(), sampler_ms, config.train.batch_size, flops);
+    report.speedup = report.result.samples_per_s / report.fp32->samples_per_s;
+  }
 
   out << fmt::format("model: {}, receptive field {}, {} parameters\n", models::describe(model_cfg),
                      model->receptive_field(), models::count_parameters(*model));
   out << fmt::format("data: {} ({} training frames); batch {} output frames; device {}; {} threads\n",
                      source, set.total_frames(), config.train.batch_size, device.str(),
                      at::get_num_threads());
-  out << fmt::format("steps: {} warm-up + {} timed\n", options.warmup, options.batches);
-  out << fmt::format("samples/s (median step): {:.0f}\n", r.samples_per_s);
-  out << fmt::format(
-      "step: {:.1f} ms = sampler {:.1f} + forward {:.1f} + backward {:.1f} + optimizer {:.1f} (medians)\n",
-      r.step_ms, r.sampler_ms, r.forward_ms, r.backward_ms, r.optimizer_ms);
-  out << fmt::format("achieved: {:.1f} GFLOP/s (3 x {:.4f} GFLOP per frame forward)\n", r.gflop_per_s,
-                     flops * 1e-9);
-  out << fmt::format("peak memory (VmHWM): {:.0f} MiB\n", r.peak_rss_mib);
-  return r;
+  out << fmt::format("steps: {} warm-up + {} timed{}\n", options.warmup, options.batches,
+                     report.fp32 ? " per precision, fp32 and bf16 interleaved on the same batches" : "");
+  auto print = [&](const BenchTrainResult& r, const char* prefix) {
+    out << fmt::format("{}samples/s (median step): {:.0f}\n", prefix, r.samples_per_s);
+    out << fmt::format(
+        "{}step: {:.1f} ms = sampler {:.1f} + forward {:.1f} + backward {:.1f} + optimizer {:.1f} (medians)\n",
+        prefix, r.step_ms, r.sampler_ms, r.forward_ms, r.backward_ms, r.optimizer_ms);
+    out << fmt::format("{}achieved: {:.1f} GFLOP/s (3 x {:.4f} GFLOP per frame forward)\n", prefix,
+                       r.gflop_per_s, flops * 1e-9);
+  };
+  if (report.fp32) {
+    print(*report.fp32, "fp32 ");
+    print(report.result, "bf16 ");
+    out << fmt::format("bf16 / fp32 samples/s: {:.2f}x\n", report.speedup);
+  } else {
+    print(report.result, "");
+  }
+  out << fmt::format("peak memory (VmHWM): {:.0f} MiB\n", report.result.peak_rss_mib);
+  return report;
 }
 
 }  // namespace liftkit::train

@@ -1,8 +1,10 @@
 // Training-step throughput (`liftkit bench train`): times whole steps (sampler + forward +
-// backward + Adam) and each phase, after a warm-up, on a config's model and data.
+// backward + Adam) and each phase, after a warm-up, on a config's model and data; with
+// train.precision = "bf16", bf16 against fp32 in one run.
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <ostream>
 #include <string>
 
@@ -19,7 +21,9 @@ struct BenchTrainOptions {
   torch::Device device = torch::kCPU;
 };
 
+// One precision's figures.
 struct BenchTrainResult {
+  std::string precision = "fp32";   // train.precision of these steps
   int64_t batch_size = 0;           // output frames per step
   double samples_per_s = 0;         // median over timed steps
   double step_ms = 0;               // median step time
@@ -28,8 +32,17 @@ struct BenchTrainResult {
   double peak_rss_mib = 0;          // VmHWM of this process
 };
 
+// With train.precision = "bf16", fp32 and bf16 side by side: two identically initialised
+// models take the same batches, their timed steps interleaved (order alternating) so that
+// background load affects both alike.
+struct BenchTrainReport {
+  BenchTrainResult result;                // the config's precision
+  std::optional<BenchTrainResult> fp32;   // bf16 runs only: the fp32 steps beside it
+  double speedup = 1;                     // result.samples_per_s / fp32->samples_per_s
+};
+
 // Runs the benchmark and prints a small report to `out`.
-BenchTrainResult bench_train(const RunConfig& config, const data::Dataset& dataset,
+BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& dataset,
                              const std::string& source, const BenchTrainOptions& options,
                              std::ostream& out);
 

@@ -4,7 +4,9 @@
 #include <chrono>
 
 #include "core/error.h"
+#include "models/precision.h"
 #include "train/adam_step.h"
+#include "train/distributed.h"
 
 namespace liftkit::train {
 
@@ -39,7 +41,8 @@ torch::Tensor mpjpe_loss(const torch::Tensor& predicted, const torch::Tensor& ta
 }
 
 double train_step(models::LiftingModel& model, torch::optim::Adam& optimizer, data::Batch& batch,
-                  torch::Device device, StepTimes* times) {
+                  torch::Device device, StepTimes* times, GradientAllReduce* gradients,
+                  models::Precision precision) {
   using Clock = std::chrono::steady_clock;
   auto now = [&]() {
     if (times && device.is_cuda()) torch::cuda::synchronize();
@@ -59,12 +62,22 @@ double train_step(models::LiftingModel& model, torch::optim::Adam& optimizer, da
     targets = targets.to(device);
   }
   const auto t0 = now();
-  auto loss = mpjpe_loss(model->forward(inputs), targets);
+  torch::Tensor predicted;  // [B, 1, J, 3]
+  {
+    // bf16: the forward's matmuls and convolutions in bfloat16 (models/precision.h); the
+    // loss, the gradients the step hands on and the optimizer stay float32.
+    models::ScopedPrecision guard(precision, device);
+    predicted = model->forward(inputs);
+  }
+  auto loss = mpjpe_loss(predicted.to(torch::kFloat), targets);
   const auto t1 = now();
   // Dropping the gradients (instead of zeroing them) saves a pass over each, and backward
   // then writes them fresh instead of accumulating.
   model->zero_grad(/*set_to_none=*/true);
+  if (gradients != nullptr)
+    gradients->begin(static_cast<double>(batch.size) / static_cast<double>(batch.global_size));
   loss.backward();
+  if (gradients != nullptr) gradients->finish();
   const auto t2 = now();
   adam_step(optimizer);
   const auto t3 = now();

@@ -16,3 +16,7 @@ add_test(NAME hostile_config COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURC
 # ranks, resume across N); about two minutes on 2 cores.
 add_test(NAME distributed COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_distributed.py
                                   $<TARGET_FILE:liftkit>)
+# bf16: eval --precision bf16 against fp32 on a trained tiny model, bench train / bench eval
+# side by side; about half a minute on 2 cores.
+add_test(NAME precision COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_precision.py
+                                $<TARGET_FILE:liftkit>)

@@ -41,9 +41,28 @@ DIST_VARS = {"MASTER_ADDR", "MASTER_PORT", "WORLD_SIZE", "RANK", "LOCAL_RANK",
              "LOCAL_WORLD_SIZE", "GROUP_RANK", "LIFTKIT_TEST_RANK_FAULT", "LIFTKIT_TEST_CRASH_AT"}
 RUN_TIMEOUT_S = 180  # a run that is not over by then hangs: the test fails, its processes are killed
 GRACE_S = 2.0        # after the launcher exits, its ranks may take this long to be gone
-# Validation MPJPE per epoch, N = 2 against N = 1 (mm). See test_two_ranks_match_one_process.
-TIGHT_MM = 0.01
-LOOSE_MM = 5.0
+# "Exact" runs: BatchNorm statistics over the global batch and no dropout, where N = 2
+# computes what N = 1 does up to the order of floating-point sums (gradient all-reduce,
+# BatchNorm statistics, validation). Training a tiny model with Adam can amplify rounding
+# chaotically: measured on 2 epochs of 19 steps (S1 Walk*,Sit* actions), one process with
+# --threads 2 against --threads 1 (a pure reduction-order change) differs in validation
+# MPJPE by 1e-5 mm for seeds 1, 3, 5 but by 0.1-3 mm for seeds 2, 4 and 1234, and N = 2
+# against N = 1 follows the same pattern (8e-6 mm for seed 5, 0.8-2.7 mm for seed 2). So the
+# exact runs use seed 5, one of the well-conditioned ones, and the suite checks that it still
+# is (test_exact_configuration_is_well_conditioned) so that a change elsewhere that makes it
+# chaotic fails there, naming the cause, instead of here.
+EXACT = ["--actions", "Walk,Sit", "--set", "train.seed=5", "--set", "model.dropout=0",
+         "--set", "train.sync_bn=true"]
+PER_RANK_BN = EXACT[:-2]  # the same runs with BatchNorm statistics per rank
+# Measured differences of the exact runs: 1e-5 mm (N = 2 vs N = 1, --threads 2 vs 1);
+# metrics.csv rounds to 1e-4 mm. 1e-3 mm is 10x the rounding of the file and 100x the
+# measured difference; turning sync_bn off moves the same runs by 0.6-12 mm.
+TIGHT_MM = 1e-3
+# The defaults (BatchNorm statistics per rank over half the batch, other dropout masks) move
+# the trajectory: N = 2 against N = 1 measured 0.3-5 mm for seeds 1-3 on the full S1 data,
+# where changing the seed alone moves the validation MPJPE by 4-9 mm (standard deviation
+# over 6 seeds, epochs 1 and 2). The bound: what a change of seed does.
+LOOSE_MM = 10.0
 
 
 def free_port():
@@ -168,21 +187,21 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
                     "--seed", 5)
         assert r.returncode == 0, (r.stdout, r.stderr)
         # The runs that several checks compare, side by side; each check asserts the exit
-        # codes of the runs it reads. "exact": synchronised BatchNorm and no dropout, where
-        # N = 2 computes what N = 1 does up to the order of floating-point sums.
-        exact = ["--set", "train.sync_bn=true", "--set", "model.dropout=0"]
+        # codes of the runs it reads.
         cls.clean_cwd = cls.path("cwd")
         os.makedirs(cls.clean_cwd)
         cases = {
-            "n1_exact": (cls.path("n1_exact"), exact, None),
-            "n2_exact": (cls.path("n2_exact"), exact, 2),
-            "n1_default": (cls.path("n1_default"), [], None),
-            "n1_nproc1": (cls.path("n1_nproc1"), [], 1),
-            "n2_default": (cls.path("n2_default"), [], 2),
-            "n2_no_sync": (cls.path("n2_no_sync"), ["--set", "model.dropout=0"], 2),
+            "n1_exact": (cls.path("n1_exact"), EXACT, None, 1),
+            "n1_exact_threads2": (cls.path("n1_exact_threads2"), EXACT, None, 2),
+            "n2_exact": (cls.path("n2_exact"), EXACT, 2, 1),
+            "n2_per_rank_bn": (cls.path("n2_per_rank_bn"), PER_RANK_BN, 2, 1),
+            "n1_default": (cls.path("n1_default"), [], None, 1),
+            "n1_nproc1": (cls.path("n1_nproc1"), [], 1, 1),
+            "n2_default": (cls.path("n2_default"), [], 2, 1),
         }
         cls.r = run_side_by_side(
-            lambda out, extra, nproc: liftkit(*cls.train_args(out, *extra, nproc=nproc), cwd=cls.clean_cwd),
+            lambda out, extra, nproc, threads: liftkit(
+                *cls.train_args(out, *extra, nproc=nproc, threads=threads), cwd=cls.clean_cwd),
             cases, workers=2)
 
     @classmethod
@@ -199,10 +218,10 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
         return os.path.join(cls.tmp.name, name)
 
     @classmethod
-    def train_args(cls, out, *extra, nproc=None, epochs=EPOCHS):
-        """A tiny VideoPose3D on S1 (57 steps of 256 per epoch) validated on S9; one thread
-        per rank."""
-        return ["--threads", 1, "train", "--config", "smoke", "--data", cls.data, "--out", out,
+    def train_args(cls, out, *extra, nproc=None, epochs=EPOCHS, threads=1):
+        """A tiny VideoPose3D on S1 (57 steps of 256 per epoch; EXACT: 19) validated on S9;
+        one thread per rank."""
+        return ["--threads", threads, "train", "--config", "smoke", "--data", cls.data, "--out", out,
                 "--set", f"train.epochs={epochs}", "--set", "model.channels=64",
                 "--set", "train.batch_size=256", "--set", 'data.subjects_train=["S1"]',
                 "--set", 'data.subjects_test=["S9"]',
@@ -240,13 +259,25 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
         print(f"  default: N=1 {one} N=2 {two}: max difference {difference:.6f} mm", flush=True)
         self.assertLessEqual(difference, LOOSE_MM, f"N=1 {one}\nN=2 {two}")
 
+    # The premise of the tight comparisons: in the exact configuration a change of reduction
+    # order inside one process (2 intra-op threads instead of 1) moves nothing beyond
+    # TIGHT_MM. When this fails, the configuration has become chaotic (see EXACT): choose
+    # another train.seed there, the distributed code is not what failed.
+    def test_exact_configuration_is_well_conditioned(self):
+        self.ok("n1_exact")
+        self.ok("n1_exact_threads2")
+        one, two = metrics(self.path("n1_exact")), metrics(self.path("n1_exact_threads2"))
+        difference = max_difference(one, two)
+        print(f"  --threads 1 {one} --threads 2 {two}: max difference {difference:.6f} mm", flush=True)
+        self.assertLessEqual(difference, TIGHT_MM, "EXACT is no longer well-conditioned: pick another seed")
+
     # 8. The negative control of test 1: without sync_bn the two ranks normalise with their
     # own half of the batch, and the result moves well beyond the tight tolerance (else the
     # tight comparison above would not show that sync_bn works).
     def test_sync_bn_changes_the_result(self):
         self.ok("n2_exact")
-        self.ok("n2_no_sync")
-        synced, per_rank = metrics(self.path("n2_exact")), metrics(self.path("n2_no_sync"))
+        self.ok("n2_per_rank_bn")
+        synced, per_rank = metrics(self.path("n2_exact")), metrics(self.path("n2_per_rank_bn"))
         difference = max_difference(synced, per_rank)
         print(f"  sync_bn {synced} per rank {per_rank}: max difference {difference:.6f} mm", flush=True)
         self.assertGreater(difference, 10 * TIGHT_MM, f"sync {synced}\nper rank {per_rank}")
@@ -277,7 +308,11 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
         self.assertEqual(r.returncode, 1, f"{context}: expected exit 1 (None: still running after "
                                           f"{RUN_TIMEOUT_S} s)\nstdout: {r.stdout}\nstderr: {r.stderr}")
         self.assertLess(r.elapsed_s, bound_s, f"{context}: took {r.elapsed_s:.1f} s\n{r.stderr}")
-        self.assertRegex(r.stderr, rf"\brank {rank}\b", f"{context}: stderr names no rank {rank}")
+        # Named as the cause, not only in the launcher's "rank R (pid P) did not stop within
+        # G s ...; killing it" line about the survivors.
+        naming = [line for line in r.stderr.splitlines()
+                  if re.search(rf"\brank {rank}\b", line) and "did not stop within" not in line]
+        self.assertNotEqual(naming, [], f"{context}: stderr does not name rank {rank}:\n{r.stderr}")
         self.assertEqual(r.left, [], f"{context}: processes left running")
         self.assertNotIn("Exception raised from", r.stderr, context)
 
@@ -315,7 +350,7 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
                 self.assertEqual(rows_after[0], rows[0])
 
     # 4. A hung rank (alive, never answering) ends the job once --dist-timeout passes,
-    # naming the rank; the job is resumable.
+    # naming the rank; the job resumes (with the same N: then exactly as if uninterrupted).
     def test_hung_rank_ends_the_job_after_the_timeout(self):
         step = self.steps_per_epoch() + 10
 
@@ -326,6 +361,8 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
 
         results = run_side_by_side(hang, {"rank1": ("hang1", f"1:hang:{step}"),
                                           "rank0": ("hang0", f"0:hang:{step}")}, workers=2)
+        self.ok("n2_default")
+        reference = metrics_rows(self.path("n2_default"))
         for rank in (1, 0):
             with self.subTest(rank=rank):
                 run, r = results[f"rank{rank}"]
@@ -335,16 +372,16 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
                 resumed = liftkit("--threads", 1, "train", "--resume", run, "--nproc", 2)
                 self.assert_exit(resumed, 0)
                 self.assertEqual(resumed.left, [])
-                self.assertEqual(len(metrics_rows(run)), EPOCHS)
+                # The same two ranks continue from the epoch boundary bit for bit.
+                self.assertEqual(metrics_rows(run), reference)
 
     # 5. --resume with another N: a checkpoint of N = 2 continued by one process, and one of
     # N = 1 continued by two; with the exact settings both end where the uninterrupted N = 1
     # run did.
     def test_resume_with_another_process_count(self):
-        exact = ["--set", "train.sync_bn=true", "--set", "model.dropout=0"]
         starts = run_side_by_side(
             lambda name, nproc: (self.path(name), liftkit(*self.train_args(
-                self.path(name), "--stop-after", 1, *exact, nproc=nproc))),
+                self.path(name), "--stop-after", 1, *EXACT, nproc=nproc))),
             {"from2": ("from2", 2), "from1": ("from1", 1)}, workers=2)
         self.ok("n1_exact")
         reference = metrics(self.path("n1_exact"))
@@ -370,8 +407,7 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
     def test_launch_from_the_environment(self):
         run = self.path("torchrun")
         port = free_port()
-        launches = [Launch(f"rank{rank}", self.train_args(run, "--set", "train.sync_bn=true",
-                                                           "--set", "model.dropout=0"),
+        launches = [Launch(f"rank{rank}", self.train_args(run, *EXACT),
                            env={"MASTER_ADDR": "127.0.0.1", "MASTER_PORT": port, "WORLD_SIZE": 2,
                                 "RANK": rank, "LOCAL_RANK": rank}, cwd=self.clean_cwd)
                     for rank in (0, 1)]
@@ -413,12 +449,17 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
         r = liftkit(*self.train_args(self.path("nproc0"), nproc=0), timeout=60)
         self.assert_exit(r, 2)
         self.assertIn("--nproc", r.stderr)
+        # --nproc inside a job whose ranks torchrun or Slurm already started.
+        r = liftkit(*self.train_args(self.path("nested"), nproc=2), env=dict(base, RANK=0), timeout=60)
+        self.assert_exit(r, 2)
+        self.assertIn("WORLD_SIZE", r.stderr)
+        self.assertEqual(r.left, [])
 
     def interrupt(self, name, to_group):
-        """An exact N = 2 run sent SIGINT inside epoch 2; returns (run dir, Run, the marked
+        """The n2_default run sent SIGINT inside epoch 2; returns (run dir, Run, the marked
         processes seen while it ran)."""
         run = self.path(name)
-        args = self.train_args(run, "--set", "train.sync_bn=true", "--set", "model.dropout=0", nproc=2)
+        args = self.train_args(run, nproc=2)
         launch = Launch(name, args)
         # metrics.csv appears (atomically) once epoch 1 is done: the signal lands in epoch 2.
         deadline = time.monotonic() + RUN_TIMEOUT_S
@@ -441,12 +482,13 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
 
     # SIGINT, to the launcher alone or to the whole process group (Ctrl-C): every rank
     # stops after the same step, rank 0 writes a mid-epoch last.pt, exit 130; resuming
-    # with two ranks ends where one process does.
+    # with two ranks gives the uninterrupted run's metrics bit for bit (as one process does:
+    # the same ranks replay the same steps).
     def test_sigint_stops_every_rank(self):
         results = run_side_by_side(self.interrupt, {"launcher": ("sigint", False),
                                                     "group": ("sigint_group", True)}, workers=2)
-        self.ok("n1_exact")
-        reference = metrics(self.path("n1_exact"))
+        self.ok("n2_default")
+        reference = metrics_rows(self.path("n2_default"))
         for name, (run, r, running) in results.items():
             with self.subTest(name):
                 # The marker found the launcher and both ranks, so finding none after the end
@@ -460,7 +502,7 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
                 resumed = liftkit("--threads", 1, "train", "--resume", run, "--nproc", 2)
                 self.assert_exit(resumed, 0)
                 self.assertRegex(resumed.stdout, r"resuming at step \d+ of epoch 2")
-                self.assertLessEqual(max_difference(metrics(run), reference), TIGHT_MM)
+                self.assertEqual(metrics_rows(run), reference)
 
 
 def marked_pids_prefix(prefix):

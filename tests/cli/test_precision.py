@@ -1,0 +1,123 @@
+#!/usr/bin/python3
+"""End-to-end tests of bf16 (train.precision = "bf16", `eval --precision`, `bench train` and
+`bench eval` side by side with fp32).
+
+Usage: test_precision.py LIFTKIT
+One tiny model is trained once in fp32 (setUpClass) and evaluated in fp32 and bf16; the
+benchmarks run a few steps/frames each. About half a minute on 2 cores.
+Ends with "N passed, N failed".
+"""
+
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import unittest
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from suite_runner import ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
+
+LIFTKIT = None
+
+
+def liftkit(*args):
+    return subprocess.run([LIFTKIT, *map(str, args)], capture_output=True, text=True, timeout=300)
+
+
+class PrecisionTest(ExitCodeAssertions, unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.TemporaryDirectory()
+        t = cls.path
+        cls.data = t("synth.h5")
+        cls.r = {}
+        cls.r["synth"] = liftkit("data", "synth", "--out", cls.data, "--subjects", "S1,S9",
+                                 "--frames", 80, "--seed", "5")
+        split = ["--set", 'data.subjects_train=["S1"]', "--set", 'data.subjects_test=["S9"]']
+        # 64 channels: enough arithmetic for bf16 rounding to show in the predictions.
+        tiny = ["--set", "model.channels=64", "--set", "train.batch_size=256", *split]
+        cls.r["train"] = liftkit("--threads", "2", "train", "--config", "smoke", "--data", cls.data,
+                                 "--out", t("run"), "--set", "train.epochs=2", *tiny)
+        best = t("run/best.pt")
+
+        def evaluate(name, *extra):
+            return ["--threads", "1", "eval", "--checkpoint", best, "--data", cls.data,
+                    "--subjects", "S9", "--json", t(name + ".json"), *extra]
+
+        cls.r.update(run_side_by_side(liftkit, {
+            "eval_fp32": evaluate("fp32"),
+            "eval_bf16": evaluate("bf16", "--precision", "bf16"),
+            "eval_bad": evaluate("never", "--precision", "fp16"),
+            "bench_train": ["--threads", "1", "bench", "train", "--config", "smoke", "--data", cls.data,
+                            "--batches", "4", "--warmup", "1", "--set", 'train.precision="bf16"', *tiny],
+            "bench_eval": ["--threads", "1", "bench", "eval", "--config", "smoke", "--frames", "2000",
+                           "--long-frames", "0", "--repeats", "2", "--precision", "bf16"],
+            "bench_eval_device": ["bench", "eval", "--config", "smoke", "--device", "tpu"],
+            "train_bad": ["train", "--config", "smoke", "--data", cls.data, "--out", t("never"),
+                          "--set", 'train.precision="fp16"'],
+        }, workers=2))
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    @classmethod
+    def path(cls, name):
+        return os.path.join(cls.tmp.name, name)
+
+    def load(self, name):
+        with open(self.path(name + ".json")) as f:
+            return json.load(f)
+
+    def test_bf16_eval_within_half_a_millimetre_of_fp32(self):
+        self.assert_exit(self.r["synth"], 0)
+        self.assert_exit(self.r["train"], 0)
+        self.assert_exit(self.r["eval_fp32"], 0)
+        self.assert_exit(self.r["eval_bf16"], 0)
+        fp32, bf16 = self.load("fp32")["average"]["mpjpe"], self.load("bf16")["average"]["mpjpe"]
+        self.assertLess(abs(bf16 - fp32), 0.5, f"fp32 {fp32} mm, bf16 {bf16} mm")
+        # bf16 really ran: rounding moves the figure a little (a run that silently stayed
+        # in fp32 would print the same number to the last digit).
+        self.assertNotEqual(bf16, fp32)
+        for name, group in self.load("bf16")["actions"].items():
+            self.assertLess(abs(group["mpjpe"] - self.load("fp32")["actions"][name]["mpjpe"]), 1.0, name)
+
+    def test_unknown_precision_is_a_usage_error(self):
+        self.assert_exit(self.r["eval_bad"], 2)
+        self.assertIn("--precision", self.r["eval_bad"].stderr)
+        self.assertFalse(os.path.exists(self.path("never.json")))
+        self.assert_exit(self.r["train_bad"], 2)
+        self.assertIn("precision", self.r["train_bad"].stderr)
+        self.assertFalse(os.path.exists(self.path("never")))
+
+    def test_bench_train_reports_both_precisions_side_by_side(self):
+        r = self.r["bench_train"]
+        self.assert_exit(r, 0)
+        fp32 = re.search(r"^fp32 samples/s \(median step\): (\d+)", r.stdout, re.M)
+        bf16 = re.search(r"^bf16 samples/s \(median step\): (\d+)", r.stdout, re.M)
+        ratio = re.search(r"^bf16 / fp32 samples/s: ([\d.]+)x", r.stdout, re.M)
+        self.assertTrue(fp32 and bf16 and ratio, r.stdout)
+        self.assertAlmostEqual(float(ratio.group(1)), int(bf16.group(1)) / int(fp32.group(1)), delta=0.02)
+
+    def test_bench_eval_reports_both_precisions_and_their_difference(self):
+        r = self.r["bench_eval"]
+        self.assert_exit(r, 0)
+        for precision in ("fp32", "bf16"):
+            self.assertRegex(r.stdout, rf"dense forward\s+{precision}\s+\d+ frames/s")
+            self.assertRegex(r.stdout, rf"evaluate \(\+metrics\)\s+{precision}\s+\d+ frames/s")
+        self.assertRegex(r.stdout, r"bf16 / fp32 frames/s: forward [\d.]+x, evaluate [\d.]+x")
+        diff = re.search(r"bf16 against fp32 predictions: ([\d.]+) mm", r.stdout)
+        self.assertTrue(diff, r.stdout)
+        self.assertGreater(float(diff.group(1)), 0.0)   # bf16 ran
+        self.assertLess(float(diff.group(1)), 50.0)     # and is still the same model
+        self.assertIn("device cpu", r.stdout)
+
+    def test_bench_eval_refuses_an_unknown_device(self):
+        self.assert_exit(self.r["bench_eval_device"], 2)
+        self.assertIn("--device tpu", self.r["bench_eval_device"].stderr)
+
+
+if __name__ == "__main__":
+    sys.exit(main_with_paths(PrecisionTest, __doc__, sys.modules[__name__]))

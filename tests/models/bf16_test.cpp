@@ -1,0 +1,210 @@
+// bf16 (train.precision = bf16): the hand-written kernels on bfloat16 storage against their
+// float path on the same (bf16-rounded) values, and every family's forward under
+// ScopedPrecision against its fp32 forward.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "models/layers.h"
+#include "models/model.h"
+#include "models/precision.h"
+#include "tests/models/model_test_util.h"
+
+namespace liftkit::models {
+namespace {
+
+torch::Tensor bf16(const torch::Tensor& t) { return t.to(torch::kBFloat16); }
+torch::Tensor f32(const torch::Tensor& t) { return t.to(torch::kFloat); }
+
+// Largest |a - b| relative to the largest |b|.
+double relative_error(const torch::Tensor& a, const torch::Tensor& b) {
+  const torch::Tensor bd = b.to(torch::kDouble);
+  return (a.to(torch::kDouble) - bd).abs().max().item<double>() / bd.abs().max().item<double>();
+}
+
+TEST(Bf16Precision, ParsesBothNamesAndRefusesOthers) {
+  EXPECT_EQ(parse_precision("fp32"), Precision::kFp32);
+  EXPECT_EQ(parse_precision("bf16"), Precision::kBf16);
+  EXPECT_THROW(parse_precision("fp16"), std::exception);
+  EXPECT_STREQ(precision_name(Precision::kBf16), "bf16");
+}
+
+TEST(Bf16Precision, GuardTurnsAutocastOnAndRestoresIt) {
+  const auto a = torch::randn({8, 8});
+  EXPECT_EQ(a.mm(a).scalar_type(), torch::kFloat);
+  {
+    ScopedPrecision guard(Precision::kBf16, torch::kCPU);
+    EXPECT_EQ(a.mm(a).scalar_type(), torch::kBFloat16);
+    {
+      ScopedPrecision inner(Precision::kFp32, torch::kCPU);  // fp32 changes nothing
+      EXPECT_EQ(a.mm(a).scalar_type(), torch::kBFloat16);
+    }
+  }
+  EXPECT_EQ(a.mm(a).scalar_type(), torch::kFloat);
+}
+
+// Relu + dropout and plain dropout compute v * mask in float and round once: on bf16 input
+// they must equal the float kernel's result on the same values, rounded to bf16, exactly
+// (same seed, so the same mask), forward and backward.
+TEST(Bf16Kernels, DropoutEqualsTheFloatKernelRounded) {
+  torch::manual_seed(1);
+  const torch::Tensor x = bf16(torch::randn({300, 70}));
+  const torch::Tensor g = bf16(torch::randn({300, 70}));
+  for (bool relu : {false, true}) {
+    const torch::Tensor xb = x.clone().requires_grad_(true), xf = f32(x).requires_grad_(true);
+    const torch::Tensor yb = relu ? relu_dropout_seeded(xb, 0.25, 99) : hash_dropout_seeded(xb, 0.25, 99);
+    const torch::Tensor yf = relu ? relu_dropout_seeded(xf, 0.25, 99) : hash_dropout_seeded(xf, 0.25, 99);
+    ASSERT_EQ(yb.scalar_type(), torch::kBFloat16);
+    EXPECT_TRUE(torch::equal(yb, bf16(yf))) << "relu " << relu;
+    yb.backward(g);
+    yf.backward(f32(g));
+    ASSERT_EQ(xb.grad().scalar_type(), torch::kBFloat16);
+    EXPECT_TRUE(torch::equal(xb.grad(), bf16(xf.grad()))) << "relu " << relu;
+    // The mask really drops about p of the elements (not a pass-through).
+    const double dropped = (yf == 0).to(torch::kDouble).mean().item<double>();
+    EXPECT_GT(dropped, relu ? 0.55 : 0.2);
+  }
+}
+
+// The fused BN + ReLU + dropout on bf16 rows: statistics (in double from the bf16 values)
+// and running statistics as the float kernel's on the same values; output and dx within
+// bf16 rounding; dgamma / dbeta float32.
+TEST(Bf16Kernels, FusedBatchNormMatchesTheFloatKernel) {
+  torch::manual_seed(2);
+  const int64_t n = 512, c = 40;
+  const torch::Tensor x = bf16(torch::randn({n, c}) * 3 + 1);
+  const torch::Tensor g = bf16(torch::randn({n, c}));
+  torch::nn::BatchNorm1d bn_b(c), bn_f(c);
+  {
+    torch::NoGradGuard no_grad;
+    bn_b->weight.uniform_(0.5, 1.5);
+    bn_b->bias.normal_(0, 0.3);
+    bn_f->weight.copy_(bn_b->weight);
+    bn_f->bias.copy_(bn_b->bias);
+  }
+  const torch::Tensor xb = x.clone().requires_grad_(true), xf = f32(x).requires_grad_(true);
+  torch::manual_seed(5);  // the same dropout seed for both
+  const torch::Tensor yb = batch_norm_relu_dropout_rows(xb, bn_b, 0.25, true);
+  torch::manual_seed(5);
+  const torch::Tensor yf = batch_norm_relu_dropout_rows(xf, bn_f, 0.25, true);
+  ASSERT_EQ(yb.scalar_type(), torch::kBFloat16);
+  EXPECT_EQ(bn_b->running_mean.scalar_type(), torch::kFloat);
+  EXPECT_TRUE(torch::allclose(bn_b->running_mean, bn_f->running_mean, 1e-6, 1e-6));
+  EXPECT_TRUE(torch::allclose(bn_b->running_var, bn_f->running_var, 1e-6, 1e-6));
+  // The same values in, the same float arithmetic: the output is the float one rounded once.
+  EXPECT_TRUE(torch::equal(yb, bf16(yf)));
+  EXPECT_GT((yf == 0).to(torch::kDouble).mean().item<double>(), 0.55);  // relu and mask at work
+  yb.backward(g);
+  yf.backward(f32(g));
+  ASSERT_EQ(xb.grad().scalar_type(), torch::kBFloat16);
+  ASSERT_EQ(bn_b->weight.grad().scalar_type(), torch::kFloat);
+  EXPECT_LT(relative_error(xb.grad(), xf.grad()), 2e-2);
+  EXPECT_LT(relative_error(bn_b->weight.grad(), bn_f->weight.grad()), 1e-5);
+  EXPECT_LT(relative_error(bn_b->bias.grad(), bn_f->bias.grad()), 1e-5);
+}
+
+TEST(Bf16Kernels, NodeMixingOfBf16MatchesFloat) {
+  torch::manual_seed(3);
+  const torch::Tensor m = torch::softmax(torch::randn({50, 5, 5}), -1), x = bf16(torch::randn({50, 5, 24}));
+  const torch::Tensor out = mix_nodes(m, x);
+  ASSERT_EQ(out.scalar_type(), torch::kFloat);
+  EXPECT_LT(relative_error(out, torch::matmul(m, f32(x))), 1e-2);
+}
+
+// 5 joints: a root, two chains of two; 1/2 mirror 3/4.
+ModelConfig tiny(const std::string& family) {
+  ModelConfig cfg;
+  cfg.options = default_options(family);
+  cfg.joints.num_joints_in = cfg.joints.num_joints_out = 5;
+  cfg.joints.parents = {-1, 0, 1, 0, 3};
+  cfg.joints.joints_left = {1, 2};
+  cfg.joints.joints_right = {3, 4};
+  std::visit(
+      [](auto& o) {
+        using T = std::decay_t<decltype(o)>;
+        o.dropout = 0.0;
+        if constexpr (std::is_same_v<T, GcnAttentionOptions>) {
+          o.channels = 64;
+        } else {
+          o.channels = 64;
+          o.filter_widths = {3, 3, 3};
+        }
+      },
+      cfg.options);
+  return cfg;
+}
+
+class Bf16Family : public ::testing::TestWithParam<std::string> {};
+
+INSTANTIATE_TEST_SUITE_P(EveryFamily, Bf16Family, ::testing::ValuesIn(model_families()),
+                         [](const auto& info) { return info.param; });
+
+// The Dense (eval) model under ScopedPrecision: within bf16's ~3 significant digits of
+// the fp32 output, yet not identical to it (bf16 really ran), parameters untouched.
+TEST_P(Bf16Family, DenseForwardIsCloseToFp32) {
+  const ModelConfig cfg = tiny(GetParam());
+  torch::manual_seed(11);
+  auto model = make_model(cfg, Variant::Dense);
+  test::randomise_batch_norms(*model, 12);
+  model->eval();
+  const torch::Tensor x = test::random_input(2, model->receptive_field() + 20, cfg, 13);
+  torch::NoGradGuard no_grad;
+  const torch::Tensor full = model->forward(x);
+  torch::Tensor low;
+  {
+    ScopedPrecision guard(Precision::kBf16, torch::kCPU);
+    low = model->forward(x);
+  }
+  EXPECT_EQ(low.sizes(), full.sizes());
+  const double err = relative_error(low, full);
+  EXPECT_LT(err, 3e-2) << GetParam();
+  EXPECT_GT(err, 1e-5) << GetParam() << ": the guard did not change the arithmetic";
+  for (const auto& p : model->parameters()) EXPECT_EQ(p.scalar_type(), torch::kFloat);
+}
+
+// The Training model in training mode (batch statistics, the fused kernels), forward and
+// backward: output close to fp32's, every gradient float32 and pointing the same way.
+// The attention families at initialisation are ill-conditioned on random input (measured:
+// rounding only the input to bf16 moves gcn_attention's fp32 output by 3.4%,
+// graph_attention's by 0.3%), so their bounds are looser; a wrong cast (bits read as the
+// wrong type, a skipped layer) gives errors of order 1 and cosines near 0 in every family.
+TEST_P(Bf16Family, TrainingForwardAndGradientsAreCloseToFp32) {
+  const bool attention = GetParam() != "videopose3d";
+  const double max_error = attention ? 0.25 : 5e-2, min_cosine = attention ? 0.3 : 0.98;
+  const double min_mean_cosine = attention ? 0.75 : 0.99;
+  const ModelConfig cfg = tiny(GetParam());
+  torch::manual_seed(21);
+  auto a = make_model(cfg, Variant::Training);
+  auto b = make_model(cfg, Variant::Training);
+  ASSERT_TRUE(test::copy_state(*a, *b));
+  a->train();
+  b->train();
+  const torch::Tensor x = test::random_input(64, a->receptive_field(), cfg, 22);
+  const torch::Tensor full = a->forward(x);
+  torch::Tensor low;
+  {
+    ScopedPrecision guard(Precision::kBf16, torch::kCPU);
+    low = b->forward(x);
+  }
+  EXPECT_LT(relative_error(low, full), max_error) << GetParam();
+  EXPECT_GT(relative_error(low, full), 1e-5) << GetParam();
+  full.pow(2).sum().backward();
+  f32(low).pow(2).sum().backward();
+  const auto ga = test::grads_by_name(*a), gb = test::grads_by_name(*b);
+  double cosine_sum = 0;
+  for (const auto& [name, g] : ga) {
+    const torch::Tensor& h = gb.at(name);
+    ASSERT_EQ(h.scalar_type(), torch::kFloat) << name;
+    const double cosine = (g * h).sum().item<double>() / (g.norm().item<double>() * h.norm().item<double>() + 1e-30);
+    EXPECT_GT(cosine, min_cosine) << GetParam() << " " << name;
+    cosine_sum += cosine;
+  }
+  EXPECT_GT(cosine_sum / static_cast<double>(ga.size()), min_mean_cosine) << GetParam();
+  for (const auto& buffer : b->buffers()) {
+    if (buffer.is_floating_point()) {
+      EXPECT_EQ(buffer.scalar_type(), torch::kFloat);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace liftkit::models
