@@ -267,7 +267,7 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
 
   // ---- liftkit bench eval ----
   struct BenchEvalArgs {
-    std::string config, data;
+    std::string config, data, device = "cpu", precision;
     std::vector<std::string> sets;
     eval::BenchEvalOptions options;
   };
@@ -289,6 +289,10 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
   bench_eval_app->add_option("--set", be->sets, "Override a config key: table.key=value (repeatable)");
+  bench_eval_app->add_option("--device", be->device, "cpu, cuda or cuda:N")->capture_default_str();
+  bench_eval_app->add_option("--precision", be->precision,
+                             "fp32, or bf16 (timed beside fp32); default: the config's train.precision")
+      ->check(CLI::IsMember({"fp32", "bf16"}));
   out.push_back(Command{bench_eval_app, [be] {
                           const train::RunConfig cfg = load_cli_config(be->config, be->sets, "");
                           models::ModelConfig model = cfg.model;
@@ -299,6 +303,9 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
                           }
                           eval::BenchEvalOptions options = be->options;
                           options.seed = cfg.train.seed;
+                          options.device = models::parse_device(be->device);
+                          options.precision = models::parse_precision(
+                              be->precision.empty() ? cfg.train.precision : be->precision);
                           eval::bench_eval(model, options, std::cout);
                         }});
 }
