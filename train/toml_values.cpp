@@ -1,5 +1,6 @@
 // The TOML value model, `--set` overrides and value formatting (see toml.h); the parser is
 // in toml.cpp.
+#include <cctype>
 #include <fmt/format.h>
 
 #include <cmath>
@@ -111,8 +112,15 @@ void apply_toml_override(TomlDocument& document, const std::string& assignment) 
   if (!is_bare_key(key) || (dot != std::string::npos && !is_bare_key(table)))
     throw UsageError(origin + ": expected table.key=value, e.g. --set train.epochs=5");
   TomlValue value;
+  const std::string raw = trim(assignment.substr(eq + 1));
+  // A bare word is a string, so that `--set train.precision=bf16` needs no shell-quoted
+  // quotes (`"bf16"` works too); true, false, inf and nan keep their TOML meaning.
+  const bool bare_word = !raw.empty() && std::isalpha(static_cast<unsigned char>(raw[0])) &&
+                         raw.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.") ==
+                             std::string::npos &&
+                         raw != "true" && raw != "false" && raw != "inf" && raw != "nan";
   try {
-    value = parse_toml_value(trim(assignment.substr(eq + 1)), origin);
+    value = bare_word ? TomlValue::of_string(raw) : parse_toml_value(raw, origin);
   } catch (const UsageError&) {
     throw;
   } catch (const Error& e) {

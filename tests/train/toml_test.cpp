@@ -275,16 +275,33 @@ TEST(Toml, OverridesReplaceOrAdd) {
 
 TEST(Toml, MalformedOverridesAreUsageErrors) {
   TomlDocument doc = parse_toml("", "x.toml");
-  for (const std::string bad : {"train.epochs", "=5", "train.=5", "a.b.c=1", "train.epochs=five",
+  for (const std::string bad : {"train.epochs", "=5", "train.=5", "a.b.c=1", "train.epochs=fi ve",
                                 "train.epochs=5 6", "train.epochs=5\nx = 6", "train.epochs=5\n[t]",
-                                "train.epochs={a = 1}", "train.epochs=1979-05-27"}) {
+                                "train.epochs={a = 1}", "train.epochs=1979-05-27", "train.epochs=5five"}) {
     EXPECT_THROW(apply_toml_override(doc, bad), UsageError) << bad;
   }
   try {
-    apply_toml_override(doc, "train.epochs=five");
+    apply_toml_override(doc, "train.epochs=fi ve");
   } catch (const UsageError& e) {
-    EXPECT_NE(std::string(e.what()).find("--set train.epochs=five"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--set train.epochs=fi ve"), std::string::npos) << e.what();
   }
+}
+
+// `--set train.precision=bf16`: a bare word is a string (quotes optional); true, false,
+// inf and nan keep their TOML meaning.
+TEST(Toml, BareWordOverridesAreStrings) {
+  TomlDocument doc = parse_toml("", "x.toml");
+  apply_toml_override(doc, "train.precision=bf16");
+  apply_toml_override(doc, "model.family=\"gcn_attention\"");
+  apply_toml_override(doc, "model.causal=true");
+  apply_toml_override(doc, "train.lr=inf");
+  const TomlTable* train = doc.find("train");
+  ASSERT_NE(train, nullptr);
+  EXPECT_EQ(train->find("precision")->value.kind, TomlValue::Kind::String);
+  EXPECT_EQ(train->find("precision")->value.string, "bf16");
+  EXPECT_EQ(train->find("lr")->value.kind, TomlValue::Kind::Float);
+  EXPECT_EQ(doc.find("model")->find("family")->value.string, "gcn_attention");
+  EXPECT_EQ(doc.find("model")->find("causal")->value.kind, TomlValue::Kind::Boolean);
 }
 
 TEST(Toml, FormattedValuesReadBackExactly) {
