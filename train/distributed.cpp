@@ -3,9 +3,10 @@
 
 #include <fmt/format.h>
 
+// USE_C10D_GLOO / USE_C10D_NCCL come with LibTorch's own CMake target, as its build had them.
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
-#ifdef LIFTKIT_WITH_NCCL
+#ifdef USE_C10D_NCCL
 #include <torch/csrc/distributed/c10d/ProcessGroupNCCL.hpp>
 #endif
 
@@ -101,8 +102,9 @@ class PendingWork : public ProcessGroup::Pending {
 
 }  // namespace
 
-ProcessGroup::ProcessGroup(const DistributedEnv& env, const std::string& backend, std::chrono::seconds timeout)
-    : env_(env), backend_(backend), timeout_(timeout), impl_(std::make_unique<Impl>()) {
+ProcessGroup::ProcessGroup(const DistributedEnv& env, const std::string& backend, std::chrono::seconds timeout,
+                           torch::Device device)
+    : env_(env), backend_(backend), timeout_(timeout), device_(device), impl_(std::make_unique<Impl>()) {
   LIFTKIT_ASSERT(env.world_size > 1 && env.rank >= 0 && env.rank < env.world_size, "a data-parallel environment");
   const std::string where = fmt::format("{}:{}", env.master_addr, env.master_port);
   try {
@@ -131,13 +133,14 @@ ProcessGroup::ProcessGroup(const DistributedEnv& env, const std::string& backend
       options->threads = 2;
       impl_->group = c10::make_intrusive<c10d::ProcessGroupGloo>(impl_->store, env.rank, env.world_size, options);
     } else {
-#ifdef LIFTKIT_WITH_NCCL
+#ifdef USE_C10D_NCCL
       auto options = c10d::ProcessGroupNCCL::Options::create();
       options->timeout = timeout;
       impl_->group = c10::make_intrusive<c10d::ProcessGroupNCCL>(impl_->store, env.rank, env.world_size, options);
 #else
-      throw UsageError("--dist-backend nccl: this liftkit was built without NCCL (configure against a CUDA "
-                       "LibTorch with -DLIFTKIT_WITH_NCCL=ON); use --dist-backend gloo");
+      throw UsageError("--dist-backend nccl: the LibTorch this liftkit was built against has no NCCL (a CUDA "
+                       "LibTorch distribution has it: configure with -DCMAKE_PREFIX_PATH=/path/to/libtorch); use "
+                       "--dist-backend gloo");
 #endif
     }
   } catch (const UsageError&) {
@@ -150,13 +153,23 @@ ProcessGroup::ProcessGroup(const DistributedEnv& env, const std::string& backend
 
 ProcessGroup::~ProcessGroup() = default;
 
+namespace {
+
+// NCCL reduces GPU tensors only: the small CPU tensors (loss sums, flags, text) go through
+// `device` and back.
+bool needs_staging(const std::string& backend, const torch::Tensor& t) { return backend == "nccl" && !t.is_cuda(); }
+
+}  // namespace
+
 void ProcessGroup::all_reduce_sum(torch::Tensor& t) {
-  std::vector<torch::Tensor> tensors{t};
+  torch::Tensor work = needs_staging(backend_, t) ? t.to(device_) : t;
+  std::vector<torch::Tensor> tensors{work};
   try {
     impl_->group->allreduce(tensors)->wait();
   } catch (const std::exception& e) {
     fail("an all-reduce", e);
   }
+  if (!work.is_same(t)) t.copy_(work.cpu());
 }
 
 std::unique_ptr<ProcessGroup::Pending> ProcessGroup::all_reduce_sum_async(torch::Tensor& t) {
@@ -169,12 +182,14 @@ std::unique_ptr<ProcessGroup::Pending> ProcessGroup::all_reduce_sum_async(torch:
 }
 
 void ProcessGroup::broadcast_from_rank0(torch::Tensor& t) {
-  std::vector<torch::Tensor> tensors{t};
+  torch::Tensor work = needs_staging(backend_, t) ? t.to(device_) : t;
+  std::vector<torch::Tensor> tensors{work};
   try {
     impl_->group->broadcast(tensors)->wait();
   } catch (const std::exception& e) {
     fail("a broadcast from rank 0", e);
   }
+  if (!work.is_same(t)) t.copy_(work.cpu());
 }
 
 std::string ProcessGroup::broadcast_text_from_rank0(const std::string& text) {

@@ -38,7 +38,10 @@ std::string resolve_backend(const std::string& requested, const torch::Device& d
 // store) and rank 0's address when the store itself is gone.
 class ProcessGroup {
  public:
-  ProcessGroup(const DistributedEnv& env, const std::string& backend, std::chrono::seconds timeout);
+  // `device`: where NCCL's collectives run (CPU tensors given to an NCCL group are staged
+  // through it); Gloo works on CPU tensors.
+  ProcessGroup(const DistributedEnv& env, const std::string& backend, std::chrono::seconds timeout,
+               torch::Device device = torch::kCPU);
   ~ProcessGroup();
   ProcessGroup(const ProcessGroup&) = delete;
   ProcessGroup& operator=(const ProcessGroup&) = delete;
@@ -72,6 +75,7 @@ class ProcessGroup {
   DistributedEnv env_;
   std::string backend_;
   std::chrono::seconds timeout_;
+  torch::Device device_;
   bool failed_ = false;  // a collective failed (fail() was called)
   std::unique_ptr<Impl> impl_;
 };
