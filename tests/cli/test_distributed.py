@@ -406,10 +406,12 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
     # rank by the environment, train as --nproc 2 does.
     def test_launch_from_the_environment(self):
         run = self.path("torchrun")
+        cwd = self.path("torchrun_cwd")
+        os.makedirs(cwd)
         port = free_port()
         launches = [Launch(f"rank{rank}", self.train_args(run, *EXACT),
                            env={"MASTER_ADDR": "127.0.0.1", "MASTER_PORT": port, "WORLD_SIZE": 2,
-                                "RANK": rank, "LOCAL_RANK": rank}, cwd=self.clean_cwd)
+                                "RANK": rank, "LOCAL_RANK": rank}, cwd=cwd)
                     for rank in (0, 1)]
         ranks = [launch.finish(check_left=False) for launch in launches]
         for rank, r in enumerate(ranks):
@@ -417,6 +419,7 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
                 self.assert_exit(r, 0)
         self.assertEqual(lingering(launches[0].tag) + lingering(launches[1].tag), [])
         self.assertEqual(set(os.listdir(run)), RUN_FILES)
+        self.assertEqual(os.listdir(cwd), [])
         self.assertEqual(len(epoch_lines(ranks[0].stdout, EPOCHS)), 1, ranks[0].stdout)
         self.assertEqual(epoch_lines(ranks[1].stdout + ranks[1].stderr), [], ranks[1].stdout)
         self.ok("n2_exact")
