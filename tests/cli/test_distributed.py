@@ -452,6 +452,11 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
         r = liftkit(*self.train_args(self.path("nproc0"), nproc=0), timeout=60)
         self.assert_exit(r, 2)
         self.assertIn("--nproc", r.stderr)
+        # NCCL all-reduces GPU tensors only.
+        r = liftkit(*self.train_args(self.path("nccl"), "--dist-backend", "nccl", nproc=2), timeout=60)
+        self.assert_exit(r, 2)
+        self.assertIn("nccl", r.stderr)
+        self.assertFalse(os.path.exists(os.path.join(self.path("nccl"), "last.pt")))
         # --nproc inside a job whose ranks torchrun or Slurm already started.
         r = liftkit(*self.train_args(self.path("nested"), nproc=2), env=dict(base, RANK=0), timeout=60)
         self.assert_exit(r, 2)
