@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <ctime>
@@ -24,6 +25,8 @@
 #include "train/bench_train.h"
 #include "train/config.h"
 #include "train/model_table.h"
+#include "train/distributed.h"
+#include "train/launcher.h"
 #include "train/trainer.h"
 
 namespace liftkit::cli {
@@ -131,6 +134,9 @@ struct TrainArgs {
   SplitShorthands split;
   int64_t stop_after = -1;
   bool allow_changes = false;
+  int nproc = 1;             // local ranks to launch (1: this process trains alone)
+  int dist_timeout_s = 300;  // a collective waiting longer fails
+  std::string dist_backend;  // "" = from the device
 };
 
 // `text` as one shell word: bare when it holds only safe characters, else in single quotes.
@@ -181,16 +187,50 @@ void run_train(TrainArgs a) {
     options.run_dir = a.out.empty() ? default_run_dir(path) : a.out;
     if (a.allow_changes) throw UsageError("--allow-changes applies to --resume only");
   }
+  // --nproc N: this process only launches and watches N ranks (each runs this command
+  // line again, with the run directory fixed so that every rank uses the same one).
+  if (a.nproc > 1 && !train::launched_as_rank()) {
+    if (std::getenv("WORLD_SIZE") != nullptr && std::string(std::getenv("WORLD_SIZE")) != "1")
+      throw UsageError("--nproc: WORLD_SIZE is already set (torchrun or Slurm starts the ranks): drop --nproc");
+    train::LaunchOptions launch;
+    launch.nproc = a.nproc;
+    launch.argv = train::own_command_line();
+    if (a.resume.empty() && a.out.empty()) {
+      launch.argv.push_back("--out");
+      launch.argv.push_back(options.run_dir);
+    }
+    std::cout.flush();
+    std::exit(train::launch_local_ranks(launch, std::cerr));
+  }
+  const train::DistributedEnv env = train::distributed_env_from_environment();
+  std::unique_ptr<train::ProcessGroup> group;
+  if (env.world_size > 1) {
+    // --device cuda means this rank's GPU: cuda:LOCAL_RANK.
+    if (options.device.is_cuda() && !options.device.has_index())
+      options.device = torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(env.local_rank));
+    group = std::make_unique<train::ProcessGroup>(env, train::resolve_backend(a.dist_backend, options.device),
+                                                  std::chrono::seconds(a.dist_timeout_s), options.device);
+    options.group = group.get();
+    // A default run directory is named by the clock: rank 0's name is the job's.
+    options.run_dir = group->broadcast_text_from_rank0(options.run_dir);
+  } else if (!a.dist_backend.empty()) {
+    train::resolve_backend(a.dist_backend, options.device);  // checks the name
+  }
   std::string source;
   const data::Dataset dataset = train::load_run_data(cfg.data, "", source);
   const train::TrainResult result = train::train(cfg, dataset, source, options, std::cout);
+  if (env.rank != 0) {
+    if (result.stop_signal != 0) std::exit(128 + result.stop_signal);
+    return;
+  }
   std::cout << run_dir_line(options.run_dir) << "\n";
   if (result.stop_signal != 0) {
     // Stopped by SIGINT/SIGTERM (train.h): say how to continue, and exit as the shell
     // reports a signal (130, 143) so scripts see the run did not finish.
     if (fs::exists(fs::path(options.run_dir) / "last.pt"))
       std::cout << "to continue this run: liftkit --threads " << torch::get_num_threads() << " train --resume "
-                << shell_quoted(options.run_dir) << "\n";
+                << shell_quoted(options.run_dir) << (a.nproc > 1 ? fmt::format(" --nproc {}", a.nproc) : "")
+                << "\n";
     std::cout.flush();
     std::exit(128 + result.stop_signal);
   }
@@ -218,6 +258,18 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
   train_app->add_flag("--allow-changes", train_args->allow_changes,
                       "With --resume: accept data or train.* values that differ from the run's (the result "
                       "then differs from an uninterrupted run)");
+  train_app->add_option("--nproc", train_args->nproc,
+                        "Data-parallel training: start N processes on this machine (train.batch_size stays the "
+                        "global batch; see docs/scaling.md for torchrun and Slurm)")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  train_app->add_option("--dist-timeout", train_args->dist_timeout_s,
+                        "Seconds a rank waits for the others in a collective before the job fails")
+      ->check(CLI::Range(1, 86400))
+      ->capture_default_str();
+  train_app->add_option("--dist-backend", train_args->dist_backend,
+                        "Data-parallel backend: gloo or nccl (default: nccl on CUDA, gloo on the CPU)")
+      ->check(CLI::IsMember({"gloo", "nccl"}));
   train_args->split.add_to(train_app);
   out.push_back(Command{train_app, [train_args] { run_train(*train_args); }});
 

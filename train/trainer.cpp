@@ -33,6 +33,7 @@
 #include "core/atomic_file.h"
 #include "core/fault_injection.h"
 #include "models/layers.h"
+#include "models/precision.h"
 #include "train/run_files.h"
 #include "train/schedule.h"
 
@@ -354,6 +355,8 @@ struct EpochLoss {
   bool stopped = false;  // a stop signal ended the epoch before its last step
 };
 
+uint64_t mix_seed(uint64_t seed, int64_t step) { return epoch_seed(seed, step); }
+
 // LIFTKIT_TEST_RANK_FAULT=R:kill:S or R:hang:S (tests/cli/test_distributed.py): rank R
 // ends with _exit(137), or stops answering, at the start of its S-th step in this process.
 struct RankFault {
@@ -380,19 +383,45 @@ struct RankFault {
   }
 };
 
-// Everything train_epoch needs to take part in a data-parallel step (all null/1 alone).
-struct Parallel {
+// What every step of train_epoch needs beyond the model: its precision and, in a data-parallel
+// run, the process group and gradient all-reduce (null alone).
+struct StepContext {
   ProcessGroup* group = nullptr;
   GradientAllReduce* gradients = nullptr;
   RankFault fault;
   int64_t steps_run = 0;  // steps this process has started (for the fault)
+  // Ranks > 0 reseed torch's generator (their dropout masks) before every step from this
+  // epoch seed and the step number, so that a mid-epoch resume (which restores rank 0's
+  // generator only) reproduces their masks too.
+  uint64_t dropout_seed = 0;
+  // Per-rank BatchNorm (no sync_bn): rank 0's running statistics are copied to every rank
+  // after each step (as DDP's broadcast_buffers), so that validation, the saved model and a
+  // resume see one set of statistics. Empty otherwise.
+  torch::Tensor flat_buffers;                // [sum numel] of the float buffers
+  std::vector<torch::Tensor> float_buffers;  // views into the model
+  models::Precision precision = models::Precision::kFp32;  // of the training step (validation stays fp32)
   int rank() const { return group ? group->rank() : 0; }
+  void broadcast_buffers() {
+    if (float_buffers.empty()) return;
+    torch::NoGradGuard no_grad;
+    int64_t at = 0;
+    for (const auto& b : float_buffers) {
+      flat_buffers.narrow(0, at, b.numel()).copy_(b.reshape({-1}));
+      at += b.numel();
+    }
+    group->broadcast_from_rank0(flat_buffers);
+    at = 0;
+    for (auto& b : float_buffers) {
+      b.copy_(flat_buffers.narrow(0, at, b.numel()).view_as(b));
+      at += b.numel();
+    }
+  }
   int world() const { return group ? group->size() : 1; }
 };
 
 // Sums (loss x samples, samples, stop requests) over the ranks of one step, so that every
 // rank logs the same loss and all stop after the same step.
-void reduce_step(Parallel& parallel, double& loss_sum_m, int64_t& samples, bool& stop) {
+void reduce_step(StepContext& parallel, double& loss_sum_m, int64_t& samples, bool& stop) {
   if (parallel.group == nullptr) return;
   torch::Tensor t = torch::tensor({loss_sum_m, static_cast<double>(samples), stop ? 1.0 : 0.0}, torch::kDouble);
   parallel.group->all_reduce_sum(t);
@@ -408,7 +437,7 @@ void reduce_step(Parallel& parallel, double& loss_sum_m, int64_t& samples, bool&
 EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer,
                       data::ChunkSampler& sampler, data::Batch& batch, torch::Device device,
                       ProgressBar& progress, int64_t epoch, const EpochLoss& resumed,
-                      const torch::Tensor& rng, Parallel& parallel) {
+                      const torch::Tensor& rng, StepContext& parallel) {
   model->train();
   sampler.start_epoch();
   EpochLoss loss = resumed;
@@ -420,6 +449,7 @@ EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer
   int64_t& step = loss.steps;
   const int64_t steps_per_epoch = sampler.num_batches();
   const int world = parallel.world();
+  const models::Precision precision = parallel.precision;
   while (sampler.next(batch)) {
     ++step;
     // A rank needs at least two chunks (training-mode BatchNorm): a last batch smaller than
@@ -428,7 +458,9 @@ EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer
     double loss_m = 0.0;
     if (!skip) {
       parallel.fault.at_step(parallel.rank(), ++parallel.steps_run);
-      loss_m = train_step(model, optimizer, batch, device, nullptr, parallel.gradients);
+      if (parallel.rank() > 0) torch::manual_seed(mix_seed(parallel.dropout_seed, step));
+      loss_m = train_step(model, optimizer, batch, device, /*times=*/nullptr, parallel.gradients, precision);
+      parallel.broadcast_buffers();
     }
     if (!std::isfinite(loss_m))
       throw Error(fmt::format("epoch {} step {}: the training loss is {} although every data value is "
@@ -581,7 +613,7 @@ RunConfig resume_config(const std::string& run_dir, const std::vector<std::strin
 namespace {
 
 // Dropout seeds differ per rank (rank 0 keeps the single-process seed).
-uint64_t rank_seed(uint64_t seed, int rank) {
+uint64_t rank_seed(uint64_t seed, int rank) {  // also used by StepContext (defined above)
   return rank == 0 ? seed : epoch_seed(seed ^ 0x5bd1e995ULL, -1 - static_cast<int64_t>(rank));
 }
 
@@ -685,7 +717,8 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
   // and BatchNorm statistics over all ranks with train.sync_bn.
   std::unique_ptr<GradientAllReduce> gradients;
   std::unique_ptr<models::ScopedBatchNormSync> bn_sync;
-  Parallel parallel;
+  StepContext parallel;
+  parallel.precision = models::parse_precision(tc.precision);
   if (group != nullptr) {
     torch::NoGradGuard no_grad;
     for (auto& p : model->parameters()) group->broadcast_from_rank0(p);
@@ -695,6 +728,16 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
       bn_sync = std::make_unique<models::ScopedBatchNormSync>([group](torch::Tensor& t) { group->all_reduce_sum(t); });
     parallel.group = group;
     parallel.gradients = gradients.get();
+    if (!tc.sync_bn) {
+      int64_t numel = 0;
+      for (auto& b : model->buffers())
+        if (b.is_floating_point()) {
+          parallel.float_buffers.push_back(b);
+          numel += b.numel();
+        }
+      // Buffers of one dtype (the model's); num_batches_tracked counts alike on every rank.
+      if (numel > 0) parallel.flat_buffers = torch::empty({numel}, parallel.float_buffers[0].options());
+    }
     parallel.fault = RankFault::from_environment();
   }
 
@@ -707,10 +750,11 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
                      test_set.total_frames(), test_set.sequences.size());
   out << fmt::format("run: {} | device {}{} | {} steps of {} per epoch | {}\n", dir, device.str(),
                      group == nullptr ? std::string()
-                                      : fmt::format(" | {} processes ({}, {} threads each, {} MiB of gradients "
-                                                    "all-reduced per step in {} buckets{})",
+                                      : fmt::format(" | {} processes ({}, {} threads each, {:.2f} MiB of gradients "
+                                                    "all-reduced per step in {} bucket{}{})",
                                                     world, group->backend(), threads,
-                                                    gradients->bytes_per_step() >> 20, gradients->buckets(),
+                                                    static_cast<double>(gradients->bytes_per_step()) / (1 << 20),
+                                                    gradients->buckets(), gradients->buckets() > 1 ? "s" : "",
                                                     tc.sync_bn ? ", BatchNorm synchronised" : ""),
                      sampler.num_batches(), tc.batch_size,
                      state.steps_in_epoch > 0
@@ -737,9 +781,8 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     const double lr = lr_at_epoch(tc, epoch), bn_momentum = bn_momentum_at_epoch(tc, epoch);
     set_learning_rate(optimizer, lr);
     model->set_bn_momentum(bn_momentum);
-    torch::manual_seed(epoch_seed(rank_seed(tc.seed, rank), epoch));
-    if (!writer && state.steps_in_epoch > 0)  // rank 0 restores its saved stream; the others reseed
-      torch::manual_seed(epoch_seed(rank_seed(tc.seed, rank), epoch) ^ static_cast<uint64_t>(state.steps_in_epoch));
+    torch::manual_seed(epoch_seed(tc.seed, epoch));
+    parallel.dropout_seed = epoch_seed(rank_seed(tc.seed, rank), epoch);
 
     ProgressBar progress(writer ? options.progress : ProgressBar::Mode::Off,
                          fmt::format("epoch {}/{}", epoch + 1, tc.epochs), sampler.num_batches());
