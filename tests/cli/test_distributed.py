@@ -58,10 +58,11 @@ PER_RANK_BN = EXACT[:-2]  # the same runs with BatchNorm statistics per rank
 # metrics.csv rounds to 1e-4 mm. 1e-3 mm is 10x the rounding of the file and 100x the
 # measured difference; turning sync_bn off moves the same runs by 0.6-12 mm.
 TIGHT_MM = 1e-3
-# The defaults (BatchNorm statistics per rank over half the batch, other dropout masks) move
-# the trajectory: N = 2 against N = 1 measured 0.3-5 mm for seeds 1-3 on the full S1 data,
-# where changing the seed alone moves the validation MPJPE by 4-9 mm (standard deviation
-# over 6 seeds, epochs 1 and 2). The bound: what a change of seed does.
+# The defaults (BatchNorm statistics per rank over half the batch, rank 0's running
+# statistics broadcast after every step, other dropout masks) move the trajectory: N = 2
+# against N = 1 measured 2.1-6.8 mm for seeds 1-4 and 1234 (epochs 1 and 2, full S1 data),
+# where changing the seed alone moves the validation MPJPE over a range of 10 mm (epoch 1)
+# and 25 mm (epoch 2) across seeds 1-6. The bound: about what a change of seed does.
 LOOSE_MM = 10.0
 
 
