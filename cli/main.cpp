@@ -7,6 +7,7 @@
 #include <fmt/ranges.h>
 #include <iostream>
 #include <string>
+#include <cstdlib>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -105,7 +106,10 @@ int main(int argc, char** argv) {
     std::cerr << "error: no command given; see liftkit --help\n";
     return 2;
   } catch (const liftkit::UsageError& e) {
-    std::cerr << "error: " << e.what() << "\n";
+    // Every rank of a --nproc job checks the same command line and config: rank 0 reports.
+    const char* rank = std::getenv("RANK");
+    const bool quiet = std::getenv("LIFTKIT_LAUNCHER_PID") != nullptr && rank != nullptr && std::string(rank) != "0";
+    if (!quiet) std::cerr << "error: " << e.what() << "\n";
     return 2;
   } catch (const liftkit::Error& e) {
     std::cerr << "error: " << e.what() << "\n";
