@@ -153,7 +153,11 @@ int launch_local_ranks(const LaunchOptions& options, std::ostream& err) {
         ranks[r].status = status;
         --running;
         const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
-        const bool stopped = forwarded != 0 && WIFEXITED(status) && WEXITSTATUS(status) == 128 + forwarded;
+        // Stopped by the forwarded signal: exited 128 + signal after saving, or (the signal
+        // arriving after it had already stopped with the others and restored the default
+        // action) killed by it.
+        const bool stopped = forwarded != 0 && ((WIFEXITED(status) && WEXITSTATUS(status) == 128 + forwarded) ||
+                                                (WIFSIGNALED(status) && WTERMSIG(status) == forwarded));
         if (!ok && !stopped && failed_rank < 0) {
           failed_rank = static_cast<int>(r);
           err << fmt::format("error: rank {} of {} (pid {}) {}; stopping the job (the other ranks get {} s)\n", r,

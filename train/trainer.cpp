@@ -353,6 +353,7 @@ struct EpochLoss {
   int64_t samples = 0;  // output frames (all ranks)
   int64_t steps = 0;    // sampler batches consumed in the epoch (Adam steps, and skipped ones)
   bool stopped = false;  // a stop signal ended the epoch before its last step
+  int signal = 0;        // which (SIGINT or SIGTERM; of any rank in a data-parallel run)
 };
 
 uint64_t mix_seed(uint64_t seed, int64_t step) { return epoch_seed(seed, step); }
@@ -419,16 +420,19 @@ struct StepContext {
   int world() const { return group ? group->size() : 1; }
 };
 
-// Sums (loss x samples, samples, stop requests) over the ranks of one step, so that every
-// rank logs the same loss and all stop after the same step.
-void reduce_step(StepContext& parallel, double& loss_sum_m, int64_t& samples, bool& stop) {
+// Sums (loss x samples, samples, SIGINTs, SIGTERMs) over the ranks of one step, so that
+// every rank logs the same loss and all stop after the same step, for the same reason
+// (SIGINT wins). `signal`: this rank's stop signal or 0, then the job's.
+void reduce_step(StepContext& parallel, double& loss_sum_m, int64_t& samples, int& signal) {
   if (parallel.group == nullptr) return;
-  torch::Tensor t = torch::tensor({loss_sum_m, static_cast<double>(samples), stop ? 1.0 : 0.0}, torch::kDouble);
+  torch::Tensor t = torch::tensor({loss_sum_m, static_cast<double>(samples), signal == SIGINT ? 1.0 : 0.0,
+                                   signal != 0 && signal != SIGINT ? 1.0 : 0.0},
+                                  torch::kDouble);
   parallel.group->all_reduce_sum(t);
   const double* v = t.data_ptr<double>();
   loss_sum_m = v[0];
   samples = static_cast<int64_t>(std::llround(v[1]));
-  stop = v[2] > 0.0;
+  signal = v[2] > 0.0 ? SIGINT : v[3] > 0.0 ? SIGTERM : 0;
 }
 
 // One pass of the sampler; the caller has set lr, BN momentum, torch's seed. `resumed`
@@ -468,13 +472,14 @@ EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer
                               epoch + 1, step, loss_m));
     int64_t n = skip ? 0 : batch.size * batch.output_frames;
     double sum_m = loss_m * static_cast<double>(n);
-    bool stop = g_stop_signal != 0;
-    reduce_step(parallel, sum_m, n, stop);
+    int signal = g_stop_signal;
+    reduce_step(parallel, sum_m, n, signal);
     loss.sum_m += sum_m;
     loss.samples += n;
     progress.update(step, loss.samples);
-    if (stop && step < steps_per_epoch) {
+    if (signal != 0 && step < steps_per_epoch) {
       loss.stopped = true;
+      loss.signal = signal;
       break;
     }
   }
@@ -807,7 +812,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
       partial.lr = lr;
       partial.bn_momentum = bn_momentum;
       if (writer) write_checkpoint(last_path, model, optimizer, partial);
-      result.stop_signal = g_stop_signal != 0 ? g_stop_signal : SIGTERM;  // another rank's signal
+      result.stop_signal = loss.signal;
       out << fmt::format("stopped by {} after step {} of {} of epoch {}/{}: last.pt holds the run up to "
                          "that step (a resume continues from it bit-identically)\n",
                          signal_name(result.stop_signal), loss.steps, sampler.num_batches(), epoch + 1, tc.epochs);
@@ -847,9 +852,9 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     // Ranks agree: one rank's signal stops them all.
     int pending_signal = g_stop_signal;
     if (group != nullptr) {
-      torch::Tensor t = torch::tensor({static_cast<double>(pending_signal)}, torch::kDouble);
-      group->all_reduce_sum(t);
-      if (pending_signal == 0 && t.item<double>() > 0) pending_signal = SIGTERM;
+      double no_loss = 0;
+      int64_t no_samples = 0;
+      reduce_step(parallel, no_loss, no_samples, pending_signal);
     }
     out << epoch_summary(m, tc.epochs) << "\n";
     if (pending_signal != 0 && epoch + 1 < tc.epochs) {

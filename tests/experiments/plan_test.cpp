@@ -131,8 +131,9 @@ TEST(Plan, MistakesNameTheLineAndWhatWasExpected) {
       // A plan's override is checked by the config reader, and reported at the plan's line.
       {"runs = [\"x\"]\n[x]\nconfig = \"a\"\nset = [\"train.epoch=3\"]\n", p + ":4 (set train.epoch=3)",
        "unknown key 'epoch' in [train]; valid keys: epochs,"},
-      {"runs = [\"x\"]\n[x]\nconfig = \"a\"\nset = [\"train.epochs=three\"]\n", p + ":4",
-       "train.epochs=three"},
+      // A bare word is a string (`--set train.precision=bf16`): the type is checked by key.
+      {"runs = [\"x\"]\n[x]\nconfig = \"a\"\nset = [\"train.epochs=three\"]\n", p + ":4 (set train.epochs=three)",
+       "train.epochs must be an integer, got string \"three\""},
       {"runs = [\"x\"]\n[x]\nconfig = \"a\"\nset = [\"epochs\"]\n", p + ":4",
        "epochs: expected table.key=value"},
       {"runs = [\"x\"]\n[shared]\nset = [\"model.filter_widths=[4]\"]\n[x]\nconfig = \"a\"\n",

@@ -294,12 +294,11 @@ TEST(Toml, BareWordOverridesAreStrings) {
   apply_toml_override(doc, "train.precision=bf16");
   apply_toml_override(doc, "model.family=\"gcn_attention\"");
   apply_toml_override(doc, "model.causal=true");
-  apply_toml_override(doc, "train.lr=inf");
+  EXPECT_THROW(apply_toml_override(doc, "train.lr=inf"), UsageError);  // TOML's inf, refused as before
   const TomlTable* train = doc.find("train");
   ASSERT_NE(train, nullptr);
   EXPECT_EQ(train->find("precision")->value.kind, TomlValue::Kind::String);
   EXPECT_EQ(train->find("precision")->value.string, "bf16");
-  EXPECT_EQ(train->find("lr")->value.kind, TomlValue::Kind::Float);
   EXPECT_EQ(doc.find("model")->find("family")->value.string, "gcn_attention");
   EXPECT_EQ(doc.find("model")->find("causal")->value.kind, TomlValue::Kind::Boolean);
 }
