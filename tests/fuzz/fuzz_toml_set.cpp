@@ -1,6 +1,7 @@
 // `--set table.key=value` overrides (apply_toml_override), applied to a valid config, then
 // converted (config_from_toml). The input holds one assignment per NUL-separated part. An
 // accepted value must format (format_toml_value) to text that parses back to the same value.
+#include <cctype>
 #include <string_view>
 #include <vector>
 
@@ -41,12 +42,20 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   for (const std::string& a : assignments) {
     const bool ok = fuzz::accepts([&] { train::apply_toml_override(doc, a); });
     if (!ok) continue;
-    // The value just applied round-trips through its TOML text.
+    // The value just applied round-trips through its TOML text; a value TOML refuses was
+    // accepted as a bare word, i.e. a string (`--set train.precision=bf16`).
     const size_t eq = a.find('=');
     const std::string value_text = a.substr(eq + 1);
+    const size_t b = value_text.find_first_not_of(" \t"), e = value_text.find_last_not_of(" \t");
+    const std::string raw = b == std::string::npos ? std::string() : value_text.substr(b, e - b + 1);
     train::TomlValue value;
-    fuzz::check(fuzz::accepts([&] { value = train::parse_toml_value(value_text, "again"); }),
-                "an accepted --set value is refused by parse_toml_value", a);
+    if (!fuzz::accepts([&] { value = train::parse_toml_value(value_text, "again"); })) {
+      const bool bare = !raw.empty() && std::isalpha(static_cast<unsigned char>(raw[0])) &&
+                        raw.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.") ==
+                            std::string::npos;
+      fuzz::check(bare, "an accepted --set value is neither TOML nor a bare word", a);
+      value = train::TomlValue::of_string(raw);
+    }
     const std::string formatted = train::format_toml_value(value);
     train::TomlValue back;
     fuzz::check(fuzz::accepts([&] { back = train::parse_toml_value(formatted, "formatted"); }),
