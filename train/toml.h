@@ -62,6 +62,11 @@ TomlValue parse_toml_value(const std::string& text, const std::string& origin);
 // Applies "table.key=value" (or "key=value" for the root table): replaces the entry or
 // adds it. Throws liftkit::UsageError for a malformed assignment; messages quote at most the
 // first 60 characters of a long one.
+// A value text taken as a string: a bare word is a string, so that `--set train.precision=bf16`
+// needs no shell-quoted quotes (`"bf16"` works too); true, false, inf and nan keep their
+// TOML meaning.
+bool is_bare_word_value(const std::string& text);
+
 void apply_toml_override(TomlDocument& document, const std::string& assignment);
 
 // TOML text for a value that parse_toml_value reads back exactly (floats round-trip).

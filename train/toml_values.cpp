@@ -95,6 +95,13 @@ TomlTable& TomlDocument::get_or_add(const std::string& name, const std::string& 
   return tables.back();
 }
 
+bool is_bare_word_value(const std::string& text) {
+  return !text.empty() && std::isalpha(static_cast<unsigned char>(text[0])) &&
+         text.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.") ==
+             std::string::npos &&
+         text != "true" && text != "false" && text != "inf" && text != "nan";
+}
+
 void apply_toml_override(TomlDocument& document, const std::string& assignment) {
   const std::string origin = set_origin(assignment);
   const size_t eq = assignment.find('=');
@@ -113,14 +120,8 @@ void apply_toml_override(TomlDocument& document, const std::string& assignment) 
     throw UsageError(origin + ": expected table.key=value, e.g. --set train.epochs=5");
   TomlValue value;
   const std::string raw = trim(assignment.substr(eq + 1));
-  // A bare word is a string, so that `--set train.precision=bf16` needs no shell-quoted
-  // quotes (`"bf16"` works too); true, false, inf and nan keep their TOML meaning.
-  const bool bare_word = !raw.empty() && std::isalpha(static_cast<unsigned char>(raw[0])) &&
-                         raw.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.") ==
-                             std::string::npos &&
-                         raw != "true" && raw != "false" && raw != "inf" && raw != "nan";
   try {
-    value = bare_word ? TomlValue::of_string(raw) : parse_toml_value(raw, origin);
+    value = is_bare_word_value(raw) ? TomlValue::of_string(raw) : parse_toml_value(raw, origin);
   } catch (const UsageError&) {
     throw;
   } catch (const Error& e) {

@@ -356,8 +356,6 @@ struct EpochLoss {
   int signal = 0;        // which (SIGINT or SIGTERM; of any rank in a data-parallel run)
 };
 
-uint64_t mix_seed(uint64_t seed, int64_t step) { return epoch_seed(seed, step); }
-
 // LIFTKIT_TEST_RANK_FAULT=R:kill:S or R:hang:S (tests/cli/test_distributed.py): rank R
 // ends with _exit(137), or stops answering, at the start of its S-th step in this process.
 struct RankFault {
@@ -462,7 +460,7 @@ EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer
     double loss_m = 0.0;
     if (!skip) {
       parallel.fault.at_step(parallel.rank(), ++parallel.steps_run);
-      if (parallel.rank() > 0) torch::manual_seed(mix_seed(parallel.dropout_seed, step));
+      if (parallel.rank() > 0) torch::manual_seed(epoch_seed(parallel.dropout_seed, step));
       loss_m = train_step(model, optimizer, batch, device, /*times=*/nullptr, parallel.gradients, precision);
       parallel.broadcast_buffers();
     }
@@ -618,7 +616,7 @@ RunConfig resume_config(const std::string& run_dir, const std::vector<std::strin
 namespace {
 
 // Dropout seeds differ per rank (rank 0 keeps the single-process seed).
-uint64_t rank_seed(uint64_t seed, int rank) {  // also used by StepContext (defined above)
+uint64_t rank_seed(uint64_t seed, int rank) {
   return rank == 0 ? seed : epoch_seed(seed ^ 0x5bd1e995ULL, -1 - static_cast<int64_t>(rank));
 }
 

@@ -1,7 +1,6 @@
 // `--set table.key=value` overrides (apply_toml_override), applied to a valid config, then
 // converted (config_from_toml). The input holds one assignment per NUL-separated part. An
 // accepted value must format (format_toml_value) to text that parses back to the same value.
-#include <cctype>
 #include <string_view>
 #include <vector>
 
@@ -50,10 +49,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     const std::string raw = b == std::string::npos ? std::string() : value_text.substr(b, e - b + 1);
     train::TomlValue value;
     if (!fuzz::accepts([&] { value = train::parse_toml_value(value_text, "again"); })) {
-      const bool bare = !raw.empty() && std::isalpha(static_cast<unsigned char>(raw[0])) &&
-                        raw.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.") ==
-                            std::string::npos;
-      fuzz::check(bare, "an accepted --set value is neither TOML nor a bare word", a);
+      fuzz::check(train::is_bare_word_value(raw), "an accepted --set value is neither TOML nor a bare word", a);
       value = train::TomlValue::of_string(raw);
     }
     const std::string formatted = train::format_toml_value(value);
