@@ -356,11 +356,15 @@ struct EpochLoss {
   int signal = 0;        // which (SIGINT or SIGTERM; of any rank in a data-parallel run)
 };
 
-// LIFTKIT_TEST_RANK_FAULT=R:kill:S or R:hang:S (tests/cli/test_distributed.py): rank R
-// ends with _exit(137), or stops answering, at the start of its S-th step in this process.
+// LIFTKIT_TEST_RANK_FAULT=R:kill:S, R:hang:S or R:wait:S (tests/cli/test_distributed.py):
+// at the start of its S-th step in this process, rank R ends with _exit(137), stops
+// answering, or waits until it receives a stop signal (at most 120 s). Before `wait` waits it
+// creates the file named by LIFTKIT_TEST_FAULT_MARK (when set), so a test knows the job is
+// inside that step before it sends the signal.
 struct RankFault {
+  enum class Kind { kKill, kHang, kWait };
   int rank = -1;
-  bool hang = false;
+  Kind kind = Kind::kKill;
   int64_t step = 0;
   static RankFault from_environment() {
     RankFault f;
@@ -368,17 +372,23 @@ struct RankFault {
     if (text == nullptr) return f;
     char kind[8] = {};
     long long step = 0;
-    if (std::sscanf(text, "%d:%7[a-z]:%lld", &f.rank, kind, &step) != 3 ||
-        (std::strcmp(kind, "kill") != 0 && std::strcmp(kind, "hang") != 0))
-      throw UsageError(std::string("LIFTKIT_TEST_RANK_FAULT=") + text + ": expected RANK:kill:STEP or RANK:hang:STEP");
-    f.hang = std::strcmp(kind, "hang") == 0;
+    if (std::sscanf(text, "%d:%7[a-z]:%lld", &f.rank, kind, &step) != 3)
+      throw UsageError(std::string("LIFTKIT_TEST_RANK_FAULT=") + text + ": expected RANK:kill|hang|wait:STEP");
+    const std::string k = kind;
+    if (k == "kill") f.kind = Kind::kKill;
+    else if (k == "hang") f.kind = Kind::kHang;
+    else if (k == "wait") f.kind = Kind::kWait;
+    else throw UsageError(std::string("LIFTKIT_TEST_RANK_FAULT=") + text + ": expected RANK:kill|hang|wait:STEP");
     f.step = step;
     return f;
   }
   void at_step(int rank_now, int64_t step_now) const {
     if (rank_now != rank || step_now != step) return;
-    if (!hang) ::_exit(137);
-    while (true) ::pause();
+    if (kind == Kind::kKill) ::_exit(137);
+    if (kind == Kind::kHang)
+      while (true) ::pause();
+    if (const char* mark = std::getenv("LIFTKIT_TEST_FAULT_MARK")) std::ofstream(mark) << step_now << "\n";
+    for (int i = 0; i < 12000 && g_stop_signal == 0; ++i) ::usleep(10000);
   }
 };
 

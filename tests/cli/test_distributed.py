@@ -9,7 +9,8 @@ result (a negative control); only rank 0 writes; a killed or hung rank ends the 
 bounded time naming the rank, leaves no process behind and keeps last.pt resumable;
 --resume across a change of N; SIGINT; bad MASTER_*/WORLD_SIZE/RANK values.
 Faults are injected with LIFTKIT_TEST_RANK_FAULT=R:kill:S (rank R calls _exit(137) at the
-start of its S-th training step) or R:hang:S (rank R sleeps forever there).
+start of its S-th training step), R:hang:S (rank R sleeps forever there) or R:wait:S
+(rank R creates the file LIFTKIT_TEST_FAULT_MARK names, then waits there for a signal).
 Every process a test starts carries a marker variable in its environment, inherited by the
 ranks, so that processes left behind are found however they were started.
 Ends with "N passed, N failed".
@@ -38,7 +39,8 @@ MARK = "LIFTKIT_DIST_TEST_MARK"
 # What a launcher, torchrun or Slurm may have put into the test's own environment: removed
 # from every process the suite starts, then set explicitly where a test needs it.
 DIST_VARS = {"MASTER_ADDR", "MASTER_PORT", "WORLD_SIZE", "RANK", "LOCAL_RANK",
-             "LOCAL_WORLD_SIZE", "GROUP_RANK", "LIFTKIT_TEST_RANK_FAULT", "LIFTKIT_TEST_CRASH_AT"}
+             "LOCAL_WORLD_SIZE", "GROUP_RANK", "LIFTKIT_TEST_RANK_FAULT", "LIFTKIT_TEST_FAULT_MARK",
+             "LIFTKIT_TEST_CRASH_AT"}
 RUN_TIMEOUT_S = 180  # a run that is not over by then hangs: the test fails, its processes are killed
 GRACE_S = 2.0        # after the launcher exits, its ranks may take this long to be gone
 # "Exact" runs: BatchNorm statistics over the global batch and no dropout, where N = 2
@@ -464,20 +466,20 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
         self.assertIn("WORLD_SIZE", r.stderr)
         self.assertEqual(r.left, [])
 
-    def interrupt(self, name, to_group):
+    def interrupt(self, name, to_group, waiting_rank):
         """The n2_default run sent SIGINT inside epoch 2; returns (run dir, Run, the marked
         processes seen while it ran)."""
         run = self.path(name)
         args = self.train_args(run, nproc=2)
-        launch = Launch(name, args)
-        # metrics.csv appears (atomically) once epoch 1 is done: the signal lands in epoch 2.
+        # The signal lands in epoch 2 whatever the machine's load: rank `waiting_rank` waits
+        # for it at the start of its 5th step of epoch 2 (6th if epoch 1 skipped its last
+        # batch) after creating `mark`; the other rank waits in that step's all-reduce.
+        mark = self.path(f"{name}.waiting")
+        wait_step = self.steps_per_epoch() + 5
+        launch = Launch(name, args, env={"LIFTKIT_TEST_RANK_FAULT": f"{waiting_rank}:wait:{wait_step}",
+                                         "LIFTKIT_TEST_FAULT_MARK": mark})
         deadline = time.monotonic() + RUN_TIMEOUT_S
-        while time.monotonic() < deadline and launch.proc.poll() is None:
-            try:
-                if len(metrics_rows(run)) >= 1:
-                    break
-            except OSError:
-                pass
+        while time.monotonic() < deadline and launch.proc.poll() is None and not os.path.exists(mark):
             time.sleep(0.05)
         running = marked_pids(launch.tag)
         try:
@@ -494,8 +496,8 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
     # with two ranks gives the uninterrupted run's metrics bit for bit (as one process does:
     # the same ranks replay the same steps).
     def test_sigint_stops_every_rank(self):
-        results = run_side_by_side(self.interrupt, {"launcher": ("sigint", False),
-                                                    "group": ("sigint_group", True)}, workers=2)
+        results = run_side_by_side(self.interrupt, {"launcher": ("sigint", False, 1),
+                                                    "group": ("sigint_group", True, 0)}, workers=2)
         self.ok("n2_default")
         reference = metrics_rows(self.path("n2_default"))
         for name, (run, r, running) in results.items():
