@@ -305,6 +305,8 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
       ->check(CLI::Range(int64_t{0}, int64_t{1000000}));
   bench_train_app->add_option("--set", bt->sets, "Override a config key: table.key=value (repeatable)");
   bench_train_app->add_option("--device", bt->device, "cpu or cuda")->capture_default_str();
+  bench_train_app->add_option("--profile", bt->options.profile,
+                              "Write LibTorch's op profile of the timed steps here (Chrome trace JSON)");
   bt->split.add_to(bench_train_app);
   out.push_back(Command{bench_train_app, [bt] {
                           std::vector<std::string> sets = bt->sets;

@@ -9,6 +9,8 @@
 
 #include <torch/torch.h>
 
+#include "core/simd.h"
+
 namespace liftkit::models::detail {
 
 using torch::autograd::AutogradContext;
@@ -41,13 +43,8 @@ inline uint32_t drop_threshold(double p) {
 }
 
 // The kernels are compiled for AVX-512, AVX2 and baseline x86-64 (SSE2, no vector 32-bit
-// multiply) and picked at load time by CPU feature. The kernel loops in dropout.cpp and
+// multiply) by LIFTKIT_SIMD_CLONES (core/simd.h). The kernel loops in dropout.cpp and
 // fused_bn.cpp are written without branches (selects only), else GCC will not vectorise them.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define LIFTKIT_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
-#else
-#define LIFTKIT_SIMD_CLONES
-#endif
 
 // The hand-written kernels cover CPU float, double and bfloat16 (train.precision = bf16:
 // read and written as bf16, computed in float); anything else takes ATen's path.

@@ -1,11 +1,13 @@
 // Fused Adam / AMSGrad (see adam_step.h): per element, one read of p, g, m, v (, v_max)
-// and one write of each, split over threads with at::parallel_for.
+// and one write of each, split over threads with at::parallel_for; the loop is vectorised
+// (adam_kernel.cpp).
 #include "train/adam_step.h"
 
 #include <algorithm>
 #include <cmath>
 
 #include "core/error.h"
+#include "train/adam_kernel.h"
 
 namespace liftkit::train {
 namespace {
@@ -57,24 +59,22 @@ void adam_step(torch::optim::Adam& optimizer) {
                      "Adam state must be contiguous float32 CPU like its parameter");
       const double bias1 = 1.0 - std::pow(beta1, static_cast<double>(s.step()));
       const double bias2 = 1.0 - std::pow(beta2, static_cast<double>(s.step()));
-      const float b1 = static_cast<float>(beta1), b2 = static_cast<float>(beta2);
-      const float one_b1 = static_cast<float>(1.0 - beta1), one_b2 = static_cast<float>(1.0 - beta2);
-      const float step_size = static_cast<float>(o.lr() / bias1);
-      const float inv_sqrt_bias2 = static_cast<float>(1.0 / std::sqrt(bias2));
-      const float eps = static_cast<float>(o.eps()), decay = static_cast<float>(o.weight_decay());
+      detail::AdamScalars k;
+      k.b1 = static_cast<float>(beta1);
+      k.b2 = static_cast<float>(beta2);
+      k.one_b1 = static_cast<float>(1.0 - beta1);
+      k.one_b2 = static_cast<float>(1.0 - beta2);
+      k.step_size = static_cast<float>(o.lr() / bias1);
+      k.inv_sqrt_bias2 = static_cast<float>(1.0 / std::sqrt(bias2));
+      k.eps = static_cast<float>(o.eps());
+      k.decay = static_cast<float>(o.weight_decay());
       float* pp = p.data_ptr<float>();
       const float* gp = grad.data_ptr<float>();
       float* mp = s.exp_avg().data_ptr<float>();
       float* vp = s.exp_avg_sq().data_ptr<float>();
       float* vmax = amsgrad ? s.max_exp_avg_sq().data_ptr<float>() : nullptr;
       at::parallel_for(0, p.numel(), /*grain_size=*/32768, [&](int64_t begin, int64_t end) {
-        for (int64_t i = begin; i < end; ++i) {
-          const float g = decay != 0.0f ? gp[i] + decay * pp[i] : gp[i];
-          const float m = mp[i] = b1 * mp[i] + one_b1 * g;
-          float v = vp[i] = b2 * vp[i] + one_b2 * g * g;
-          if (vmax) v = vmax[i] = std::max(vmax[i], v);
-          pp[i] -= step_size * m / (std::sqrt(v) * inv_sqrt_bias2 + eps);
-        }
+        detail::adam_range(pp, gp, mp, vp, vmax, begin, end, k);
       });
     }
   }

@@ -8,8 +8,12 @@
 #include <algorithm>
 #include <chrono>
 #include <memory>
+#include <sstream>
 #include <vector>
 
+#include <torch/csrc/autograd/profiler_legacy.h>
+
+#include "core/atomic_file.h"
 #include "core/bench_stats.h"
 #include "core/error.h"
 #include "data/sampler.h"
@@ -77,9 +81,14 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
   sampler.start_epoch();
 
   using Clock = std::chrono::steady_clock;
+  // The trace is collected in memory and written once, atomically, after the last step.
+  std::ostringstream trace;
+  std::unique_ptr<torch::autograd::profiler::RecordProfile> profiler;
   data::Batch batch;
   std::vector<double> sampler_ms;
   for (int64_t i = 0; i < options.warmup + options.batches; ++i) {
+    if (i == options.warmup && !options.profile.empty())
+      profiler = std::make_unique<torch::autograd::profiler::RecordProfile>(trace);
     const auto t0 = Clock::now();
     if (!sampler.next(batch)) {  // wrap around: a new epoch
       sampler.start_epoch();
@@ -91,6 +100,7 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
       Lane& lane = lanes[(k + static_cast<size_t>(i)) % lanes.size()];  // alternate who goes first
       const auto s0 = Clock::now();
       StepTimes t;
+      RECORD_USER_SCOPE(lane.precision == models::Precision::kBf16 ? "bf16 step" : "fp32 step");
       train_step(lane.model, *lane.optimizer, batch, device, &t, /*gradients=*/nullptr, lane.precision);
       if (i < options.warmup) continue;
       // A step's time includes the sampler's, as a training run's does.
@@ -102,6 +112,11 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
       lane.optimizer_ms.push_back(t.optimizer_ms);
       lane.rate.push_back(static_cast<double>(batch.size * batch.output_frames) / (total_ms * 1e-3));
     }
+  }
+
+  if (profiler) {
+    profiler.reset();  // writes the trace into `trace`
+    core::write_text_atomically(options.profile, trace.str());
   }
 
   const double flops = models::training_flops_per_frame(model_cfg);
@@ -135,6 +150,10 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
     print(report.result, "");
   }
   out << fmt::format("peak memory (VmHWM): {:.0f} MiB\n", report.result.peak_rss_mib);
+  if (!options.profile.empty())
+    out << fmt::format("profile of the timed steps: {} (Chrome trace; the timings above include the "
+                       "profiler's cost)\n",
+                       options.profile);
   return report;
 }
 

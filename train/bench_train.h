@@ -19,6 +19,10 @@ struct BenchTrainOptions {
   int64_t batches = 20;  // timed steps
   int64_t warmup = 3;    // untimed steps first (allocator, OpenBLAS buffers)
   torch::Device device = torch::kCPU;
+  // When set: LibTorch's profiler records the timed steps (each in a "fp32 step" or
+  // "bf16 step" scope) and writes a Chrome trace (chrome://tracing, Perfetto) here. The
+  // profiler's own cost per op is in the printed timings then.
+  std::string profile;
 };
 
 // One precision's figures.

@@ -1,0 +1,12 @@
+// LIFTKIT_SIMD_CLONES: a hand-written CPU kernel compiled for AVX-512, AVX2 and baseline
+// x86-64 (SSE2), the best picked at load time by CPU feature (GCC's target_clones). The
+// project builds without -march, so a loop without this stays SSE2. Kernel loops must be
+// written without branches (selects only), else GCC will not vectorise them; a loop with
+// std::sqrt also needs its file compiled with -fno-math-errno (train/CMakeLists.txt).
+#pragma once
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define LIFTKIT_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define LIFTKIT_SIMD_CLONES
+#endif
