@@ -186,6 +186,27 @@ torch::Tensor to_tensor(const std::vector<double>& v, int64_t offset, int64_t n,
       .to(type, /*non_blocking=*/false, /*copy=*/true);
 }
 
+// running = (1 - momentum) running + momentum batch, from the batch's mean and biased
+// variance in double (the variance made unbiased over `rows`), for float or double buffers
+// on the CPU (the fused path's); computed in double, rounded once.
+void update_running_stats(torch::Tensor& running_mean, torch::Tensor& running_var, const std::vector<double>& mean,
+                          const std::vector<double>& var, int64_t rows, double momentum) {
+  const double unbiased = static_cast<double>(rows) / static_cast<double>(rows - 1);
+  const auto c = static_cast<int64_t>(mean.size());
+  auto update = [&](torch::Tensor& r, const std::vector<double>& batch, double factor) {
+    TORCH_CHECK(r.device().is_cpu() && r.is_contiguous() && r.numel() == c,
+                "batch_norm_relu_dropout_rows: running statistics must be contiguous [", c, "] on the CPU");
+    AT_DISPATCH_FLOATING_TYPES(r.scalar_type(), "update_running_stats", [&] {
+      scalar_t* rp = r.data_ptr<scalar_t>();
+      for (int64_t j = 0; j < c; ++j)
+        rp[j] = static_cast<scalar_t>((1.0 - momentum) * static_cast<double>(rp[j]) + momentum * factor * batch[j]);
+    });
+  };
+  torch::NoGradGuard no_grad;
+  update(running_mean, mean, 1.0);
+  update(running_var, var, unbiased);
+}
+
 // Training-mode BN (batch statistics) + ReLU + dropout on rows, with the running
 // statistics updated in place as BatchNorm1d::forward would.
 struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
@@ -199,7 +220,7 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
     int64_t rows = n;  // rows the statistics cover: n, or every rank's with sync
     // bf16 x: y is bf16 too; the statistics and every [C] vector are float.
     const torch::ScalarType ctype = compute_type(x.scalar_type());
-    torch::Tensor y = torch::empty_like(x), mean, invstd, var;
+    torch::Tensor y = torch::empty_like(x), mean, invstd;
     dispatch_storage(x.scalar_type(), "batch_norm_relu_dropout_rows", [&](auto tag) {
       using S = decltype(tag);
       using T = Compute<S>;
@@ -221,26 +242,31 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       });
       if (sync) all_reduce_sum_doubles(*sync, v);
       for (auto& e : v) e /= static_cast<double>(rows);  // biased, as BN normalises with
-      mean = to_tensor(m, 0, c, ctype);
-      var = to_tensor(v, 0, c, ctype);
-      invstd = torch::rsqrt(var + eps);
-      const torch::Tensor a = (weight.detach().to(ctype) * invstd).contiguous();
-      const torch::Tensor b = (bias.detach().to(ctype) - mean * a).contiguous();
-      const T* ap = a.data_ptr<T>();
-      const T* bp = b.data_ptr<T>();
+      // The [C] vectors in plain loops (about 15 small tensor ops per layer otherwise):
+      // mean and invstd (saved for backward) and the affine a, b of y = relu(a x + b).
+      const auto vec_options = torch::TensorOptions().dtype(ctype).device(x.device());
+      mean = torch::empty({c}, vec_options);
+      invstd = torch::empty({c}, vec_options);
+      const torch::Tensor w = weight.contiguous(), bias_c = bias.contiguous();
+      const T *wp = w.data_ptr<T>(), *bias_p = bias_c.data_ptr<T>();
+      T *mean_p = mean.data_ptr<T>(), *inv_p = invstd.data_ptr<T>();
+      std::vector<T> a(static_cast<size_t>(c)), b(static_cast<size_t>(c));
+      for (int64_t j = 0; j < c; ++j) {
+        mean_p[j] = static_cast<T>(m[j]);
+        inv_p[j] = T(1) / std::sqrt(static_cast<T>(v[j]) + static_cast<T>(eps));
+        a[j] = wp[j] * inv_p[j];
+        b[j] = bias_p[j] - mean_p[j] * a[j];
+      }
       S* yp = data_as<S>(y);
       const uint32_t thr = drop_threshold(p);
       const auto scale = static_cast<T>(1.0 / (1.0 - p));
       for_rows(n, [&](int64_t r0, int64_t r1) {
-        run_bn_forward<S>(xp, yp, r0, r1, c, ap, bp, p > 0.0, static_cast<uint64_t>(seed), thr, scale);
+        run_bn_forward<S>(xp, yp, r0, r1, c, a.data(), b.data(), p > 0.0, static_cast<uint64_t>(seed), thr,
+                          scale);
       });
+      // BatchNorm1d's running statistics (the unbiased variance), in double.
+      update_running_stats(running_mean, running_var, m, v, rows, momentum);
     });
-    {
-      torch::NoGradGuard no_grad;
-      running_mean.mul_(1.0 - momentum).add_(mean.to(running_mean.scalar_type()), momentum);
-      const double unbiased = static_cast<double>(rows) / static_cast<double>(rows - 1);
-      running_var.mul_(1.0 - momentum).add_(var.to(running_var.scalar_type()), momentum * unbiased);
-    }
     ctx->saved_data["p"] = p;
     ctx->saved_data["rows"] = rows;
     ctx->saved_data["sync"] = sync != nullptr;
@@ -261,7 +287,6 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
     LIFTKIT_ASSERT(!ctx->saved_data["sync"].toBool() || sync != nullptr,
                    "sync_bn backward outside the data-parallel step that ran forward");
     // g arrives in x's dtype (bf16 from a bf16 matmul's backward, else float/double).
-    const torch::ScalarType ctype = compute_type(x.scalar_type());
     const torch::Tensor g = grads[0].to(x.scalar_type()).contiguous();
     torch::Tensor dx = torch::empty_like(x), dgamma, dbeta;
     dispatch_storage(x.scalar_type(), "batch_norm_relu_dropout_rows_backward", [&](auto tag) {
@@ -279,11 +304,16 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       dgamma = to_tensor(sums, c, c, weight.scalar_type());
       std::vector<double> all = sums;
       if (sync) all_reduce_sum_doubles(*sync, all);
-      const torch::Tensor k = (weight.detach().to(ctype) * invstd).contiguous();
-      const torch::Tensor dbeta_n = to_tensor(all, 0, c, ctype) / static_cast<double>(rows);
-      const torch::Tensor dgamma_n = to_tensor(all, c, c, ctype) / static_cast<double>(rows);
-      const T* kp = k.data_ptr<T>();
-      const T *dbp = dbeta_n.data_ptr<T>(), *dgp = dgamma_n.data_ptr<T>();
+      const torch::Tensor w = weight.contiguous();
+      const T* wp = w.data_ptr<T>();
+      std::vector<T> k(static_cast<size_t>(c)), dbeta_n(static_cast<size_t>(c)), dgamma_n(static_cast<size_t>(c));
+      for (int64_t j = 0; j < c; ++j) {
+        k[j] = wp[j] * ip[j];
+        dbeta_n[j] = static_cast<T>(all[j] / static_cast<double>(rows));
+        dgamma_n[j] = static_cast<T>(all[c + j] / static_cast<double>(rows));
+      }
+      const T* kp = k.data();
+      const T *dbp = dbeta_n.data(), *dgp = dgamma_n.data();
       S* dxp = data_as<S>(dx);
       for_rows(n, [&](int64_t r0, int64_t r1) {
         run_bn_backward_input<S>(xp, yp, gp, dxp, r0, r1, c, mp, ip, kp, dbp, dgp, scale);
