@@ -346,15 +346,7 @@ torch::Tensor batch_norm_relu_dropout_rows(const torch::Tensor& x, torch::nn::Ba
   TORCH_CHECK(x.size(0) > 1,
               "batch_norm_relu_dropout_rows: training-mode batch norm needs "
               "more than one row");
-  // BatchNorm1d::forward's bookkeeping: count the batch; no momentum means a running
-  // average over all batches so far.
-  double factor = 0.0;
-  {
-    torch::NoGradGuard no_grad;
-    bn->num_batches_tracked += 1;
-    factor = bn->options.momentum().has_value() ? *bn->options.momentum()
-                                                : 1.0 / bn->num_batches_tracked.item<double>();
-  }
+  const double factor = count_batch_norm_batch(bn);
   const double p_used = training ? p : 0.0;
   const uint64_t seed = p_used > 0.0 ? next_dropout_seed() : 0;
   return BnReluDropoutFn::apply(x, bn->weight, bn->bias, bn->running_mean, bn->running_var, factor,

@@ -69,6 +69,12 @@ class ScopedBatchNormSync {
 // all-reduce: any device, any floating type) -> [N, C].
 torch::Tensor batch_norm_rows(const torch::Tensor& x, torch::nn::BatchNorm1d& bn);
 
+// BatchNorm1d::forward's bookkeeping for one training batch, for the kernels that update the
+// running statistics themselves: counts the batch (num_batches_tracked += 1) and returns the
+// factor of the update running = (1 - f) running + f batch: the momentum, or without one
+// 1 / batches so far (a running average).
+double count_batch_norm_batch(torch::nn::BatchNorm1d& bn);
+
 // ---- Graph mixing ----------------------------------------------------------------
 // out[n] = m[n] x[n] for N small graphs of V nodes with C channels each, as the attention
 // families need it (V = 3..17). A CPU kernel with its own backward (ATen's bmm makes one BLAS

@@ -39,6 +39,13 @@ ScopedBatchNormSync::ScopedBatchNormSync(AllReduceSum sync) : sync_(std::move(sy
 }
 ScopedBatchNormSync::~ScopedBatchNormSync() { t_sync = previous_; }
 
+double count_batch_norm_batch(torch::nn::BatchNorm1d& bn) {
+  torch::NoGradGuard no_grad;
+  bn->num_batches_tracked += 1;
+  return bn->options.momentum().has_value() ? *bn->options.momentum()
+                                            : 1.0 / bn->num_batches_tracked.item<double>();
+}
+
 torch::Tensor batch_norm_rows(const torch::Tensor& x, torch::nn::BatchNorm1d& bn) {
   if (t_sync == nullptr || !bn->is_training() || !bn->options.track_running_stats()) return bn(x);
   TORCH_CHECK(x.dim() == 2 && x.size(1) == bn->options.num_features(), "batch_norm_rows: x must be [N, ",
@@ -59,9 +66,7 @@ torch::Tensor batch_norm_rows(const torch::Tensor& x, torch::nn::BatchNorm1d& bn
   {
     // BatchNorm1d::forward's bookkeeping, with the statistics of all ranks.
     torch::NoGradGuard no_grad;
-    bn->num_batches_tracked += 1;
-    const double factor = bn->options.momentum().has_value() ? *bn->options.momentum()
-                                                             : 1.0 / bn->num_batches_tracked.item<double>();
+    const double factor = count_batch_norm_batch(bn);
     auto& rm = bn->running_mean;
     auto& rv = bn->running_var;
     rm.mul_(1.0 - factor).add_(mean.detach().to(rm.scalar_type()), factor);
