@@ -52,6 +52,12 @@ class PrecisionTest(ExitCodeAssertions, unittest.TestCase):
             "eval_bad": evaluate("never", "--precision", "fp16"),
             "bench_train": ["--threads", "1", "bench", "train", "--config", "smoke", "--data", cls.data,
                             "--batches", "4", "--warmup", "1", "--set", 'train.precision="bf16"', *tiny],
+            "bench_profile": ["--threads", "1", "bench", "train", "--config", "smoke", "--data", cls.data,
+                              "--batches", "3", "--warmup", "1", "--set", "train.precision=bf16",
+                              "--profile", t("trace.json"), *tiny],
+            "bench_profile_bad": ["--threads", "1", "bench", "train", "--config", "smoke", "--data", cls.data,
+                                  "--batches", "1", "--warmup", "0", "--profile", t("no/such/dir/trace.json"),
+                                  *tiny],
             "bench_eval": ["--threads", "1", "bench", "eval", "--config", "smoke", "--frames", "2000",
                            "--long-frames", "0", "--repeats", "2", "--precision", "bf16"],
             "bench_eval_device": ["bench", "eval", "--config", "smoke", "--device", "tpu"],
@@ -100,6 +106,31 @@ class PrecisionTest(ExitCodeAssertions, unittest.TestCase):
         ratio = re.search(r"^bf16 / fp32 samples/s: ([\d.]+)x", r.stdout, re.M)
         self.assertTrue(fp32 and bf16 and ratio, r.stdout)
         self.assertAlmostEqual(float(ratio.group(1)), int(bf16.group(1)) / int(fp32.group(1)), delta=0.02)
+
+    # --profile: a Chrome trace (a JSON list of complete events) with one scope per timed
+    # step and precision, holding the step's GEMMs; an unwritable path is an error naming it.
+    def test_bench_train_profile_is_a_trace_of_the_timed_steps(self):
+        r = self.r["bench_profile"]
+        self.assert_exit(r, 0)
+        self.assertIn("profile of the timed steps: " + self.path("trace.json"), r.stdout)
+        with open(self.path("trace.json")) as f:
+            events = json.load(f)
+        steps = {}
+        for e in events:
+            if e.get("name") in ("fp32 step", "bf16 step"):
+                steps.setdefault(e["name"], []).append(e)
+        self.assertEqual({k: len(v) for k, v in steps.items()}, {"fp32 step": 3, "bf16 step": 3})
+        # Each step scope contains its matrix products (forward and backward).
+        for name, scopes in steps.items():
+            for s in scopes:
+                inside = [e for e in events if e.get("name") == "aten::mm" and e.get("tid") == s["tid"]
+                          and s["ts"] <= e["ts"] <= s["ts"] + s["dur"]]
+                self.assertGreaterEqual(len(inside), 5, name)
+        self.assertEqual([n for n in os.listdir(self.tmp.name) if n.startswith("trace.json.")], [])
+        bad = self.r["bench_profile_bad"]
+        self.assert_exit(bad, 2)
+        self.assertIn("--profile " + self.path("no/such/dir/trace.json"), bad.stderr)
+        self.assertNotIn("samples/s", bad.stdout)  # refused before any step ran
 
     def test_bench_eval_reports_both_precisions_and_their_difference(self):
         r = self.r["bench_eval"]
