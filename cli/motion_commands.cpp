@@ -84,6 +84,9 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
   infer->add_option("--save-3d", ia->save_3d, "Also write the 3D predictions (HDF5, camera frame)");
   infer->add_option("--view", ia->view, "Also write an HTML viewer of the BVH");
   infer->add_option("--device", ia->device, "cpu, cuda or cuda:N")->capture_default_str();
+  infer->add_option("--precision", ia->precision, "fp32, or bf16: the model's matmuls and convolutions in bfloat16")
+      ->check(CLI::IsMember({"fp32", "bf16"}))
+      ->capture_default_str();
   infer->add_flag("--no-tta", [ia](int64_t) { ia->tta = false; }, "Disable test-time flip augmentation");
   add_motion_options(infer, ia->smooth, ia->interp, ia->units);
   out.push_back({infer, [ia] { exporting::infer(*ia, std::cout); }});

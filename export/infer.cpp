@@ -16,6 +16,7 @@
 #include "eval/predict.h"
 #include "export/viewer.h"
 #include "models/model.h"
+#include "models/precision.h"
 
 namespace liftkit::exporting {
 namespace {
@@ -95,14 +96,20 @@ InferReport infer(const InferOptions& o, std::ostream& log) {
   const int64_t T = v.pixels.dim(0);
 
   // The model first: a bad checkpoint fails before anything is written.
-  auto model = eval::load_dense_model(o.checkpoint, models::parse_device(o.device));
+  const models::Precision precision = models::parse_precision(o.precision);
+  const torch::Device device = models::parse_device(o.device);
+  auto model = eval::load_dense_model(o.checkpoint, device);
   if (model->config().joints.num_joints_in != 17 || model->config().joints.num_joints_out != 17)
     throw Error(fmt::format("{}: the model maps {} joints to {}; liftkit infer needs Human3.6M's 17", o.checkpoint,
                             model->config().joints.num_joints_in, model->config().joints.num_joints_out));
   data::FloatArray normalised = v.pixels;
   data::normalize_screen_coordinates(normalised.values.data(), static_cast<size_t>(T * 17), v.width, v.height);
   const torch::Tensor input = torch::from_blob(normalised.values.data(), {T, 17, 2}, torch::kFloat32);
-  const torch::Tensor pred = eval::predict_sequence(model, input, o.tta).contiguous();  // [T, 17, 3]
+  torch::Tensor pred;  // [T, 17, 3], float32 whatever the precision
+  {
+    models::ScopedPrecision guard(precision, device);  // the forward only, as eval --precision
+    pred = eval::predict_sequence(model, input, o.tta).contiguous();
+  }
 
   data::FloatArray positions({T, 17, 3});
   std::copy_n(pred.data_ptr<float>(), T * 17 * 3, positions.values.begin());

@@ -24,6 +24,7 @@ struct InferOptions {
   double min_confidence = 0.3;             // AlphaPose keypoints below it are filled over time
   std::string subject, action, camera;     // liftkit-pose input
   std::string device = "cpu";
+  std::string precision = "fp32";          // or "bf16": the forward in bfloat16 (models/precision.h)
   bool tta = true;
 };
 

@@ -1,7 +1,9 @@
 """Runs one unittest TestCase class and prints the closing line CI reads: 'N passed, N failed'.
 
 Shared by the Python end-to-end tests (tests/cli, tests/data)."""
+import os
 import sys
+import tempfile
 import unittest
 
 
@@ -13,6 +15,26 @@ def run_suite(case_class):
     passed = max(result.testsRun - failed - len(result.skipped), 0)  # setUpClass errors run no test
     print(f"{passed} passed, {failed} failed")
     return 1 if failed or passed == 0 else 0
+
+
+class ClassTempDir:
+    """Mixin for unittest.TestCase (listed before it): one temporary directory for the whole
+    class, cls.tmp, made by setUpClass (a subclass's setUpClass calls super().setUpClass()
+    first) and removed by tearDownClass; path(name) is a path inside it."""
+
+    @classmethod
+    def setUpClass(cls):
+        super().setUpClass()
+        cls.tmp = tempfile.TemporaryDirectory()
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+        super().tearDownClass()
+
+    @classmethod
+    def path(cls, name):
+        return os.path.join(cls.tmp.name, name)
 
 
 class ExitCodeAssertions:

@@ -11,11 +11,10 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
 LIFTKIT = None
@@ -28,21 +27,14 @@ def liftkit(*args):
     return subprocess.run([LIFTKIT, *map(str, args)], capture_output=True, text=True, timeout=300)
 
 
-class CliTest(ExitCodeAssertions, unittest.TestCase):
+class CliTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         # One small synthetic file, shared by the tests that only read it.
         cls.synth = os.path.join(cls.tmp.name, "synth.h5")
         cls.synth_result = liftkit("data", "synth", "--out", cls.synth, "--subjects", "S1,S5",
                                    "--frames", "40", "--seed", "3")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
-
-    def path(self, name):
-        return os.path.join(self.tmp.name, name)
 
     # ---- usage ----
 

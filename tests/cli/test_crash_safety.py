@@ -23,13 +23,12 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import unittest
 
 import torch
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
 LIFTKIT = None
@@ -80,10 +79,10 @@ def sample(count):
     return sorted({1 + round(i * step) for i in range(MAX_POINTS_PER_KIND)})
 
 
-class CrashSafetyTest(ExitCodeAssertions, unittest.TestCase):
+class CrashSafetyTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         os.chmod(cls.tmp.name, 0o755)  # the unwritable-directory case runs as another user
         cls.data = cls.path("synth.h5")
         r = liftkit("data", "synth", "--out", cls.data, "--subjects", "S1,S9", "--frames", 60,
@@ -101,14 +100,6 @@ class CrashSafetyTest(ExitCodeAssertions, unittest.TestCase):
         cls.reference_best = checkpoint_tensors(os.path.join(cls.reference, "best.pt"))
         cls.reference_rows = metrics_rows(cls.reference)
         assert len(cls.reference_rows) == EPOCHS, cls.reference_rows
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
-
-    @classmethod
-    def path(cls, name):
-        return os.path.join(cls.tmp.name, name)
 
     @classmethod
     def fresh_args(cls, out, *extra, channels=16):

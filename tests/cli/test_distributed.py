@@ -29,7 +29,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
 
 
 LIFTKIT = None
@@ -181,10 +181,10 @@ def max_difference(a, b):
     return max(abs(x - y) for (_, x), (_, y) in zip(a, b))
 
 
-class DistributedTest(ExitCodeAssertions, unittest.TestCase):
+class DistributedTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         cls.data = cls.path("synth.h5")
         r = liftkit("data", "synth", "--out", cls.data, "--subjects", "S1,S9", "--frames", 60,
                     "--seed", 5)
@@ -214,11 +214,7 @@ class DistributedTest(ExitCodeAssertions, unittest.TestCase):
                 os.kill(pid, signal.SIGKILL)
             except OSError:
                 pass
-        cls.tmp.cleanup()
-
-    @classmethod
-    def path(cls, name):
-        return os.path.join(cls.tmp.name, name)
+        super().tearDownClass()
 
     @classmethod
     def train_args(cls, out, *extra, nproc=None, epochs=EPOCHS, threads=1):

@@ -16,12 +16,11 @@ import os
 import statistics
 import subprocess
 import sys
-import tempfile
 import unittest
 import xml.etree.ElementTree as ElementTree
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
 LIFTKIT = None
@@ -84,10 +83,10 @@ def markdown_rows(path):
     return [rows[0]] + rows[2:]  # without the |---| rule
 
 
-class ExperimentTest(ExitCodeAssertions, unittest.TestCase):
+class ExperimentTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         t = cls.path
         cls.data, cls.plan, cls.out = t("synth.h5"), t("plan.toml"), t("exp")
         with open(cls.plan, "w") as f:
@@ -145,14 +144,6 @@ class ExperimentTest(ExitCodeAssertions, unittest.TestCase):
                                    "--out", bad)
         cls.r["no_plan"] = liftkit("experiment", "run", t("missing.toml"), "--out", bad)
         cls.bad_out = bad
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
-
-    @classmethod
-    def path(cls, name):
-        return os.path.join(cls.tmp.name, name)
 
     @classmethod
     def eval_json(cls, run):

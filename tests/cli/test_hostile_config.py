@@ -11,12 +11,11 @@ import os
 import struct
 import subprocess
 import sys
-import tempfile
 import unittest
 import zipfile
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # noqa: E402
 
 LIFTKIT = None
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -54,21 +53,14 @@ def flip_byte(path, at, mask=0x40):
         f.write(bytes([b ^ mask]))
 
 
-class HostileConfigTest(ExitCodeAssertions, unittest.TestCase):
+class HostileConfigTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         cls.data = os.path.join(cls.tmp.name, "s9.h5")
         cls.synth = liftkit("data", "synth", "--out", cls.data, "--subjects", "S9", "--frames", "60")
         cls.run_dir = os.path.join(cls.tmp.name, "run")
         cls.train = liftkit("train", "--config", SMOKE, "--out", cls.run_dir, *TINY)
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
-
-    def path(self, name):
-        return os.path.join(self.tmp.name, name)
 
     def copy_run(self, name):
         """A copy of the trained run directory (tests damage their own copy)."""

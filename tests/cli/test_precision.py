@@ -13,11 +13,10 @@ import os
 import re
 import subprocess
 import sys
-import tempfile
 import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
 
 LIFTKIT = None
 
@@ -26,10 +25,10 @@ def liftkit(*args):
     return subprocess.run([LIFTKIT, *map(str, args)], capture_output=True, text=True, timeout=300)
 
 
-class PrecisionTest(ExitCodeAssertions, unittest.TestCase):
+class PrecisionTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         t = cls.path
         cls.data = t("synth.h5")
         cls.r = {}
@@ -64,14 +63,6 @@ class PrecisionTest(ExitCodeAssertions, unittest.TestCase):
             "train_bad": ["train", "--config", "smoke", "--data", cls.data, "--out", t("never"),
                           "--set", 'train.precision="fp16"'],
         }, workers=2))
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
-
-    @classmethod
-    def path(cls, name):
-        return os.path.join(cls.tmp.name, name)
 
     def load(self, name):
         with open(self.path(name + ".json")) as f:

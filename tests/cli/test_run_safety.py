@@ -16,11 +16,10 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
 
 
 LIFTKIT = None
@@ -40,10 +39,10 @@ def metrics_rows(run_dir):
         return list(csv.reader(f))[1:]
 
 
-class RunSafetyTest(ExitCodeAssertions, unittest.TestCase):
+class RunSafetyTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         cls.data, cls.other_data = cls.path("synth.h5"), cls.path("other.h5")
         r = run_all({
             "synth": ["data", "synth", "--out", cls.data, "--subjects", "S1,S9", "--frames", 60,
@@ -52,14 +51,6 @@ class RunSafetyTest(ExitCodeAssertions, unittest.TestCase):
                       "--frames", 60, "--seed", 6],
         })
         assert r["synth"].returncode == 0 and r["other"].returncode == 0, r
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
-
-    @classmethod
-    def path(cls, name):
-        return os.path.join(cls.tmp.name, name)
 
     def train_args(self, out, *extra, epochs=1, data=None, threads=1):
         return ["--threads", threads, "train", "--config", "smoke", "--data", data or self.data,

@@ -15,12 +15,11 @@ import os
 import re
 import subprocess
 import sys
-import tempfile
 import unittest
 import xml.etree.ElementTree as ElementTree
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
 
 
 LIFTKIT = None
@@ -62,10 +61,10 @@ def reported_parameters(train_stdout):
     return int(m.group(1)) if m else None
 
 
-class TrainEvalTest(ExitCodeAssertions, unittest.TestCase):
+class TrainEvalTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         t = cls.path
         cls.data = t("synth.h5")
         cls.r = {}  # every process the checks look at, by name
@@ -160,14 +159,6 @@ class TrainEvalTest(ExitCodeAssertions, unittest.TestCase):
             "eval_gcn": evaluate(os.path.join(cls.path("run_gcn"), "best.pt"), "--json",
                                  cls.path("gcn.json"), "--actions", "Walking,Sitting"),
         }))
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
-
-    @classmethod
-    def path(cls, name):
-        return os.path.join(cls.tmp.name, name)
 
 
     def load_json(self, path):

@@ -18,7 +18,6 @@ import signal
 import stat
 import subprocess
 import sys
-import tempfile
 import unicodedata
 import unittest
 
@@ -26,7 +25,7 @@ import h5py
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
 LIFTKIT = None
@@ -49,10 +48,10 @@ def liftkit(*args, file_limit_bytes=None, timeout=120):
                           preexec_fn=limit if file_limit_bytes is not None else None)
 
 
-class HostileDataTest(ExitCodeAssertions, unittest.TestCase):
+class HostileDataTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         cls.data = cls.path("synth.h5")
         r = liftkit("data", "synth", "--out", cls.data, "--subjects", "S1,S9", "--frames", "40",
                     "--seed", "3")
@@ -67,14 +66,6 @@ class HostileDataTest(ExitCodeAssertions, unittest.TestCase):
         if r.returncode != 0:
             raise RuntimeError(f"train failed: {r.stdout}\n{r.stderr}")
         cls.checkpoint = os.path.join(cls.run_dir, "best.pt")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
-
-    @classmethod
-    def path(cls, name):
-        return os.path.join(cls.tmp.name, name)
 
     def edited(self, name, edit):
         """A copy of the synthetic file with `edit(h5py.File)` applied."""

@@ -11,14 +11,13 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 import unittest
 
 import h5py
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import main_with_paths  # noqa: E402
+from suite_runner import ClassTempDir, main_with_paths  # noqa: E402
 
 
 IMPORTER, LIFTKIT = None, None
@@ -59,10 +58,10 @@ def import_(*args):
     return run("/usr/bin/python3", IMPORTER, "--liftkit", LIFTKIT, *args)
 
 
-class ImporterTest(unittest.TestCase):
+class ImporterTest(ClassTempDir, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         d = cls.tmp.name
         cls.pos3d, cls.pos2d = make_sources()
         cls.npz_3d = os.path.join(d, "data_3d_h36m.npz")
@@ -74,13 +73,6 @@ class ImporterTest(unittest.TestCase):
         if r.returncode != 0:
             raise RuntimeError(f"importer failed:\n{r.stdout}\n{r.stderr}")
         cls.cameras = json.loads(run(LIFTKIT, "data", "cameras", "--json").stdout)
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
-
-    def path(self, name):
-        return os.path.join(self.tmp.name, name)
 
     def test_root_attributes(self):
         with h5py.File(self.out, "r") as f:

@@ -13,7 +13,6 @@ is the export GoogleTest suite's job (onnx_export_test.cpp). Ends with "N passed
 import os
 import subprocess
 import sys
-import tempfile
 import unittest
 
 import onnx
@@ -21,7 +20,7 @@ import onnx
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, ".."))
 sys.path.insert(0, HERE)
-from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # noqa: E402
 import triton_schema  # noqa: E402
 
 LIFTKIT = None
@@ -35,10 +34,10 @@ def liftkit(*args):
     return subprocess.run([LIFTKIT, "--threads", "2", *args], capture_output=True, text=True, timeout=600)
 
 
-class ExportCli(ExitCodeAssertions, unittest.TestCase):
+class ExportCli(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         cls.data = cls.path("synth.h5")
         r = liftkit("data", "synth", "--out", cls.data, "--subjects", "S1,S9", "--frames", "60")
         assert r.returncode == 0, r.stderr
@@ -51,14 +50,6 @@ class ExportCli(ExitCodeAssertions, unittest.TestCase):
                         "--set", "train.batch_size=512")
             assert r.returncode == 0, f"training {family} failed:\n{r.stderr}"
             cls.checkpoints[family] = os.path.join(out, "last.pt")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
-
-    @classmethod
-    def path(cls, name):
-        return os.path.join(cls.tmp.name, name)
 
     def fresh_dir(self, name):
         d = self.path(name)

@@ -16,7 +16,6 @@ import os
 import re
 import subprocess
 import sys
-import tempfile
 import unittest
 
 import h5py
@@ -24,7 +23,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, ".."))
-from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # noqa: E402
 
 LIFTKIT = None
 BVH_JOINTS = ["Hip", "RightHip", "RightKnee", "RightAnkle", "LeftHip", "LeftKnee", "LeftAnkle", "Spine", "Chest",
@@ -47,10 +46,10 @@ def bvh_summary(path):
     return names, frames, frame_time, text
 
 
-class MotionCli(ExitCodeAssertions, unittest.TestCase):
+class MotionCli(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
+        super().setUpClass()  # cls.tmp
         cls.data = cls.path("synth.h5")
         r = liftkit("data", "synth", "--out", cls.data, "--subjects", "S1,S9", "--frames", "60")
         assert r.returncode == 0, r.stderr
@@ -72,14 +71,6 @@ class MotionCli(ExitCodeAssertions, unittest.TestCase):
         r = liftkit("eval", "--checkpoint", cls.checkpoint, "--data", cls.data, "--subjects", "S9",
                     "--actions", cls.action, "--save-predictions", cls.predictions)
         assert r.returncode == 0, r.stderr
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
-
-    @classmethod
-    def path(cls, name):
-        return os.path.join(cls.tmp.name, name)
 
     def eval_prediction(self, camera_index=0):
         with h5py.File(self.predictions, "r") as f:
@@ -135,6 +126,23 @@ class MotionCli(ExitCodeAssertions, unittest.TestCase):
             self.assertIn("HIERARCHY", f.read())
         # The saved 3D is a predictions file `liftkit bvh` takes.
         self.assert_exit(liftkit("bvh", "--positions", saved, "--out", self.path("again.bvh")), 0)
+
+    # --precision bf16: the same sequence within a few mm of fp32's prediction, not equal to it
+    # (bf16 really ran); a precision that does not exist is a usage error before any output.
+    def test_infer_in_bf16_stays_close_to_fp32(self):
+        args = ["infer", "--checkpoint", self.checkpoint, "--keypoints", self.data, "--subject", "S9",
+                "--action", self.action, "--camera", self.cameras[0]]
+        r = liftkit(*args, "--out", self.path("bf16.bvh"), "--save-3d", self.path("bf16.h5"), "--precision", "bf16")
+        self.assert_exit(r, 0)
+        bf16, fp32 = self.saved_3d(self.path("bf16.h5")), self.eval_prediction(0)
+        distance_mm = 1000 * np.linalg.norm(bf16 - fp32, axis=-1)
+        self.assertGreater(distance_mm.mean(), 0.0)
+        self.assertLess(distance_mm.mean(), 5.0)
+        self.assertEqual(bvh_summary(self.path("bf16.bvh"))[1], self.keypoints.shape[1])
+        r = liftkit(*args, "--out", self.path("fp16.bvh"), "--precision", "fp16")
+        self.assert_exit(r, 2)
+        self.assertIn("--precision", r.stderr)
+        self.assertFalse(os.path.exists(self.path("fp16.bvh")))
 
     def alphapose_json(self, drop_frames=(), unsure=()):
         """AlphaPose results for S9's first camera: COCO keypoints from the H36M 2D, the face
