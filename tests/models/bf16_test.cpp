@@ -110,28 +110,7 @@ TEST(Bf16Kernels, NodeMixingOfBf16MatchesFloat) {
   EXPECT_LT(relative_error(out, torch::matmul(m, f32(x))), 1e-2);
 }
 
-// 5 joints: a root, two chains of two; 1/2 mirror 3/4.
-ModelConfig tiny(const std::string& family) {
-  ModelConfig cfg;
-  cfg.options = default_options(family);
-  cfg.joints.num_joints_in = cfg.joints.num_joints_out = 5;
-  cfg.joints.parents = {-1, 0, 1, 0, 3};
-  cfg.joints.joints_left = {1, 2};
-  cfg.joints.joints_right = {3, 4};
-  std::visit(
-      [](auto& o) {
-        using T = std::decay_t<decltype(o)>;
-        o.dropout = 0.0;
-        if constexpr (std::is_same_v<T, GcnAttentionOptions>) {
-          o.channels = 64;
-        } else {
-          o.channels = 64;
-          o.filter_widths = {3, 3, 3};
-        }
-      },
-      cfg.options);
-  return cfg;
-}
+ModelConfig tiny(const std::string& family) { return test::tiny_config(family, 64, 64); }
 
 class Bf16Family : public ::testing::TestWithParam<std::string> {};
 

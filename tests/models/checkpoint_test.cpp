@@ -221,10 +221,7 @@ TEST(Checkpoint, ChecksumsHoldForEveryFamilyAndVariant) {
   for (const std::string& family : model_families()) {
     ModelConfig cfg;
     cfg.options = default_options(family);
-    cfg.joints.num_joints_in = cfg.joints.num_joints_out = 5;
-    cfg.joints.parents = {-1, 0, 1, 0, 3};
-    cfg.joints.joints_left = {1, 2};
-    cfg.joints.joints_right = {3, 4};
+    cfg.joints = test::tiny_joints();
     std::visit([](auto& o) {
       o.channels = std::is_same_v<std::decay_t<decltype(o)>, GcnAttentionOptions> ? 32 : 16;
     }, cfg.options);

@@ -19,34 +19,8 @@
 namespace liftkit::models {
 namespace {
 
-// 5 joints: a root, two chains of two; 1/2 mirror 3/4.
-JointLayout tiny_joints() {
-  JointLayout j;
-  j.num_joints_in = j.num_joints_out = 5;
-  j.parents = {-1, 0, 1, 0, 3};
-  j.joints_left = {1, 2};
-  j.joints_right = {3, 4};
-  return j;
-}
-
-ModelConfig tiny(const std::string& family) {
-  ModelConfig cfg;
-  cfg.options = default_options(family);
-  cfg.joints = tiny_joints();
-  std::visit(
-      [](auto& o) {
-        using T = std::decay_t<decltype(o)>;
-        o.dropout = 0.0;
-        if constexpr (std::is_same_v<T, GcnAttentionOptions>) {
-          o.channels = 32;  // the narrowest block has channels / 8
-        } else {
-          o.channels = 16;
-          o.filter_widths = {3, 3, 3};
-        }
-      },
-      cfg.options);
-  return cfg;
-}
+// GCNAttention at 32 channels: its narrowest block has channels / 8.
+ModelConfig tiny(const std::string& family) { return test::tiny_config(family, 16, 32); }
 
 class FamilyContract : public ::testing::TestWithParam<std::string> {};
 

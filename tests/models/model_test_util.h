@@ -5,6 +5,8 @@
 
 #include <map>
 #include <string>
+#include <type_traits>
+#include <variant>
 
 #include "models/model.h"
 
@@ -20,6 +22,37 @@ inline ModelConfig small_config(std::vector<int64_t> widths = {3, 3, 3}, bool ca
   cfg.get<models::VideoPose3DOptions>().causal = causal;
   cfg.joints.num_joints_in = 5;
   cfg.joints.num_joints_out = 4;
+  return cfg;
+}
+
+// 5 joints: a root, two chains of two; 1/2 mirror 3/4.
+inline JointLayout tiny_joints() {
+  JointLayout j;
+  j.num_joints_in = j.num_joints_out = 5;
+  j.parents = {-1, 0, 1, 0, 3};
+  j.joints_left = {1, 2};
+  j.joints_right = {3, 4};
+  return j;
+}
+
+// `family` on tiny_joints() without dropout: `channels` wide (GCNAttention: `gcn_channels`),
+// the temporal families with filter widths 3, 3, 3.
+inline ModelConfig tiny_config(const std::string& family, int64_t channels, int64_t gcn_channels) {
+  ModelConfig cfg;
+  cfg.options = default_options(family);
+  cfg.joints = tiny_joints();
+  std::visit(
+      [&](auto& o) {
+        using T = std::decay_t<decltype(o)>;
+        o.dropout = 0.0;
+        if constexpr (std::is_same_v<T, GcnAttentionOptions>) {
+          o.channels = gcn_channels;
+        } else {
+          o.channels = channels;
+          o.filter_widths = {3, 3, 3};
+        }
+      },
+      cfg.options);
   return cfg;
 }
 
