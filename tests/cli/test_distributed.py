@@ -233,6 +233,16 @@ class DistributedTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         self.assertEqual(r.left, [], f"{name}: processes left running")
         return r
 
+    def compare(self, a, b):
+        """The setUpClass runs a and b, each asserted to have succeeded: their [(epoch, val)]
+        and the largest validation difference (mm), printed."""
+        self.ok(a)
+        self.ok(b)
+        first, second = metrics(self.path(a)), metrics(self.path(b))
+        difference = max_difference(first, second)
+        print(f"  {a} {first} {b} {second}: max difference {difference:.6f} mm", flush=True)
+        return first, second, difference
+
     def steps_per_epoch(self):
         found = re.search(r"(\d+) steps of \d+ per epoch", self.ok("n1_default").stdout)
         self.assertIsNotNone(found, self.r["n1_default"].stdout)
@@ -242,20 +252,12 @@ class DistributedTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     # global batch and no dropout, two ranks differ from one process only in the order of
     # the floating-point sums (gradient all-reduce, BatchNorm statistics, validation).
     def test_two_ranks_match_one_process(self):
-        self.ok("n1_exact")
-        self.ok("n2_exact")
-        one, two = metrics(self.path("n1_exact")), metrics(self.path("n2_exact"))
+        one, two, difference = self.compare("n1_exact", "n2_exact")
         self.assertEqual([e for e, _ in two], list(range(1, EPOCHS + 1)))
-        difference = max_difference(one, two)
-        print(f"  exact: N=1 {one} N=2 {two}: max difference {difference:.6f} mm", flush=True)
         self.assertLessEqual(difference, TIGHT_MM, f"N=1 {one}\nN=2 {two}")
         # The defaults: BatchNorm statistics per rank (over 128 rows instead of 256) and
         # other dropout masks change the trajectory, but not where it goes.
-        self.ok("n1_default")
-        self.ok("n2_default")
-        one, two = metrics(self.path("n1_default")), metrics(self.path("n2_default"))
-        difference = max_difference(one, two)
-        print(f"  default: N=1 {one} N=2 {two}: max difference {difference:.6f} mm", flush=True)
+        one, two, difference = self.compare("n1_default", "n2_default")
         self.assertLessEqual(difference, LOOSE_MM, f"N=1 {one}\nN=2 {two}")
 
     # The premise of the tight comparisons: in the exact configuration a change of reduction
@@ -263,22 +265,14 @@ class DistributedTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     # TIGHT_MM. When this fails, the configuration has become chaotic (see EXACT): choose
     # another train.seed there, the distributed code is not what failed.
     def test_exact_configuration_is_well_conditioned(self):
-        self.ok("n1_exact")
-        self.ok("n1_exact_threads2")
-        one, two = metrics(self.path("n1_exact")), metrics(self.path("n1_exact_threads2"))
-        difference = max_difference(one, two)
-        print(f"  --threads 1 {one} --threads 2 {two}: max difference {difference:.6f} mm", flush=True)
+        _, _, difference = self.compare("n1_exact", "n1_exact_threads2")
         self.assertLessEqual(difference, TIGHT_MM, "EXACT is no longer well-conditioned: pick another seed")
 
     # 8. The negative control of test 1: without sync_bn the two ranks normalise with their
     # own half of the batch, and the result moves well beyond the tight tolerance (else the
     # tight comparison above would not show that sync_bn works).
     def test_sync_bn_changes_the_result(self):
-        self.ok("n2_exact")
-        self.ok("n2_per_rank_bn")
-        synced, per_rank = metrics(self.path("n2_exact")), metrics(self.path("n2_per_rank_bn"))
-        difference = max_difference(synced, per_rank)
-        print(f"  sync_bn {synced} per rank {per_rank}: max difference {difference:.6f} mm", flush=True)
+        synced, per_rank, difference = self.compare("n2_exact", "n2_per_rank_bn")
         self.assertGreater(difference, 10 * TIGHT_MM, f"sync {synced}\nper rank {per_rank}")
 
     # 2. Rank 0 alone writes and prints; --nproc 1 is the single-process run.
