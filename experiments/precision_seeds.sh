@@ -14,8 +14,7 @@ liftkit="${LIFTKIT:-$root/build/cli/liftkit}"
 seeds="${1:-16}"
 kind="${2:-smoke}"
 case "$kind" in
-  smoke) extra=() ;;
-  long) extra=(--set train.epochs=10 --set synth.frames=400) ;;
+  smoke | long) ;;
   *) echo "precision_seeds.sh: kind '$kind': expected smoke or long" >&2; exit 2 ;;
 esac
 if [[ -n "${3:-}" ]]; then
@@ -26,8 +25,9 @@ else
   trap 'rm -rf "$out"' EXIT
 fi
 
-run() {  # run SEED PRECISION
-  local dir="$out/${kind}_s$1_$2"
+run() {  # run SEED PRECISION (xargs calls it in a child shell: the variables are exported)
+  local dir="$out/${kind}_s$1_$2" extra=()
+  [[ "$kind" == long ]] && extra=(--set train.epochs=10 --set synth.frames=400)
   rm -rf "$dir"
   "$liftkit" --threads 1 train --config smoke --out "$dir" --set "train.seed=$1" \
     --set "train.precision=$2" "${extra[@]}" > "$dir.log" 2>&1 || {
@@ -38,12 +38,8 @@ run() {  # run SEED PRECISION
 }
 export -f run
 export liftkit out kind
-export extra_args="${extra[*]:-}"
-jobs=()
-for ((s = 1; s <= seeds; s++)); do jobs+=("$s fp32" "$s bf16"); done
-# xargs runs two at a time; `run` sees extra through the exported string.
-printf '%s\n' "${jobs[@]}" |
-  xargs -P 2 -L 1 bash -c 'extra=($extra_args); run "$0" "$1"'
+for ((s = 1; s <= seeds; s++)); do printf '%s fp32\n%s bf16\n' "$s" "$s"; done |
+  xargs -P 2 -L 1 bash -c 'run "$0" "$1"'
 
 /usr/bin/python3 - "$out" "$kind" "$seeds" <<'EOF'
 import csv, statistics as st, sys
