@@ -413,12 +413,17 @@ struct StepContext {
   void broadcast_buffers() {
     if (float_buffers.empty()) return;
     torch::NoGradGuard no_grad;
+    // Rank 0 packs its buffers; the broadcast overwrites the others' flat copy, which they
+    // unpack.
+    const bool root = rank() == 0;
     int64_t at = 0;
-    for (const auto& b : float_buffers) {
-      flat_buffers.narrow(0, at, b.numel()).copy_(b.reshape({-1}));
-      at += b.numel();
-    }
+    if (root)
+      for (const auto& b : float_buffers) {
+        flat_buffers.narrow(0, at, b.numel()).copy_(b.reshape({-1}));
+        at += b.numel();
+      }
     group->broadcast_from_rank0(flat_buffers);
+    if (root) return;
     at = 0;
     for (auto& b : float_buffers) {
       b.copy_(flat_buffers.narrow(0, at, b.numel()).view_as(b));
