@@ -139,11 +139,14 @@ std::string emit_gcn_attention(OnnxGraph& g, const ExportSource& src, const std:
     const models::GcnBlockSpec& b = blocks[i];
     const std::string gc = fmt::format("graph_convs.{}.", i);
     const torch::Tensor w = src.at(gc + "weight");  // [C_out, C_in]
-    // BN after the mixing is per channel: its scale folds into W, its shift is added after
-    // M (rows of M are not needed to sum to 1 for that). The attention scores use the
-    // unscaled h W^T, i.e. h (W^T [a_left a_right]).
+    // BN after the mixing shared over joints: its scale folds into W, its shift is added
+    // after M (rows of M are not needed to sum to 1 for that). Per joint (joint_norm): scale
+    // and shift [J, C] after M. The attention scores use the unscaled h W^T, i.e.
+    // h (W^T [a_left a_right]).
     const models::BatchNormAffine gbn = src.bn(fmt::format("graph_bn.{}", i));
-    const std::string z = g.matmul(h, g.constant(gc + "folded_weight", (w * gbn.scale.unsqueeze(1)).t()));
+    const std::string z =
+        o.joint_norm ? g.matmul(h, g.constant(gc + "weight_t", w.t()))
+                     : g.matmul(h, g.constant(gc + "folded_weight", (w * gbn.scale.unsqueeze(1)).t()));
     torch::Tensor fixed;  // IntrinA + A, the data-independent logits [J, J]
     if (o.intrinsic) fixed = src.at(gc + "intrinsic");
     if (o.skeleton) fixed = fixed.defined() ? fixed + src.at(gc + "adjacency") : src.at(gc + "adjacency");
@@ -156,7 +159,16 @@ std::string emit_gcn_attention(OnnxGraph& g, const ExportSource& src, const std:
       m = g.constant(gc + "mixing",
                      torch::softmax(fixed.defined() ? fixed : torch::zeros({joints, joints}), -1));
     }
-    const std::string mixed = g.relu(g.add(g.matmul(m, z), g.constant(gc + "folded_bias", gbn.shift)));
+    std::string mixed = g.matmul(m, z);  // [B, t, J, C_out]
+    // gamma * z: with the shared BN folded into z, gamma multiplies the folded z alike.
+    if (o.self_term) mixed = g.add(mixed, g.mul(z, g.constant(gc + "self_weight", src.at(gc + "self_weight"))));
+    if (o.joint_norm) {
+      mixed = g.add(g.mul(mixed, g.constant(gc + "joint_scale", gbn.scale.view({joints, b.out}))),
+                    g.constant(gc + "joint_shift", gbn.shift.view({joints, b.out})));
+    } else {
+      mixed = g.add(mixed, g.constant(gc + "folded_bias", gbn.shift));
+    }
+    mixed = g.relu(mixed);
     // Temporal conv (+ BN, ReLU).
     const std::string tc = fmt::format("temporal_convs.{}", i), tb = fmt::format("temporal_bn.{}", i);
     const models::BatchNormAffine tbn = src.bn(tb);

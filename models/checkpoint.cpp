@@ -11,6 +11,8 @@
 #include <algorithm>
 #include <cstring>
 #include <optional>
+#include <set>
+#include <type_traits>
 #include <utility>
 
 #include "core/error.h"
@@ -25,10 +27,15 @@ const std::string kWeights = "model/weights";
 const std::string kConfigChecksum = "model/config_checksum";
 const std::string kWeightsChecksum = "model/weights_checksum";
 
-int64_t config_checksum(const ModelConfig& cfg) {
+// Keys a checkpoint lacks because it predates them: not in its checksum, read as the family's
+// value for old checkpoints (options.h, visit_keys_absent_from_old_checkpoints).
+using AbsentKeys = std::set<std::string>;
+
+int64_t config_checksum(const ModelConfig& cfg, const AbsentKeys& absent = {}) {
   Checksum sum;
   sum.add(std::string(cfg.family()));
   for_each_field(cfg.options, [&](const char* key, const auto& value, const char*, auto) {
+    if (absent.count(key)) return;
     sum.add(std::string(key));
     sum.add(value);
   });
@@ -126,6 +133,37 @@ void read_field(torch::serialize::InputArchive& a, const std::string& name, std:
 
 std::vector<int64_t> to_int64(const std::vector<int>& v) { return {v.begin(), v.end()}; }
 
+// Whether a family's options list keys that old checkpoints lack.
+struct IgnoreAbsentKey {
+  template <class SetOld>
+  void operator()(const char*, SetOld&&) const {}
+};
+template <class T, class = void>
+struct HasKeysAbsentFromOldCheckpoints : std::false_type {};
+template <class T>
+struct HasKeysAbsentFromOldCheckpoints<
+    T, std::void_t<decltype(T::visit_keys_absent_from_old_checkpoints(std::declval<T&>(), IgnoreAbsentKey{}))>>
+    : std::true_type {};
+
+// Sets every such key the archive lacks to its old value and returns their names.
+AbsentKeys read_absent_keys(torch::serialize::InputArchive& archive, FamilyOptions& options) {
+  AbsentKeys absent;
+  std::visit(
+      [&](auto& o) {
+        using T = std::decay_t<decltype(o)>;
+        if constexpr (HasKeysAbsentFromOldCheckpoints<T>::value) {
+          T::visit_keys_absent_from_old_checkpoints(o, [&](const char* key, auto&& set_old) {
+            c10::IValue v;
+            if (archive.try_read(kConfig + key, v)) return;
+            set_old();
+            absent.insert(key);
+          });
+        }
+      },
+      options);
+  return absent;
+}
+
 std::vector<int> read_optional_ints(torch::serialize::InputArchive& a, const std::string& name) {
   c10::IValue v;
   if (!a.try_read(kConfig + name, v)) return {};
@@ -202,8 +240,9 @@ ModelConfig read_model_config(torch::serialize::InputArchive& archive) {
   } catch (const UsageError& e) {
     throw Error(fmt::format("checkpoint: '{}family': {}", kConfig, e.what()));
   }
+  const AbsentKeys absent = read_absent_keys(archive, cfg.options);
   for_each_field(cfg.options, [&](const char* key, auto& value, const char*, auto) {
-    read_field(archive, key, value);
+    if (!absent.count(key)) read_field(archive, key, value);
   });
   JointLayout& j = cfg.joints;
   j.num_joints_in = read_int(archive, "num_joints_in");
@@ -213,7 +252,7 @@ ModelConfig read_model_config(torch::serialize::InputArchive& archive) {
   j.joints_left = read_optional_ints(archive, "joints_left");
   j.joints_right = read_optional_ints(archive, "joints_right");
   // Before the config's own checks: a damaged value should say so, not "must be in [0, 1)".
-  if (auto stored = read_checksum(archive, kConfigChecksum); stored && *stored != config_checksum(cfg))
+  if (auto stored = read_checksum(archive, kConfigChecksum); stored && *stored != config_checksum(cfg, absent))
     damaged("the model config values (model/config/...)");
   if (auto problem = find_config_problem(cfg))
     throw Error(fmt::format("checkpoint: '{}{}' {}", kConfig, problem->key, problem->message));

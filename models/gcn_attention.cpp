@@ -74,6 +74,9 @@ GraphConvImpl::GraphConvImpl(int64_t in, int64_t out, const ModelConfig& cfg)
         register_parameter("attention_vector", torch::empty({2 * out}).uniform_(-bound, bound));
   }
   if (o.skeleton) adjacency = register_buffer("adjacency", skeleton_adjacency(cfg.joints.parents));
+  // gamma spread evenly over [-1, 1]: channels near -1 start as the neighbourhood minus the
+  // joint (translation cancels, since M's rows sum to 1), near +1 as the joint plus it.
+  if (o.self_term) self_weight = register_parameter("self_weight", torch::linspace(-1.0, 1.0, out));
 }
 
 torch::Tensor graph_conv_mixing(const torch::Tensor& z_in, const torch::Tensor& intrinsic, const torch::Tensor& a,
@@ -93,9 +96,11 @@ torch::Tensor graph_conv_mixing(const torch::Tensor& z_in, const torch::Tensor& 
 }
 
 torch::Tensor graph_conv(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& intrinsic,
-                         const torch::Tensor& a, const torch::Tensor& adjacency, double negative_slope) {
+                         const torch::Tensor& a, const torch::Tensor& adjacency, double negative_slope,
+                         const torch::Tensor& self_weight) {
   const torch::Tensor z = torch::matmul(x, weight.t());  // [F, J, C_out]
-  return mix_nodes(graph_conv_mixing(z, intrinsic, a, adjacency, negative_slope), z);
+  torch::Tensor mixed = mix_nodes(graph_conv_mixing(z, intrinsic, a, adjacency, negative_slope), z);
+  return self_weight.defined() ? mixed + z * self_weight : mixed;
 }
 
 torch::Tensor GraphConvImpl::mixing(const torch::Tensor& z) {
@@ -107,7 +112,7 @@ torch::Tensor GraphConvImpl::mixing(const torch::Tensor& z) {
 torch::Tensor GraphConvImpl::forward(const torch::Tensor& x) {
   TORCH_CHECK(x.dim() == 3 && x.size(1) == joints_ && x.size(2) == weight.size(1), "graph conv: expected [F, ",
               joints_, ", ", weight.size(1), "], got ", x.sizes());
-  return graph_conv(x, weight, intrinsic, attention_vector, adjacency, negative_slope_);
+  return graph_conv(x, weight, intrinsic, attention_vector, adjacency, negative_slope_, self_weight);
 }
 
 GcnAttentionModelImpl::GcnAttentionModelImpl(const ModelConfig& cfg, Variant variant)
@@ -121,7 +126,8 @@ GcnAttentionModelImpl::GcnAttentionModelImpl(const ModelConfig& cfg, Variant var
   auto bn = [](int64_t c) { return torch::nn::BatchNorm1d(torch::nn::BatchNorm1dOptions(c).momentum(0.1)); };
   for (const auto& b : blocks_) {
     graph_convs->push_back(GraphConv(b.in, b.out, cfg));
-    graph_bn->push_back(bn(b.out));
+    // joint_norm: one BN feature per (joint, channel), so the rows of a frame are [J * C].
+    graph_bn->push_back(bn(opts_.joint_norm ? cfg.joints.num_joints_in * b.out : b.out));
     auto conv = torch::nn::Conv1dOptions(b.out, b.out, b.width).bias(false);
     temporal_convs->push_back(
         torch::nn::Conv1d(variant == Variant::Training ? conv.stride(b.width) : conv.dilation(b.dilation)));
@@ -159,9 +165,12 @@ torch::Tensor GcnAttentionModelImpl::forward(torch::Tensor x) {
     torch::nn::BatchNorm1d gbn(graph_bn->ptr<torch::nn::BatchNorm1dImpl>(i));
     torch::nn::BatchNorm1d tbn(temporal_bn->ptr<torch::nn::BatchNorm1dImpl>(i));
     torch::nn::Conv1d tconv(temporal_convs->ptr<torch::nn::Conv1dImpl>(i));
-    // Graph conv over the joints of every frame, then BN + ReLU: rows [B*t*J, C_out].
+    // Graph conv over the joints of every frame, then BN + ReLU: rows [B*t*J, C_out]
+    // (BN per joint: the same memory as rows [B*t, J*C_out]).
     torch::Tensor g = gconv.forward(h.reshape({b * t, J, s.in}));
-    g = batch_norm_relu_dropout_rows(g.reshape({b * t * J, s.out}), gbn, 0.0, train);
+    g = batch_norm_relu_dropout_rows(opts_.joint_norm ? g.reshape({b * t, J * s.out}) : g.reshape({b * t * J, s.out}),
+                                     gbn, 0.0, train)
+            .view({b * t * J, s.out});
     // Temporal conv: gather the w taps of each output frame as consecutive rows.
     torch::Tensor taps;  // [B, t_out, J, w, C] flattened to rows [B*t_out*J*w, C]
     int64_t t_out = t;
@@ -177,7 +186,8 @@ torch::Tensor GcnAttentionModelImpl::forward(torch::Tensor x) {
       for (int64_t k = 0; k < s.width; ++k) views.push_back(g4.narrow(1, k * s.dilation, t_out));
       taps = torch::stack(views, 3).reshape({-1, s.out});  // [B, t_out, J, w, C]
     }
-    h = conv_bn_relu_dropout_rows(taps, tconv, tbn, opts_.dropout, train)
+    const double p = static_cast<int64_t>(i) >= opts_.dropout_first_block ? opts_.dropout : 0.0;
+    h = conv_bn_relu_dropout_rows(taps, tconv, tbn, p, train)
             .view({b, t_out, J, s.out});
     t = t_out;
   }

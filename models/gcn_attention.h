@@ -4,12 +4,13 @@
 //   temporal conv  kernel w over frames with VideoPose3D's dilation pattern, shared over
 //                  joints, then BN, ReLU, dropout
 // with A the skeleton's adjacency (self loops included, 0/1), IntrinA a learnable [J, J],
-// Atten_ij = LeakyReLU(a . [h_i || h_j]) on h = X W. No residual connections; a shared
+// Atten_ij = LeakyReLU(a . [h_i || h_j]) on h = X W; BN per joint (joint_norm, the default:
+// J x C features) or shared over joints. No residual connections; a shared
 // linear head maps each joint's C features to 3 coordinates. Block table (C = channels,
 // published 512): widths C/8, C/4, C/2, C/2, C, C, C, C; temporal kernels 3,1,3,1,3,1,1,1
-// (receptive field 27). 2,908,171 parameters at C = 512, J = 17.
+// (receptive field 27). 2,996,235 parameters at C = 512, J = 17 (2,908,171 with joint_norm off).
 // Registered names: graph_convs.{i}.{weight [C_i, C_{i-1}], intrinsic [J, J],
-// attention_vector [2 C_i], adjacency (buffer)}, graph_bn.{i}, temporal_convs.{i}.weight
+// attention_vector [2 C_i], adjacency (buffer)}, graph_bn.{i} [J C_i] (or [C_i]), temporal_convs.{i}.weight
 // [C_i, C_i, w_i], temporal_bn.{i}, shrink.{weight [3, C], bias [3]}.
 // Variant::Dense (dilated, any T >= 27) and Variant::Training (strided, T == 27) share them.
 #pragma once
@@ -36,8 +37,10 @@ torch::Tensor skeleton_adjacency(const std::vector<int>& parents);
 // The graph convolution as a function (undefined tensors = terms off):
 // x [F, J, C_in], weight [C_out, C_in], intrinsic / adjacency [J, J], a [2 C_out]
 // -> softmax_j(Atten + IntrinA + A) (x W^T): [F, J, C_out] (uniform mixing with no term).
+// self_weight: [C_out] gamma, or undefined: adds gamma * (x W^T) (the joint's own feature).
 torch::Tensor graph_conv(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& intrinsic,
-                         const torch::Tensor& a, const torch::Tensor& adjacency, double negative_slope);
+                         const torch::Tensor& a, const torch::Tensor& adjacency, double negative_slope,
+                         const torch::Tensor& self_weight = {});
 // Its mixing matrix for z = x W^T: [F, J, J], or [J, J] when it does not depend on the data.
 torch::Tensor graph_conv_mixing(const torch::Tensor& z, const torch::Tensor& intrinsic, const torch::Tensor& a,
                                 const torch::Tensor& adjacency, double negative_slope);
@@ -55,6 +58,7 @@ class GraphConvImpl : public torch::nn::Module {
   torch::Tensor intrinsic;         // [J, J] or undefined
   torch::Tensor attention_vector;  // [2 C_out] or undefined
   torch::Tensor adjacency;         // [J, J] buffer or undefined
+  torch::Tensor self_weight;       // gamma [C_out] (self_term) or undefined
 
  private:
   int64_t joints_;

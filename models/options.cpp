@@ -100,6 +100,9 @@ std::optional<ConfigProblem> family_problem(const GcnAttentionOptions& o) {
     return ConfigProblem{"channels", fmt::format("must be a multiple of 8 (the narrowest block has "
                                                  "channels / 8), got {}",
                                                  o.channels)};
+  if (o.dropout_first_block > 8)
+    return ConfigProblem{"dropout_first_block",
+                         fmt::format("must be a block index 0..8 (8: no dropout), got {}", o.dropout_first_block)};
   return std::nullopt;
 }
 

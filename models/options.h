@@ -96,6 +96,16 @@ struct GcnAttentionOptions {
   bool attention = true;   // data-dependent Atten per frame
   double negative_slope = 0.2;
   double intrinsic_init = 4.0;  // IntrinA starts as intrinsic_init * I
+  // The graph conv's BatchNorm per joint (statistics and affine over J x C features): gives
+  // every joint features of its own; without it the joints of a frame differ only by their
+  // mixing rows and the model does not learn (docs/models.md, "Why joint_norm").
+  bool joint_norm = true;
+  // A learnable per-channel weight gamma [C_out] of each joint's own projected feature beside
+  // the mixing: X' = sigma(BN(M X W + gamma * X W)), gamma starting spread over [-1, 1].
+  bool self_term = true;
+  // Dropout after the temporal convs of blocks >= this one only (0: every block). The narrow
+  // early blocks (channels/8 .. channels/2) carry each joint's coordinates in few channels.
+  int64_t dropout_first_block = 4;
 
   template <class Self, class F>
   static void visit_fields(Self& s, F&& f) {
@@ -113,6 +123,23 @@ struct GcnAttentionOptions {
     f("intrinsic_init", s.intrinsic_init,
       "IntrinA starts as this x identity: each joint first keeps mostly itself (0: uniform links)",
       &checks::non_negative);
+    f("joint_norm", s.joint_norm,
+      "BatchNorm after the graph conv per joint (J x C features, ST-GCN's data BN); false: shared over joints",
+      &checks::any_bool);
+    f("self_term", s.self_term,
+      "add gamma * X W (gamma [C_out] learnable, from [-1, 1]) beside the mixing: each joint keeps its own feature",
+      &checks::any_bool);
+    f("dropout_first_block", s.dropout_first_block,
+      "dropout after the temporal convs of this block (0..8) and later: 4, the full-width blocks; 0: every block",
+      &checks::non_negative);
+  }
+  // Keys added after checkpoints of this family were written, with the value that reproduces
+  // those checkpoints' model: a checkpoint without the key reads it as this.
+  template <class F>
+  static void visit_keys_absent_from_old_checkpoints(GcnAttentionOptions& s, F&& f) {
+    f("joint_norm", [&s] { s.joint_norm = false; });
+    f("self_term", [&s] { s.self_term = false; });
+    f("dropout_first_block", [&s] { s.dropout_first_block = 0; });
   }
 };
 

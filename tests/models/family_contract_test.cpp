@@ -162,14 +162,24 @@ TEST(PublishedConfigs, ParameterCounts) {
 
   ModelConfig gcn = published("gcn_attention");
   const int64_t n = parameters_of(gcn);
-  EXPECT_EQ(n, 2908171);
-  EXPECT_NEAR(static_cast<double>(n), 2.90e6, 0.05 * 2.90e6);
+  // Channels of the 8 graph convs: 64 + 128 + 256 + 256 + 4 x 512.
+  const int64_t graph_channels = 64 + 128 + 256 + 256 + 4 * 512;
+  // The published table (2,908,171), plus BN per joint (16 more joints' gamma and beta per
+  // graph conv channel) and the self weight gamma (one per graph conv channel).
+  const int64_t full = 2908171 + 2 * 16 * graph_channels + graph_channels;
+  EXPECT_EQ(n, full);
+  EXPECT_EQ(full, 2998987);
+  EXPECT_NEAR(static_cast<double>(n), 2.90e6, 0.05 * 2.90e6) << "the published budget";
   gcn.get<GcnAttentionOptions>().skeleton = false;  // A is a constant: no parameters
-  EXPECT_EQ(parameters_of(gcn), 2908171);
+  EXPECT_EQ(parameters_of(gcn), full);
   gcn.get<GcnAttentionOptions>().intrinsic = false;
-  EXPECT_EQ(parameters_of(gcn), 2908171 - 8 * 17 * 17);
+  EXPECT_EQ(parameters_of(gcn), full - 8 * 17 * 17);
   gcn.get<GcnAttentionOptions>().attention = false;
-  EXPECT_EQ(parameters_of(gcn), 2908171 - 8 * 17 * 17 - 2 * (64 + 128 + 256 + 256 + 4 * 512));
+  EXPECT_EQ(parameters_of(gcn), full - 8 * 17 * 17 - 2 * graph_channels);
+  gcn.get<GcnAttentionOptions>().joint_norm = false;
+  gcn.get<GcnAttentionOptions>().self_term = false;
+  gcn.get<GcnAttentionOptions>().intrinsic = gcn.get<GcnAttentionOptions>().attention = true;
+  EXPECT_EQ(parameters_of(gcn), 2908171) << "the published table without the two additions";
   gcn.get<GcnAttentionOptions>().channels = 128;
   EXPECT_LT(parameters_of(gcn), 300000) << "channels scales every block";
 }

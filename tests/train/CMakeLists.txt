@@ -7,4 +7,7 @@ liftkit_use_torch(liftkit_train_tests)
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/config_test.cpp
                             ${CMAKE_CURRENT_SOURCE_DIR}/run_files_test.cpp PROPERTIES
                             COMPILE_DEFINITIONS LIFTKIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_test(NAME train COMMAND liftkit_train_tests)
+add_test(NAME train COMMAND liftkit_train_tests --gtest_filter=-EveryFamily/FamilyLearning.*)
+# Every family trains to a stated accuracy (about a minute): its own entry, so ctest -j runs
+# it beside the rest of the suite.
+add_test(NAME train_learning COMMAND liftkit_train_tests --gtest_filter=EveryFamily/FamilyLearning.*)
