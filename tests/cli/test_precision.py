@@ -78,8 +78,10 @@ class PrecisionTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         # bf16 really ran: rounding moves the figure a little (a run that silently stayed
         # in fp32 would print the same number to the last digit).
         self.assertNotEqual(bf16, fp32)
+        # Per action (a few hundred frames each) the spread is wider: on a CPU without
+        # AVX-512 BF16 (an AMD EPYC, oneDNN's other bf16 path) Sitting moved by 1.007 mm.
         for name, group in self.load("bf16")["actions"].items():
-            self.assertLess(abs(group["mpjpe"] - self.load("fp32")["actions"][name]["mpjpe"]), 1.0, name)
+            self.assertLess(abs(group["mpjpe"] - self.load("fp32")["actions"][name]["mpjpe"]), 1.5, name)
 
     def test_unknown_precision_is_a_usage_error(self):
         self.assert_exit(self.r["eval_bad"], 2)
