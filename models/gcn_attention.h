@@ -1,6 +1,6 @@
 // GCNAttention, family "gcn_attention": every frame is a graph of the J joints (nodes) and
 // bones (edges). Features are rows [B, T, J, C]; each block is
-//   graph conv     X' = relu(BN(softmax_j(Atten + IntrinA + A) X W))   (per frame)
+//   graph conv     X' = relu(BN(softmax_j(Atten + IntrinA + A) X W + gamma * X W))   (per frame)
 //   temporal conv  kernel w over frames with VideoPose3D's dilation pattern, shared over
 //                  joints, then BN, ReLU, dropout
 // with A the skeleton's adjacency (self loops included, 0/1), IntrinA a learnable [J, J],
@@ -8,10 +8,11 @@
 // J x C features) or shared over joints. No residual connections; a shared
 // linear head maps each joint's C features to 3 coordinates. Block table (C = channels,
 // published 512): widths C/8, C/4, C/2, C/2, C, C, C, C; temporal kernels 3,1,3,1,3,1,1,1
-// (receptive field 27). 2,996,235 parameters at C = 512, J = 17 (2,908,171 with joint_norm off).
+// (receptive field 27). 2,998,987 parameters at C = 512, J = 17 (2,908,171 with joint_norm and
+// self_term off).
 // Registered names: graph_convs.{i}.{weight [C_i, C_{i-1}], intrinsic [J, J],
-// attention_vector [2 C_i], adjacency (buffer)}, graph_bn.{i} [J C_i] (or [C_i]), temporal_convs.{i}.weight
-// [C_i, C_i, w_i], temporal_bn.{i}, shrink.{weight [3, C], bias [3]}.
+// attention_vector [2 C_i], adjacency (buffer), self_weight [C_i] (gamma)}, graph_bn.{i} [J C_i]
+// (or [C_i]), temporal_convs.{i}.weight [C_i, C_i, w_i], temporal_bn.{i}, shrink.{weight [3, C], bias [3]}.
 // Variant::Dense (dilated, any T >= 27) and Variant::Training (strided, T == 27) share them.
 #pragma once
 

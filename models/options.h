@@ -98,7 +98,7 @@ struct GcnAttentionOptions {
   double intrinsic_init = 4.0;  // IntrinA starts as intrinsic_init * I
   // The graph conv's BatchNorm per joint (statistics and affine over J x C features): gives
   // every joint features of its own; without it the joints of a frame differ only by their
-  // mixing rows and the model does not learn (docs/models.md, "Why joint_norm").
+  // mixing rows and the model does not learn (docs/models.md, "Why: the joints' features collapse").
   bool joint_norm = true;
   // A learnable per-channel weight gamma [C_out] of each joint's own projected feature beside
   // the mixing: X' = sigma(BN(M X W + gamma * X W)), gamma starting spread over [-1, 1].

@@ -89,9 +89,9 @@ INSTANTIATE_TEST_SUITE_P(EveryFamily, FamilyLearning, ::testing::ValuesIn(models
                          [](const auto& info) { return info.param; });
 
 // Below the mean pose: at most 0.9 of its error; within 2.5x of VideoPose3D's error after the
-// same 3 epochs. Measured (2 threads): VideoPose3D 77 mm, graph attention 77 mm,
+// same 3 epochs. Measured by this test: VideoPose3D 77 mm, graph attention 77 mm,
 // GCNAttention 157 mm, the mean pose 184 mm; GCNAttention with joint_norm and self_term off
-// (the reading before issue 16) stays at the mean pose's error. Issue 16 asks for
+// (the reading before issue 16) ends far above the mean pose's error (608 mm). Issue 16 asks for
 // GCNAttention within 1.25x of VideoPose3D: not reached yet, so the bounds are what holds now.
 TEST_P(FamilyLearning, EndsWellBelowTheMeanPoseAndNearVideoPose3D) {
   const double mean_mm = mean_pose_val_mm();
