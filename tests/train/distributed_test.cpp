@@ -6,6 +6,7 @@
 
 #include <cstdlib>
 #include <future>
+#include <mutex>
 #include <optional>
 #include <thread>
 
@@ -27,10 +28,14 @@ DistributedEnv env_of(int rank, int port) {
   return e;
 }
 
-// A small two-layer net, identical on every rank (same seed).
+// A small two-layer net, identical on every rank (same seed). The ranks of a test are
+// threads of one process sharing torch's default generator: construction holds a lock, or
+// two ranks' draws interleave and their nets differ.
 struct Net {
   torch::nn::Linear a{nullptr}, b{nullptr};
   Net() {
+    static std::mutex seeding;
+    std::lock_guard<std::mutex> lock(seeding);
     torch::manual_seed(7);
     a = torch::nn::Linear(5, 8);
     b = torch::nn::Linear(8, 3);
