@@ -3,9 +3,11 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <set>
 #include <sstream>
 
 #include "core/error.h"
+#include "models/checksum.h"
 #include "models/model.h"
 #include "tests/models/model_test_util.h"
 
@@ -238,6 +240,60 @@ TEST(Checkpoint, ChecksumsHoldForEveryFamilyAndVariant) {
       }
     }
   }
+}
+
+// A gcn_attention checkpoint written before joint_norm, self_term and dropout_first_block
+// existed (the format as that code wrote it: every other key, the config checksum over
+// them, the weights) reads as the model it was trained as, checksum and weights included.
+TEST(Checkpoint, OldGcnCheckpointWithoutTheNewKeysReadsAsItsOwnModel) {
+  ModelConfig cfg = test::tiny_config("gcn_attention", 16, 32);
+  GcnAttentionOptions& o = cfg.get<GcnAttentionOptions>();
+  o.joint_norm = o.self_term = false;
+  o.dropout_first_block = 0;
+  o.dropout = 0.1;
+  auto original = make_model(cfg, Variant::Training);
+  test::randomise_batch_norms(*original, 4);
+
+  const std::set<std::string> newer{"joint_norm", "self_term", "dropout_first_block"};
+  torch::serialize::OutputArchive out;
+  Checksum sum;
+  out.write("model/config/family", c10::IValue(std::string("gcn_attention")));
+  sum.add(std::string("gcn_attention"));
+  for_each_field(cfg.options, [&](const char* key, const auto& value, const char*, auto) {
+    if (newer.count(key)) return;
+    out.write(std::string("model/config/") + key, c10::IValue(value));
+    sum.add(std::string(key));
+    sum.add(value);
+  });
+  const JointLayout& j = cfg.joints;
+  const std::vector<int64_t> parents(j.parents.begin(), j.parents.end()),
+      left(j.joints_left.begin(), j.joints_left.end()), right(j.joints_right.begin(), j.joints_right.end());
+  out.write("model/config/num_joints_in", c10::IValue(j.num_joints_in));
+  out.write("model/config/num_joints_out", c10::IValue(j.num_joints_out));
+  out.write("model/config/joint_parents", c10::IValue(parents));
+  out.write("model/config/joints_left", c10::IValue(left));
+  out.write("model/config/joints_right", c10::IValue(right));
+  for (int64_t v : {j.num_joints_in, j.num_joints_out}) sum.add(v);
+  for (const auto* v : {&j.parents, &j.joints_left, &j.joints_right}) sum.add(*v);
+  out.write("model/config_checksum", c10::IValue(sum.value()));
+  torch::serialize::OutputArchive weights;
+  original->save(weights);
+  out.write("model/weights", weights);
+
+  torch::serialize::InputArchive in;
+  load_bytes(in, save_bytes(out));
+  const ModelConfig read = read_model_config(in);  // throws "damaged" on a checksum mismatch
+  EXPECT_EQ(read, cfg) << "the old reading: joint_norm, self_term off, dropout after every block";
+  auto restored = make_model(read, Variant::Dense);
+  ASSERT_EQ(error_of([&] { read_model_weights(in, restored); }), "no error");
+  auto dense = make_model(cfg, Variant::Dense);
+  ASSERT_TRUE(test::copy_state(*original, *dense));
+  dense->eval();
+  restored->eval();
+  torch::NoGradGuard no_grad;
+  const auto x = random_input(2, 30, cfg, 5);
+  EXPECT_TRUE(torch::equal(dense->forward(x), restored->forward(x)));
+
 }
 
 }  // namespace
