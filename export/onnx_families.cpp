@@ -154,12 +154,22 @@ std::string emit_gcn_attention(OnnxGraph& g, const ExportSource& src, const std:
     if (o.attention) {
       const torch::Tensor a = src.at(gc + "attention_vector");
       const std::string s = g.matmul(h, g.constant(gc + "score_columns", torch::matmul(w.t(), score_columns(a))));
-      m = pair_attention(g, s, 4, o.negative_slope, fixed.defined() ? g.constant(gc + "fixed_logits", fixed) : "");
+      if (o.attention_softmax) {  // softmax(Atten + fixed) with Atten = softmax(e)
+        m = pair_attention(g, s, 4, o.negative_slope, "");
+        if (fixed.defined()) m = g.add(m, g.constant(gc + "fixed_logits", fixed));
+        m = g.op("Softmax", {m}, {{"axis", int64_t{-1}}});
+      } else {
+        m = pair_attention(g, s, 4, o.negative_slope, fixed.defined() ? g.constant(gc + "fixed_logits", fixed) : "");
+      }
     } else {
       m = g.constant(gc + "mixing",
                      torch::softmax(fixed.defined() ? fixed : torch::zeros({joints, joints}), -1));
     }
-    std::string mixed = g.matmul(m, z);  // [B, t, J, C_out]
+    // Per-joint modulation of the messages: M (m * z); the scores and the self term use z.
+    const std::string messages =
+        static_cast<int64_t>(i) < o.modulation_blocks ? g.mul(z, g.constant(gc + "modulation", src.at(gc + "modulation")))
+                                                       : z;
+    std::string mixed = g.matmul(m, messages);  // [B, t, J, C_out]
     // gamma * z: with the shared BN folded into z, gamma multiplies the folded z alike.
     if (o.self_term) mixed = g.add(mixed, g.mul(z, g.constant(gc + "self_weight", src.at(gc + "self_weight"))));
     if (o.joint_norm) {

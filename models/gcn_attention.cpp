@@ -55,9 +55,10 @@ torch::Tensor skeleton_adjacency(const std::vector<int>& parents) {
   return a;
 }
 
-GraphConvImpl::GraphConvImpl(int64_t in, int64_t out, const ModelConfig& cfg)
+GraphConvImpl::GraphConvImpl(int64_t in, int64_t out, const ModelConfig& cfg, bool modulated)
     : joints_(cfg.joints.num_joints_in),
-      negative_slope_(cfg.get<GcnAttentionOptions>().negative_slope) {
+      negative_slope_(cfg.get<GcnAttentionOptions>().negative_slope),
+      attention_softmax_(cfg.get<GcnAttentionOptions>().attention_softmax) {
   const GcnAttentionOptions& o = cfg.get<GcnAttentionOptions>();
   // W as torch::nn::Linear initialises it (Kaiming uniform, a = sqrt(5)).
   weight = register_parameter("weight", torch::empty({out, in}));
@@ -77,10 +78,11 @@ GraphConvImpl::GraphConvImpl(int64_t in, int64_t out, const ModelConfig& cfg)
   // gamma spread evenly over [-1, 1]: channels near -1 start as the neighbourhood minus the
   // joint (translation cancels, since M's rows sum to 1), near +1 as the joint plus it.
   if (o.self_term) self_weight = register_parameter("self_weight", torch::linspace(-1.0, 1.0, out));
+  if (modulated) modulation = register_parameter("modulation", torch::ones({joints_, out}));
 }
 
 torch::Tensor graph_conv_mixing(const torch::Tensor& z_in, const torch::Tensor& intrinsic, const torch::Tensor& a,
-                                const torch::Tensor& adjacency, double negative_slope) {
+                                const torch::Tensor& adjacency, double negative_slope, bool attention_softmax) {
   TORCH_CHECK(z_in.dim() == 3, "graph conv: expected z [F, J, C], got ", z_in.sizes());
   // bf16 runs: the logits and the softmax in float32 (models/precision.h).
   ScopedFullPrecision fp32;
@@ -88,7 +90,10 @@ torch::Tensor graph_conv_mixing(const torch::Tensor& z_in, const torch::Tensor& 
   const int64_t j = z.size(1);
   torch::Tensor logits;  // [F, J, J] or [J, J]
   auto add = [&](const torch::Tensor& t) { logits = logits.defined() ? logits + t : t; };
-  if (a.defined()) add(pair_attention_logits(z, a, negative_slope));
+  if (a.defined()) {
+    const torch::Tensor e = pair_attention_logits(z, a, negative_slope);
+    add(attention_softmax ? torch::softmax(e, -1) : e);
+  }
   if (intrinsic.defined()) add(intrinsic);
   if (adjacency.defined()) add(adjacency);
   if (!logits.defined()) logits = torch::zeros({j, j}, z.options());  // uniform
@@ -97,22 +102,25 @@ torch::Tensor graph_conv_mixing(const torch::Tensor& z_in, const torch::Tensor& 
 
 torch::Tensor graph_conv(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& intrinsic,
                          const torch::Tensor& a, const torch::Tensor& adjacency, double negative_slope,
-                         const torch::Tensor& self_weight) {
+                         const torch::Tensor& self_weight, const torch::Tensor& modulation,
+                         bool attention_softmax) {
   const torch::Tensor z = torch::matmul(x, weight.t());  // [F, J, C_out]
-  torch::Tensor mixed = mix_nodes(graph_conv_mixing(z, intrinsic, a, adjacency, negative_slope), z);
+  torch::Tensor mixed = mix_nodes(graph_conv_mixing(z, intrinsic, a, adjacency, negative_slope, attention_softmax),
+                                  modulation.defined() ? z * modulation : z);
   return self_weight.defined() ? mixed + z * self_weight : mixed;
 }
 
 torch::Tensor GraphConvImpl::mixing(const torch::Tensor& z) {
   TORCH_CHECK(z.dim() == 3 && z.size(1) == joints_, "graph conv: expected [F, ", joints_,
               ", C], got ", z.sizes());
-  return graph_conv_mixing(z, intrinsic, attention_vector, adjacency, negative_slope_);
+  return graph_conv_mixing(z, intrinsic, attention_vector, adjacency, negative_slope_, attention_softmax_);
 }
 
 torch::Tensor GraphConvImpl::forward(const torch::Tensor& x) {
   TORCH_CHECK(x.dim() == 3 && x.size(1) == joints_ && x.size(2) == weight.size(1), "graph conv: expected [F, ",
               joints_, ", ", weight.size(1), "], got ", x.sizes());
-  return graph_conv(x, weight, intrinsic, attention_vector, adjacency, negative_slope_, self_weight);
+  return graph_conv(x, weight, intrinsic, attention_vector, adjacency, negative_slope_, self_weight, modulation,
+                    attention_softmax_);
 }
 
 GcnAttentionModelImpl::GcnAttentionModelImpl(const ModelConfig& cfg, Variant variant)
@@ -124,8 +132,9 @@ GcnAttentionModelImpl::GcnAttentionModelImpl(const ModelConfig& cfg, Variant var
   temporal_convs = register_module("temporal_convs", torch::nn::ModuleList());
   temporal_bn = register_module("temporal_bn", torch::nn::ModuleList());
   auto bn = [](int64_t c) { return torch::nn::BatchNorm1d(torch::nn::BatchNorm1dOptions(c).momentum(0.1)); };
-  for (const auto& b : blocks_) {
-    graph_convs->push_back(GraphConv(b.in, b.out, cfg));
+  for (size_t i = 0; i < blocks_.size(); ++i) {
+    const GcnBlockSpec& b = blocks_[i];
+    graph_convs->push_back(GraphConv(b.in, b.out, cfg, static_cast<int64_t>(i) < opts_.modulation_blocks));
     // joint_norm: one BN feature per (joint, channel), so the rows of a frame are [J * C].
     graph_bn->push_back(bn(opts_.joint_norm ? cfg.joints.num_joints_in * b.out : b.out));
     auto conv = torch::nn::Conv1dOptions(b.out, b.out, b.width).bias(false);

@@ -1,17 +1,19 @@
 // GCNAttention, family "gcn_attention": every frame is a graph of the J joints (nodes) and
 // bones (edges). Features are rows [B, T, J, C]; each block is
-//   graph conv     X' = relu(BN(softmax_j(Atten + IntrinA + A) X W + gamma * X W))   (per frame)
+//   graph conv     X' = relu(BN(softmax_j(Atten + IntrinA + A) (m * X W) + gamma * X W))   (per frame)
 //   temporal conv  kernel w over frames with VideoPose3D's dilation pattern, shared over
-//                  joints, then BN, ReLU, dropout
+//                  joints, then BN, ReLU (dropout when configured)
 // with A the skeleton's adjacency (self loops included, 0/1), IntrinA a learnable [J, J],
-// Atten_ij = LeakyReLU(a . [h_i || h_j]) on h = X W; BN per joint (joint_norm, the default:
-// J x C features) or shared over joints. No residual connections; a shared
+// Atten = softmax_j(LeakyReLU(a . [h_i || h_j])) on h = X W (attention_softmax; or the raw
+// scores), m [J, C] a per-joint modulation of the messages (blocks < modulation_blocks, else
+// ones); BN per joint (joint_norm, the default: J x C features) or shared over joints. No residual connections; a shared
 // linear head maps each joint's C features to 3 coordinates. Block table (C = channels,
 // published 512): widths C/8, C/4, C/2, C/2, C, C, C, C; temporal kernels 3,1,3,1,3,1,1,1
-// (receptive field 27). 2,998,987 parameters at C = 512, J = 17 (2,908,171 with joint_norm and
-// self_term off).
+// (receptive field 27). 3,037,067 parameters at C = 512, J = 17 (2,908,171 with joint_norm,
+// self_term and modulation off).
 // Registered names: graph_convs.{i}.{weight [C_i, C_{i-1}], intrinsic [J, J],
-// attention_vector [2 C_i], adjacency (buffer), self_weight [C_i] (gamma)}, graph_bn.{i} [J C_i]
+// attention_vector [2 C_i], adjacency (buffer), self_weight [C_i] (gamma), modulation [J, C_i]},
+// graph_bn.{i} [J C_i]
 // (or [C_i]), temporal_convs.{i}.weight [C_i, C_i, w_i], temporal_bn.{i}, shrink.{weight [3, C], bias [3]}.
 // Variant::Dense (dilated, any T >= 27) and Variant::Training (strided, T == 27) share them.
 #pragma once
@@ -39,16 +41,22 @@ torch::Tensor skeleton_adjacency(const std::vector<int>& parents);
 // x [F, J, C_in], weight [C_out, C_in], intrinsic / adjacency [J, J], a [2 C_out]
 // -> softmax_j(Atten + IntrinA + A) (x W^T): [F, J, C_out] (uniform mixing with no term).
 // self_weight: [C_out] gamma, or undefined: adds gamma * (x W^T) (the joint's own feature).
+// modulation: [J, C_out] m, or undefined: the mixing multiplies m * (x W^T) (the messages);
+// the attention scores and the self term use x W^T itself.
 torch::Tensor graph_conv(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& intrinsic,
                          const torch::Tensor& a, const torch::Tensor& adjacency, double negative_slope,
-                         const torch::Tensor& self_weight = {});
+                         const torch::Tensor& self_weight = {}, const torch::Tensor& modulation = {},
+                         bool attention_softmax = false);
+// attention_softmax: Atten = softmax_j(e) enters the logits instead of the raw scores e.
 // Its mixing matrix for z = x W^T: [F, J, J], or [J, J] when it does not depend on the data.
 torch::Tensor graph_conv_mixing(const torch::Tensor& z, const torch::Tensor& intrinsic, const torch::Tensor& a,
-                                const torch::Tensor& adjacency, double negative_slope);
+                                const torch::Tensor& adjacency, double negative_slope,
+                                bool attention_softmax = false);
 
 class GraphConvImpl : public torch::nn::Module {
  public:
-  GraphConvImpl(int64_t in, int64_t out, const ModelConfig& cfg);
+  // modulated: the messages carry the per-joint modulation m (modulation_blocks).
+  GraphConvImpl(int64_t in, int64_t out, const ModelConfig& cfg, bool modulated);
   // The mixing matrix for z = X W: [F, J, C_out] -> [F, J, J] (or [J, J] when it does not
   // depend on the data); rows sum to 1.
   torch::Tensor mixing(const torch::Tensor& z);
@@ -60,10 +68,12 @@ class GraphConvImpl : public torch::nn::Module {
   torch::Tensor attention_vector;  // [2 C_out] or undefined
   torch::Tensor adjacency;         // [J, J] buffer or undefined
   torch::Tensor self_weight;       // gamma [C_out] (self_term) or undefined
+  torch::Tensor modulation;        // m [J, C_out] (modulation) or undefined
 
  private:
   int64_t joints_;
   double negative_slope_;
+  bool attention_softmax_;
 };
 TORCH_MODULE(GraphConv);
 

@@ -100,6 +100,9 @@ std::optional<ConfigProblem> family_problem(const GcnAttentionOptions& o) {
     return ConfigProblem{"channels", fmt::format("must be a multiple of 8 (the narrowest block has "
                                                  "channels / 8), got {}",
                                                  o.channels)};
+  if (o.modulation_blocks > 8)
+    return ConfigProblem{"modulation_blocks",
+                         fmt::format("must be a block count 0..8 (0: no modulation), got {}", o.modulation_blocks)};
   if (o.dropout_first_block > 8)
     return ConfigProblem{"dropout_first_block",
                          fmt::format("must be a block index 0..8 (8: no dropout), got {}", o.dropout_first_block)};

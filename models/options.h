@@ -90,7 +90,9 @@ struct GraphAttentionOptions {
 struct GcnAttentionOptions {
   static constexpr const char* kFamily = "gcn_attention";
   int64_t channels = 512;  // the widest block; narrower blocks scale with it
-  double dropout = 0.25;
+  // 0: dropout on a joint's few channels before the shared head costs more than it regularises
+  // (docs/models.md); the key keeps the published 0.25 a --set away.
+  double dropout = 0.0;
   bool skeleton = true;    // A: the skeleton's adjacency (self loops included)
   bool intrinsic = true;   // learnable IntrinA [J, J]
   bool attention = true;   // data-dependent Atten per frame
@@ -106,6 +108,16 @@ struct GcnAttentionOptions {
   // Dropout after the temporal convs of blocks >= this one only (0: every block). The narrow
   // early blocks (channels/8 .. channels/2) carry each joint's coordinates in few channels.
   int64_t dropout_first_block = 4;
+  // Per-joint modulation of the messages in the graph convs of blocks 0 .. modulation_blocks-1
+  // (7: all but the last, which would take the model past the 2.90M +-5% budget at 512 channels)
+  // (Zou & Tang, ICCV 2021): joint j sends m_j * (x_j W), m [J, C_out] learnable from ones, so
+  // one channel of the mix can weigh each joint's coordinates on its own (with W alone, every
+  // joint's message is the same map of its input). 0: none.
+  int64_t modulation_blocks = 7;
+  // Atten as graph_attention defines it, softmax_j(e_ij) with e_ij = LeakyReLU(a . [h_i || h_j]):
+  // each term in [0, 1] inside the outer softmax. false: the raw scores e_ij, which GAT ranks
+  // the same for every row i, so as they grow every joint reads the same few joints.
+  bool attention_softmax = true;
 
   template <class Self, class F>
   static void visit_fields(Self& s, F&& f) {
@@ -132,6 +144,12 @@ struct GcnAttentionOptions {
     f("dropout_first_block", s.dropout_first_block,
       "dropout after the temporal convs of this block (0..8) and later: 4, the full-width blocks; 0: every block",
       &checks::non_negative);
+    f("modulation_blocks", s.modulation_blocks,
+      "blocks 0..N-1 modulate their messages per joint: joint j sends m_j * (x_j W), m [J, C_out] learnable from ones (0..8; 0: none)",
+      &checks::non_negative);
+    f("attention_softmax", s.attention_softmax,
+      "Atten = softmax_j(LeakyReLU(a . [h_i || h_j])) (graph_attention's Atten) inside the outer softmax; false: the raw scores",
+      &checks::any_bool);
   }
   // Keys added after checkpoints of this family were written, with the value that reproduces
   // those checkpoints' model: a checkpoint without the key reads it as this.
@@ -140,6 +158,8 @@ struct GcnAttentionOptions {
     f("joint_norm", [&s] { s.joint_norm = false; });
     f("self_term", [&s] { s.self_term = false; });
     f("dropout_first_block", [&s] { s.dropout_first_block = 0; });
+    f("modulation_blocks", [&s] { s.modulation_blocks = 0; });
+    f("attention_softmax", [&s] { s.attention_softmax = false; });
   }
 };
 

@@ -189,7 +189,7 @@ class TrainEvalTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         self.assertEqual(int(rows["videopose3d_27f"][3]), 8555571)
         self.assertEqual(int(rows["videopose3d_243f"][3]), 16952371)
         self.assertEqual(int(rows["graph_attention_27f"][3]), 8559757)
-        self.assertEqual(int(rows["gcn_attention_27f"][3]), 2998987)
+        self.assertEqual(int(rows["gcn_attention_27f"][3]), 3037067)
         self.assertEqual(rows["videopose3d_27f"][2], "27")
         self.assertEqual(rows["videopose3d_243f"][2], "243")
         self.assertEqual(rows["gcn_attention_27f"][1], "gcn_attention")

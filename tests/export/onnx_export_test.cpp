@@ -61,6 +61,10 @@ std::vector<std::pair<std::string, models::ModelConfig>> all_variants() {
         if (auto v = variant(family, key)) out.emplace_back(fmt::format("{} {}={}", family, key, !value), *v);
     });
   }
+  // GCN with only its first three graph convs modulated: the export must follow per block.
+  models::ModelConfig partial = *variant("gcn_attention", "");
+  partial.get<models::GcnAttentionOptions>().modulation_blocks = 3;
+  out.emplace_back("gcn_attention modulation_blocks=3", partial);
   return out;
 }
 
@@ -80,6 +84,7 @@ models::LiftingModel random_model(const models::ModelConfig& cfg, uint64_t seed)
   }
   for (auto& p : model->named_parameters())
     if (p.key().find("intrinsic") != std::string::npos) p.value().add_(torch::randn_like(p.value()) * 0.5);
+    else if (p.key().find("modulation") != std::string::npos) p.value().uniform_(0.5, 1.5);  // starts as ones
   model->eval();
   return model;
 }

@@ -242,19 +242,22 @@ TEST(Checkpoint, ChecksumsHoldForEveryFamilyAndVariant) {
   }
 }
 
-// A gcn_attention checkpoint written before joint_norm, self_term and dropout_first_block
-// existed (the format as that code wrote it: every other key, the config checksum over
+// A gcn_attention checkpoint written before joint_norm, self_term, dropout_first_block,
+// modulation_blocks and attention_softmax existed (the format as that code wrote it: every other key, the config checksum over
 // them, the weights) reads as the model it was trained as, checksum and weights included.
 TEST(Checkpoint, OldGcnCheckpointWithoutTheNewKeysReadsAsItsOwnModel) {
   ModelConfig cfg = test::tiny_config("gcn_attention", 16, 32);
   GcnAttentionOptions& o = cfg.get<GcnAttentionOptions>();
   o.joint_norm = o.self_term = false;
   o.dropout_first_block = 0;
+  o.modulation_blocks = 0;
+  o.attention_softmax = false;
   o.dropout = 0.1;
   auto original = make_model(cfg, Variant::Training);
   test::randomise_batch_norms(*original, 4);
 
-  const std::set<std::string> newer{"joint_norm", "self_term", "dropout_first_block"};
+  const std::set<std::string> newer{"joint_norm", "self_term", "dropout_first_block", "modulation_blocks",
+                                    "attention_softmax"};
   torch::serialize::OutputArchive out;
   Checksum sum;
   out.write("model/config/family", c10::IValue(std::string("gcn_attention")));
@@ -283,7 +286,7 @@ TEST(Checkpoint, OldGcnCheckpointWithoutTheNewKeysReadsAsItsOwnModel) {
   torch::serialize::InputArchive in;
   load_bytes(in, save_bytes(out));
   const ModelConfig read = read_model_config(in);  // throws "damaged" on a checksum mismatch
-  EXPECT_EQ(read, cfg) << "the old reading: joint_norm, self_term off, dropout after every block";
+  EXPECT_EQ(read, cfg) << "the old reading: joint_norm, self_term off, dropout after every block, no modulation, raw scores";
   auto restored = make_model(read, Variant::Dense);
   ASSERT_EQ(error_of([&] { read_model_weights(in, restored); }), "no error");
   auto dense = make_model(cfg, Variant::Dense);

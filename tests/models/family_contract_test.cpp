@@ -165,10 +165,11 @@ TEST(PublishedConfigs, ParameterCounts) {
   // Channels of the 8 graph convs: 64 + 128 + 256 + 256 + 4 x 512.
   const int64_t graph_channels = 64 + 128 + 256 + 256 + 4 * 512;
   // The published table (2,908,171), plus BN per joint (16 more joints' gamma and beta per
-  // graph conv channel) and the self weight gamma (one per graph conv channel).
-  const int64_t full = 2908171 + 2 * 16 * graph_channels + graph_channels;
+  // graph conv channel), the self weight gamma (one per graph conv channel) and the message
+  // modulation m (17 per channel of the graph convs of blocks 0-6, modulation_blocks = 7).
+  const int64_t full = 2908171 + 2 * 16 * graph_channels + graph_channels + 17 * (graph_channels - 512);
   EXPECT_EQ(n, full);
-  EXPECT_EQ(full, 2998987);
+  EXPECT_EQ(full, 3037067);
   EXPECT_NEAR(static_cast<double>(n), 2.90e6, 0.05 * 2.90e6) << "the published budget";
   gcn.get<GcnAttentionOptions>().skeleton = false;  // A is a constant: no parameters
   EXPECT_EQ(parameters_of(gcn), full);
@@ -176,10 +177,16 @@ TEST(PublishedConfigs, ParameterCounts) {
   EXPECT_EQ(parameters_of(gcn), full - 8 * 17 * 17);
   gcn.get<GcnAttentionOptions>().attention = false;
   EXPECT_EQ(parameters_of(gcn), full - 8 * 17 * 17 - 2 * graph_channels);
+  gcn.get<GcnAttentionOptions>().attention_softmax = false;  // no parameters either way
+  EXPECT_EQ(parameters_of(gcn), full - 8 * 17 * 17 - 2 * graph_channels);
+  gcn.get<GcnAttentionOptions>().modulation_blocks = 8;
+  EXPECT_GT(parameters_of(gcn) + 8 * 17 * 17 + 2 * graph_channels, 1.05 * 2.90e6)
+      << "modulating the last block too leaves the budget: why the default is 7";
+  gcn.get<GcnAttentionOptions>().modulation_blocks = 0;
   gcn.get<GcnAttentionOptions>().joint_norm = false;
   gcn.get<GcnAttentionOptions>().self_term = false;
   gcn.get<GcnAttentionOptions>().intrinsic = gcn.get<GcnAttentionOptions>().attention = true;
-  EXPECT_EQ(parameters_of(gcn), 2908171) << "the published table without the two additions";
+  EXPECT_EQ(parameters_of(gcn), 2908171) << "the published table without the three additions";
   gcn.get<GcnAttentionOptions>().channels = 128;
   EXPECT_LT(parameters_of(gcn), 300000) << "channels scales every block";
 }
@@ -219,6 +226,18 @@ TEST(Attention, RowsSumToOne) {
   const auto m = graph_conv_mixing(z, torch::randn({5, 5}), a, adjacency, 0.2);
   EXPECT_EQ(m.sizes(), (std::vector<int64_t>{7, 5, 5}));
   EXPECT_TRUE(torch::allclose(m.sum(-1), torch::ones({7, 5}), 1e-5, 1e-6));
+  // attention_softmax: softmax_j(softmax_j(e) + IntrinA + A), e computed here from its definition.
+  const auto links = torch::randn({5, 5});  // IntrinA
+  torch::Tensor e = torch::empty({7, 5, 5});
+  for (int64_t f = 0; f < 7; ++f)
+    for (int64_t i = 0; i < 5; ++i)
+      for (int64_t j = 0; j < 5; ++j)
+        e[f][i][j] = torch::leaky_relu(torch::dot(a.slice(0, 0, 8), z[f][i]) + torch::dot(a.slice(0, 8, 16), z[f][j]), 0.2);
+  const auto nested = graph_conv_mixing(z, links, a, adjacency, 0.2, /*attention_softmax=*/true);
+  EXPECT_TRUE(torch::allclose(nested, torch::softmax(torch::softmax(e, -1) + links + adjacency, -1), 1e-5, 1e-6));
+  EXPECT_TRUE(torch::allclose(graph_conv_mixing(z, links, a, adjacency, 0.2),
+                              torch::softmax(e + links + adjacency, -1), 1e-5, 1e-6))
+      << "the raw scores";
   // No term: every joint averages all joints.
   const auto uniform = graph_conv_mixing(z, {}, {}, {}, 0.2);
   EXPECT_TRUE(torch::allclose(uniform, torch::full({5, 5}, 0.2)));
@@ -289,6 +308,13 @@ TEST(Gradients, GraphConvolution) {
     return graph_conv(in[0], in[1], in[2], in[3], adjacency, 0.2);
   };
   EXPECT_TRUE(testing::gradcheck(conv, {x, w, intrinsic, a}));
+  // With the self term, the message modulation and Atten as a softmax (the defaults).
+  auto gamma = torch::randn({6}, torch::kDouble).requires_grad_();
+  auto m = (1.0 + 0.3 * torch::randn({5, 6}, torch::kDouble)).requires_grad_();
+  auto full = [&](const std::vector<torch::Tensor>& in) {
+    return graph_conv(in[0], in[1], in[2], in[3], adjacency, 0.2, in[4], in[5], /*attention_softmax=*/true);
+  };
+  EXPECT_TRUE(testing::gradcheck(full, {x, w, intrinsic, a, gamma, m}));
 }
 
 }  // namespace

@@ -218,6 +218,7 @@ TEST(Config, ModelKeysAreTheFamilysOwn) {
       else if constexpr (std::is_same_v<T, double>) v = fmt::format("{}", value / 2 + 0.01);
       else v = "[3, 5, 3]";
       if (std::string(key) == "attention_layers") v = "[1]";
+      if (std::string(key) == "modulation_blocks") v = "3";  // a block count, at most 8
       changed.push_back(std::string(key) + "=" + v);
       apply_toml_override(doc, "model." + changed.back());
     });

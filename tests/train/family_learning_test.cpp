@@ -36,9 +36,10 @@ RunConfig learning_config(const std::string& family) {
   std::visit(
       [](auto& o) {
         using T = std::decay_t<decltype(o)>;
-        // Narrow enough for seconds per epoch; graph attention keeps its published widths.
-        if constexpr (std::is_same_v<T, models::GcnAttentionOptions>) o.channels = 64;
-        else o.channels = 128;
+        // Narrow enough for seconds per epoch (GCNAttention: 128 channels is its widest
+        // blocks' width, 16 to 64 before); graph attention keeps its published widths.
+        (void)sizeof(T);
+        o.channels = 128;
       },
       c.model.options);
   c.data.subjects_train = {"S1"};
@@ -88,11 +89,11 @@ class FamilyLearning : public ::testing::TestWithParam<std::string> {};
 INSTANTIATE_TEST_SUITE_P(EveryFamily, FamilyLearning, ::testing::ValuesIn(models::model_families()),
                          [](const auto& info) { return info.param; });
 
-// Below the mean pose: at most 0.9 of its error; within 2.5x of VideoPose3D's error after the
-// same 3 epochs. Measured by this test: VideoPose3D 77 mm, graph attention 77 mm,
-// GCNAttention 157 mm, the mean pose 184 mm; GCNAttention with joint_norm and self_term off
-// (the reading before issue 16) ends far above the mean pose's error (608 mm). Issue 16 asks for
-// GCNAttention within 1.25x of VideoPose3D: not reached yet, so the bounds are what holds now.
+// Well below the mean pose: at most 0.6 of its error; within 1.5x of VideoPose3D's error after
+// the same 3 epochs. Measured by this test (2 threads): VideoPose3D 77 mm, graph attention
+// 77 mm, GCNAttention 96 mm (1.24x), the mean pose 184 mm. GCNAttention as issue 16 found it
+// ended above the mean pose (608 mm); with joint_norm and self_term only (dropout on blocks
+// 4-7, no modulation, raw attention scores) it ended at 157 mm at 64 channels, 2.0x.
 TEST_P(FamilyLearning, EndsWellBelowTheMeanPoseAndNearVideoPose3D) {
   const double mean_mm = mean_pose_val_mm();
   const double vp3d_mm = trained_val_mm(learning_config("videopose3d"));
@@ -100,8 +101,8 @@ TEST_P(FamilyLearning, EndsWellBelowTheMeanPoseAndNearVideoPose3D) {
   std::cout << GetParam() << ": validation " << mm << " mm; VideoPose3D " << vp3d_mm << " mm; mean pose "
             << mean_mm << " mm\n";
   EXPECT_GT(mean_mm, 100.0) << "the mean pose should be a poor predictor of synthetic motion";
-  EXPECT_LT(mm, 0.9 * mean_mm) << "not below the mean pose's error";
-  EXPECT_LT(mm, 2.5 * vp3d_mm) << "far behind VideoPose3D";
+  EXPECT_LT(mm, 0.6 * mean_mm) << "not well below the mean pose's error";
+  EXPECT_LT(mm, 1.5 * vp3d_mm) << "far behind VideoPose3D";
 }
 
 }  // namespace
