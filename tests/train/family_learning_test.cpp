@@ -2,7 +2,7 @@
 // train, another to validate) must end well below the error of predicting the mean training
 // pose, and within a stated factor of VideoPose3D's error after the same steps. A family
 // whose joint features collapse or never differ (GCNAttention before joint_norm and
-// self_term) fails. Its own ctest entry (train_learning): about a minute.
+// self_term) fails. Its own ctest entry (train_learning): under two minutes.
 #include <gtest/gtest.h>
 
 #include <map>
@@ -33,15 +33,9 @@ const data::Dataset& learning_dataset() {
 RunConfig learning_config(const std::string& family) {
   RunConfig c;
   c.model.options = models::default_options(family);
-  std::visit(
-      [](auto& o) {
-        using T = std::decay_t<decltype(o)>;
-        // Narrow enough for seconds per epoch (GCNAttention: 128 channels is its widest
-        // blocks' width, 16 to 64 before); graph attention keeps its published widths.
-        (void)sizeof(T);
-        o.channels = 128;
-      },
-      c.model.options);
+  // Narrow enough for seconds per epoch (GCNAttention: 128 channels is its widest blocks'
+  // width, 16 to 64 before); graph attention keeps its published widths.
+  std::visit([](auto& o) { o.channels = 128; }, c.model.options);
   c.data.subjects_train = {"S1"};
   c.data.subjects_test = {"S9"};
   c.train.epochs = 3;
