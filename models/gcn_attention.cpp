@@ -105,9 +105,8 @@ torch::Tensor graph_conv(const torch::Tensor& x, const torch::Tensor& weight, co
                          const torch::Tensor& self_weight, const torch::Tensor& modulation,
                          bool attention_softmax) {
   const torch::Tensor z = torch::matmul(x, weight.t());  // [F, J, C_out]
-  torch::Tensor mixed = mix_nodes(graph_conv_mixing(z, intrinsic, a, adjacency, negative_slope, attention_softmax),
-                                  modulation.defined() ? z * modulation : z);
-  return self_weight.defined() ? mixed + z * self_weight : mixed;
+  return mix_nodes_scaled(graph_conv_mixing(z, intrinsic, a, adjacency, negative_slope, attention_softmax), z,
+                          modulation, self_weight);
 }
 
 torch::Tensor GraphConvImpl::mixing(const torch::Tensor& z) {

@@ -82,6 +82,13 @@ double count_batch_norm_batch(torch::nn::BatchNorm1d& bn);
 // m: [N, V, V], or [V, V] shared by all graphs; x: [N, V, C] -> [N, V, C].
 torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x);
 
+// GCNAttention's graph conv after X W, in one pass with its own backward (no [N, V, C]
+// temporaries for the products): out[n, i] = sum_j m[n, i, j] (s_j * x[n, j]) + g * x[n, i],
+// with node_scale s: [V, C] (per-node, per-channel; undefined = ones) and self_weight g:
+// [C] (undefined = no self term). Same m and x shapes and devices as mix_nodes.
+torch::Tensor mix_nodes_scaled(const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
+                               const torch::Tensor& self_weight);
+
 // ---- Channels-last convolution and BN folding -------------------------------------
 // A sequence batch [B, T, C] flattened to rows [B*T, C]. Weights stay in Conv1d layout
 // [C_out, C_in, W] so that both model variants share parameter names and shapes.

@@ -4,6 +4,9 @@
 // loops, which are axpys and dots over the contiguous channel axis.
 #include <ATen/Parallel.h>
 
+#include <algorithm>
+#include <vector>
+
 #include "models/layers.h"
 #include "models/mask_hash.h"
 
@@ -99,6 +102,119 @@ void mix_backward_any(const double* m, int64_t ms, const double* x, const double
   mix_backward<double>(m, ms, x, g, gx, gm, n0, n1, v, c);
 }
 
+
+// mix_nodes_scaled, per graph: y = s * x (s: [V, C], or x itself when s is null), then
+// out_i = sum_j M_ij y_j + g * x_i (g: [C], or no self term when null). y: scratch [V, C].
+template <typename T>
+__attribute__((always_inline)) inline void scaled_forward(const T* m, int64_t m_stride, const T* x, const T* s,
+                                                          const T* g, T* out, T* y, int64_t n0, int64_t n1,
+                                                          int64_t v, int64_t c) {
+  for (int64_t n = n0; n < n1; ++n) {
+    const T* mn = m + n * m_stride;
+    const T* xn = x + n * v * c;
+    T* on = out + n * v * c;
+    const T* yn = xn;
+    if (s) {
+      for (int64_t k = 0; k < v * c; ++k) y[k] = s[k] * xn[k];
+      yn = y;
+    }
+    for (int64_t i = 0; i < v; ++i) {
+      T* o = on + i * c;
+      const T* xi = xn + i * c;
+      if (g) {
+        for (int64_t k = 0; k < c; ++k) o[k] = g[k] * xi[k];
+      } else {
+        for (int64_t k = 0; k < c; ++k) o[k] = T(0);
+      }
+      for (int64_t j = 0; j < v; ++j) {
+        const T w = mn[i * v + j];
+        const T* yj = yn + j * c;
+        for (int64_t k = 0; k < c; ++k) o[k] += w * yj[k];
+      }
+    }
+  }
+}
+
+// Its backward for graphs n0..n1, with h = M^T grad (scratch [V, C]):
+// grad_x_j = s_j * h_j + g * grad_j; grad_M_ij = grad_i . y_j; and, summed into this chunk's
+// accumulators, grad_s_j += h_j * x_j ([V, C]) and grad_g += sum_i grad_i * x_i ([C]).
+template <typename T>
+__attribute__((always_inline)) inline void scaled_backward(const T* m, int64_t m_stride, const T* x, const T* s,
+                                                           const T* g, const T* grad, T* gx, T* gm, T* gs_acc,
+                                                           T* gg_acc, T* y, T* h, int64_t n0, int64_t n1,
+                                                           int64_t v, int64_t c) {
+  for (int64_t n = n0; n < n1; ++n) {
+    const T* mn = m + n * m_stride;
+    const T* xn = x + n * v * c;
+    const T* gn = grad + n * v * c;
+    T* gxn = gx + n * v * c;
+    T* gmn = gm + n * v * v;
+    const T* yn = xn;
+    if (s) {
+      for (int64_t k = 0; k < v * c; ++k) y[k] = s[k] * xn[k];
+      yn = y;
+    }
+    for (int64_t k = 0; k < v * c; ++k) h[k] = T(0);
+    for (int64_t i = 0; i < v; ++i) {
+      const T* gi = gn + i * c;
+      for (int64_t j = 0; j < v; ++j) {
+        const T w = mn[i * v + j];
+        T* hj = h + j * c;
+        for (int64_t k = 0; k < c; ++k) hj[k] += w * gi[k];
+        gmn[i * v + j] = dot(gi, yn + j * c, c);
+      }
+    }
+    if (s) {
+      for (int64_t k = 0; k < v * c; ++k) {
+        gxn[k] = s[k] * h[k];
+        gs_acc[k] += h[k] * xn[k];
+      }
+    } else {
+      for (int64_t k = 0; k < v * c; ++k) gxn[k] = h[k];
+    }
+    if (g) {
+      for (int64_t i = 0; i < v; ++i) {
+        const T* gi = gn + i * c;
+        const T* xi = xn + i * c;
+        T* gxi = gxn + i * c;
+        for (int64_t k = 0; k < c; ++k) {
+          gxi[k] += g[k] * gi[k];
+          gg_acc[k] += gi[k] * xi[k];
+        }
+      }
+    }
+  }
+}
+
+LIFTKIT_SIMD_CLONES void scaled_forward_f(const float* m, int64_t ms, const float* x, const float* s, const float* g,
+                                          float* o, float* y, int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  scaled_forward<float>(m, ms, x, s, g, o, y, n0, n1, v, c);
+}
+LIFTKIT_SIMD_CLONES void scaled_backward_f(const float* m, int64_t ms, const float* x, const float* s,
+                                           const float* g, const float* grad, float* gx, float* gm, float* gs,
+                                           float* gg, float* y, float* h, int64_t n0, int64_t n1, int64_t v,
+                                           int64_t c) {
+  scaled_backward<float>(m, ms, x, s, g, grad, gx, gm, gs, gg, y, h, n0, n1, v, c);
+}
+void scaled_forward_any(const float* m, int64_t ms, const float* x, const float* s, const float* g, float* o,
+                        float* y, int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  scaled_forward_f(m, ms, x, s, g, o, y, n0, n1, v, c);
+}
+void scaled_forward_any(const double* m, int64_t ms, const double* x, const double* s, const double* g, double* o,
+                        double* y, int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  scaled_forward<double>(m, ms, x, s, g, o, y, n0, n1, v, c);
+}
+void scaled_backward_any(const float* m, int64_t ms, const float* x, const float* s, const float* g,
+                         const float* grad, float* gx, float* gm, float* gs, float* gg, float* y, float* h,
+                         int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  scaled_backward_f(m, ms, x, s, g, grad, gx, gm, gs, gg, y, h, n0, n1, v, c);
+}
+void scaled_backward_any(const double* m, int64_t ms, const double* x, const double* s, const double* g,
+                         const double* grad, double* gx, double* gm, double* gs, double* gg, double* y, double* h,
+                         int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  scaled_backward<double>(m, ms, x, s, g, grad, gx, gm, gs, gg, y, h, n0, n1, v, c);
+}
+
 // Graphs per parallel task: enough work (~V^2 C each) to amortise the task.
 int64_t grain(int64_t v, int64_t c) { return std::max<int64_t>(1, 32768 / std::max<int64_t>(1, v * v * c)); }
 
@@ -145,6 +261,69 @@ struct MixNodesFn : public torch::autograd::Function<MixNodesFn> {
   }
 };
 
+
+// The backward's sums over graphs (grad_s, grad_g) go into one accumulator per chunk of
+// graphs, added in chunk order: a fixed number of chunks for a given N, so the result does
+// not depend on the thread count or on which thread ran which chunk.
+int64_t reduction_chunks(int64_t n) { return std::max<int64_t>(1, std::min<int64_t>(n, 64)); }
+
+struct MixNodesScaledFn : public torch::autograd::Function<MixNodesScaledFn> {
+  // s, g: empty ([0]) when absent (autograd's inputs may not be undefined); no gradient then.
+  static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& m, const torch::Tensor& x,
+                               const torch::Tensor& s, const torch::Tensor& g) {
+    ctx->save_for_backward({m, x, s, g});
+    const bool has_s = s.numel() > 0, has_g = g.numel() > 0;
+    const int64_t n = x.size(0), v = x.size(1), c = x.size(2);
+    const int64_t ms = m.dim() == 2 ? 0 : v * v;
+    torch::Tensor out = torch::empty_like(x);
+    AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "mix_nodes_scaled", [&] {
+      const scalar_t* mp = m.data_ptr<scalar_t>();
+      const scalar_t* xp = x.data_ptr<scalar_t>();
+      const scalar_t* sp = has_s ? s.data_ptr<scalar_t>() : nullptr;
+      const scalar_t* gp = has_g ? g.data_ptr<scalar_t>() : nullptr;
+      scalar_t* op = out.data_ptr<scalar_t>();
+      at::parallel_for(0, n, grain(v, c), [&](int64_t n0, int64_t n1) {
+        std::vector<scalar_t> y(sp ? static_cast<size_t>(v * c) : 0);
+        scaled_forward_any(mp, ms, xp, sp, gp, op, y.data(), n0, n1, v, c);
+      });
+    });
+    return out;
+  }
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor &m = saved[0], &x = saved[1], &s = saved[2], &g = saved[3];
+    const bool has_s = s.numel() > 0, has_g = g.numel() > 0;
+    const torch::Tensor grad = grads[0].contiguous();
+    const int64_t n = x.size(0), v = x.size(1), c = x.size(2);
+    const int64_t ms = m.dim() == 2 ? 0 : v * v;
+    const int64_t chunks = reduction_chunks(n), per_chunk = (n + chunks - 1) / chunks;
+    torch::Tensor gx = torch::empty_like(x);
+    torch::Tensor gm = torch::empty({n, v, v}, x.options());
+    torch::Tensor gs = has_s ? torch::zeros({chunks, v, c}, x.options()) : torch::Tensor();
+    torch::Tensor gg = has_g ? torch::zeros({chunks, c}, x.options()) : torch::Tensor();
+    AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "mix_nodes_scaled_backward", [&] {
+      const scalar_t* mp = m.data_ptr<scalar_t>();
+      const scalar_t* xp = x.data_ptr<scalar_t>();
+      const scalar_t* sp = has_s ? s.data_ptr<scalar_t>() : nullptr;
+      const scalar_t* gp = has_g ? g.data_ptr<scalar_t>() : nullptr;
+      const scalar_t* dp = grad.data_ptr<scalar_t>();
+      scalar_t* gxp = gx.data_ptr<scalar_t>();
+      scalar_t* gmp = gm.data_ptr<scalar_t>();
+      scalar_t* gsp = has_s ? gs.data_ptr<scalar_t>() : nullptr;
+      scalar_t* ggp = has_g ? gg.data_ptr<scalar_t>() : nullptr;
+      at::parallel_for(0, chunks, 1, [&](int64_t k0, int64_t k1) {
+        std::vector<scalar_t> y(sp ? static_cast<size_t>(v * c) : 0), h(static_cast<size_t>(v * c));
+        for (int64_t k = k0; k < k1; ++k) {
+          const int64_t n0 = std::min(n, k * per_chunk), n1 = std::min(n, n0 + per_chunk);
+          scaled_backward_any(mp, ms, xp, sp, gp, dp, gxp, gmp, gsp ? gsp + k * v * c : nullptr,
+                              ggp ? ggp + k * c : nullptr, y.data(), h.data(), n0, n1, v, c);
+        }
+      });
+    });
+    return {m.dim() == 2 ? gm.sum(0) : gm, gx, has_s ? gs.sum(0) : torch::Tensor(),
+            has_g ? gg.sum(0) : torch::Tensor()};
+  }
+};
 }  // namespace
 
 torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x) {
@@ -167,6 +346,40 @@ torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x) {
                       (x.scalar_type() == torch::kFloat || x.scalar_type() == torch::kDouble);
   if (!kernel) return torch::matmul(m, x);  // CUDA and other dtypes: ATen's batched matmul
   return MixNodesFn::apply(m.contiguous(), x.contiguous());
+}
+
+torch::Tensor mix_nodes_scaled(const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
+                               const torch::Tensor& self_weight) {
+  TORCH_CHECK(x.dim() == 3, "mix_nodes_scaled: x must be [N, V, C], got ", x.sizes());
+  const int64_t n = x.size(0), v = x.size(1), c = x.size(2);
+  TORCH_CHECK((m.dim() == 2 && m.size(0) == v && m.size(1) == v) ||
+                  (m.dim() == 3 && m.size(0) == n && m.size(1) == v && m.size(2) == v),
+              "mix_nodes_scaled: m must be [", v, ", ", v, "] or [", n, ", ", v, ", ", v, "], got ", m.sizes());
+  TORCH_CHECK(!node_scale.defined() || (node_scale.dim() == 2 && node_scale.size(0) == v && node_scale.size(1) == c),
+              "mix_nodes_scaled: node_scale must be [", v, ", ", c, "], got ", node_scale.sizes());
+  TORCH_CHECK(!self_weight.defined() || (self_weight.dim() == 1 && self_weight.size(0) == c),
+              "mix_nodes_scaled: self_weight must be [", c, "], got ", self_weight.sizes());
+  // The kernel: every operand on the CPU, and all double (tests) or all float32 / bf16 (bf16
+  // operands cast to float32 as mix_nodes does; the result stays float32).
+  const std::vector<torch::Tensor> operands = {m, x, node_scale, self_weight};
+  auto all = [&](auto pred) {
+    return std::all_of(operands.begin(), operands.end(), [&](const torch::Tensor& t) { return !t.defined() || pred(t); });
+  };
+  const bool cpu = all([](const torch::Tensor& t) { return t.device().is_cpu(); });
+  const bool dbl = all([](const torch::Tensor& t) { return t.scalar_type() == torch::kDouble; });
+  const bool flt = all([](const torch::Tensor& t) {
+    return t.scalar_type() == torch::kFloat || t.scalar_type() == torch::kBFloat16;
+  });
+  if (cpu && (dbl || flt)) {
+    const auto type = dbl ? torch::kDouble : torch::kFloat;
+    auto as = [&](const torch::Tensor& t) {
+      return t.defined() ? t.to(type).contiguous() : torch::empty({0}, x.options().dtype(type));
+    };
+    return MixNodesScaledFn::apply(as(m), as(x), as(node_scale), as(self_weight));
+  }
+  // Other devices and type mixes: the same arithmetic in ATen ops.
+  torch::Tensor out = torch::matmul(m, node_scale.defined() ? x * node_scale : x);
+  return self_weight.defined() ? out + x * self_weight : out;
 }
 
 }  // namespace liftkit::models

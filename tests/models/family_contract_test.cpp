@@ -282,6 +282,39 @@ TEST(Gradients, MixNodesSharedAndPerGraph) {
   EXPECT_TRUE(torch::allclose(mix_nodes(shared, x), torch::matmul(shared, x), 1e-12, 1e-12));
 }
 
+TEST(Gradients, MixNodesScaled) {
+  // GCNAttention's fused graph conv: sum_j M_ij (s_j * x_j) + g * x_i, with and without each
+  // of s and g, per-graph and shared M; gradients by finite differences and values against
+  // the same arithmetic in ATen ops. N = 70 graphs: more than the backward's 64 chunks, so
+  // some chunks hold two graphs and their accumulators sum over both.
+  torch::manual_seed(15);
+  auto x = torch::randn({70, 4, 3}, torch::kDouble).requires_grad_();
+  auto m = torch::softmax(torch::randn({70, 4, 4}, torch::kDouble), -1).requires_grad_();
+  auto shared = torch::randn({4, 4}, torch::kDouble).requires_grad_();
+  auto s = (1.0 + 0.5 * torch::randn({4, 3}, torch::kDouble)).requires_grad_();
+  auto g = torch::randn({3}, torch::kDouble).requires_grad_();
+  for (const auto& mm : {m, shared}) {
+    for (int variant = 0; variant < 4; ++variant) {
+      const torch::Tensor sv = variant & 1 ? s : torch::Tensor(), gv = variant & 2 ? g : torch::Tensor();
+      std::vector<torch::Tensor> in = {mm, x};
+      if (sv.defined()) in.push_back(sv);
+      if (gv.defined()) in.push_back(gv);
+      auto f = [&](const std::vector<torch::Tensor>& t) {
+        return mix_nodes_scaled(t[0], t[1], sv.defined() ? t[2] : torch::Tensor(),
+                                gv.defined() ? t[sv.defined() ? 3 : 2] : torch::Tensor());
+      };
+      EXPECT_TRUE(testing::gradcheck(f, in)) << "variant " << variant << ", M " << mm.sizes();
+      torch::Tensor want = torch::matmul(mm, sv.defined() ? x * sv : x);
+      if (gv.defined()) want = want + x * gv;
+      EXPECT_TRUE(torch::allclose(f(in), want, 1e-12, 1e-12)) << "variant " << variant;
+    }
+  }
+  // float32 (the training path) against the same in ATen.
+  const auto xf = x.detach().to(torch::kFloat), mf = m.detach().to(torch::kFloat);
+  const auto sf = s.detach().to(torch::kFloat), gf = g.detach().to(torch::kFloat);
+  EXPECT_TRUE(torch::allclose(mix_nodes_scaled(mf, xf, sf, gf), torch::matmul(mf, xf * sf) + xf * gf, 1e-5, 1e-5));
+}
+
 TEST(Gradients, FrameFieldAttentionBlock) {
   torch::manual_seed(14);
   auto x = torch::randn({3, 9, 4}, torch::kDouble).requires_grad_();
