@@ -6,6 +6,7 @@ add_executable(liftkit
   experiment_commands.cpp
   export_commands.cpp
   motion_commands.cpp
+  paths.cpp
 )
 target_link_libraries(liftkit PRIVATE liftkit_core liftkit_data liftkit_models liftkit_train liftkit_eval
                       liftkit_experiments liftkit_export CLI11::CLI11 fmt::fmt

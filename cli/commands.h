@@ -5,8 +5,11 @@
 #include <functional>
 #include <vector>
 
+#include "core/paths.h"
+
 namespace CLI {
 class App;
+class Option;
 }
 
 namespace liftkit::cli {
@@ -15,6 +18,15 @@ struct Command {
   CLI::App* app;              // the leaf subcommand
   std::function<void()> run;  // throws liftkit::Error / UsageError
 };
+
+// Path options by role: tag each option that names a file a command reads or writes, and
+// main() checks every tagged path the user gave (core::check_path_uses) before the command
+// runs, so a new command inherits the guards by tagging its options. Each returns `option`.
+CLI::Option* input_file(CLI::Option* option);
+CLI::Option* output_file(CLI::Option* option);
+CLI::Option* output_dir(CLI::Option* option);
+// The tagged paths given on the command line to `leaf` (options not given are skipped).
+std::vector<core::PathUse> given_paths(const CLI::App& leaf);
 
 // `root` is the top-level app, `bench` the `liftkit bench` group.
 void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command>& out);

@@ -189,7 +189,7 @@ void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command
     auto opt = std::make_shared<Options>();
     CLI::App* app = data_app->add_subcommand(
         "synth", "Write procedural Human3.6M-format data (real cameras, synthetic motion)");
-    app->add_option("--out", opt->out, "output liftkit-pose HDF5 file")->required();
+    output_file(app->add_option("--out", opt->out, "output liftkit-pose HDF5 file")->required());
     app->add_option("--subjects", opt->synth.subjects, "comma-separated subjects (default: all 7)")
         ->delimiter(',')
         ->check(CLI::IsMember(known_subjects));
@@ -238,9 +238,8 @@ void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command
     };
     auto opt = std::make_shared<Options>();
     CLI::App* app = bench.add_subcommand("data", "Throughput of training-batch assembly");
-    app->add_option("--data", opt->data,
-                    "liftkit-pose file with 3D (default: synthetic, 7 subjects, 600 frames, seed 1)")
-        ->check(CLI::ExistingFile);
+    input_file(app->add_option("--data", opt->data,
+                               "liftkit-pose file with 3D (default: synthetic, 7 subjects, 600 frames, seed 1)"));
     app->add_option("--batches", opt->bench.batches, "timed batches per repeat")
         ->check(kPositiveInt64)
         ->capture_default_str();

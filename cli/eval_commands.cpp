@@ -26,31 +26,7 @@ struct EvalArgs {
   bool mpjpe_only = false;
 };
 
-// Refuses, before any work, an output that is one of the inputs (or the other output):
-// writing it would destroy the input (exit 2).
-void check_outputs(const EvalArgs& args) {
-  const std::vector<std::pair<const char*, const std::string*>> inputs{
-      {"--checkpoint", &args.checkpoint}, {"--data", &args.data}};
-  std::vector<std::pair<const char*, const std::string*>> outputs;
-  if (!args.json.empty()) outputs.push_back({"--json", &args.json});
-  if (!args.options.save_predictions.empty())
-    outputs.push_back({"--save-predictions", &args.options.save_predictions});
-  for (size_t i = 0; i < outputs.size(); ++i) {
-    const auto& [out_name, out_path] = outputs[i];
-    for (const auto& [in_name, in_path] : inputs)
-      if (core::same_file(*out_path, *in_path))
-        throw UsageError(std::string(out_name) + " '" + *out_path + "' is the same file as " +
-                         in_name + " '" + *in_path +
-                         "'; writing it would destroy the input: choose another path");
-    for (size_t k = 0; k < i; ++k)
-      if (core::same_file(*out_path, *outputs[k].second))
-        throw UsageError(std::string(out_name) + " and " + outputs[k].first + " both name '" +
-                         *out_path + "'; expected two different files");
-  }
-}
-
 void run_eval(const EvalArgs& args) {
-  check_outputs(args);
   const auto dataset = data::read_dataset(args.data);
   eval::EvalOptions options = args.options;
   options.tta = !args.no_tta;
@@ -88,21 +64,17 @@ void register_eval_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<Com
   auto args = std::make_shared<EvalArgs>();
   CLI::App* app = root.add_subcommand(
       "eval", "Evaluate a checkpoint: MPJPE, P-MPJPE, N-MPJPE and MPJVE per action (mm)");
-  app->add_option("--checkpoint", args->checkpoint, "Training checkpoint (.pt)")
-      ->required()
-      ->check(CLI::ExistingFile);
-  app->add_option("--data", args->data, "liftkit-pose HDF5 dataset")
-      ->required()
-      ->check(CLI::ExistingFile);
+  input_file(app->add_option("--checkpoint", args->checkpoint, "Training checkpoint (.pt)")->required());
+  input_file(app->add_option("--data", args->data, "liftkit-pose HDF5 dataset")->required());
   app->add_option("--subjects", args->options.subjects, "Comma-separated test subjects")
       ->delimiter(',')
       ->capture_default_str();
   app->add_option("--actions", args->options.action_prefixes,
                   "Comma-separated action-name prefixes (default: every action)")
       ->delimiter(',');
-  app->add_option("--json", args->json, "Also write the results as JSON to this file");
-  app->add_option("--save-predictions", args->options.save_predictions,
-                  "Write predictions and targets per subject/action to this HDF5 file");
+  output_file(app->add_option("--json", args->json, "Also write the results as JSON to this file"));
+  output_file(app->add_option("--save-predictions", args->options.save_predictions,
+                              "Write predictions and targets per subject/action to this HDF5 file"));
   app->add_flag("--no-tta", args->no_tta, "Disable test-time flip augmentation");
   app->add_flag("--mpjpe-only", args->mpjpe_only, "Skip P-MPJPE, N-MPJPE and MPJVE");
   app->add_option("--device", args->options.device, "cpu, cuda or cuda:N")->capture_default_str();

@@ -41,12 +41,9 @@ void register_experiment_commands(CLI::App& root, CLI::App& /*bench*/, std::vect
   CLI::App* app = group->add_subcommand(
       "run", "Train and evaluate every run of a plan, then write its MPJPE / P-MPJPE tables "
              "(again: continues where it stopped)");
-  app->add_option("plan", args->plan, "Plan file (TOML), e.g. experiments/table_3_3.toml")
-      ->required()
-      ->check(CLI::ExistingFile);
-  app->add_option("--data", args->data, "liftkit-pose HDF5 file for every run (sets data.path)")
-      ->check(CLI::ExistingFile);
-  app->add_option("--out", args->out, "Experiment directory (default: runs/<plan name>)");
+  input_file(app->add_option("plan", args->plan, "Plan file (TOML), e.g. experiments/table_3_3.toml")->required());
+  input_file(app->add_option("--data", args->data, "liftkit-pose HDF5 file for every run (sets data.path)"));
+  output_dir(app->add_option("--out", args->out, "Experiment directory (default: runs/<plan name>)"));
   app->add_option("--set", args->sets,
                   "Override a config key of every run, after the plan's: table.key=value (repeatable)");
   app->add_option("--device", args->device, "cpu, cuda or cuda:N")->capture_default_str();

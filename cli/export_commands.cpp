@@ -49,8 +49,8 @@ void register_export_commands(CLI::App& root, CLI::App& bench, std::vector<Comma
   };
   auto oa = std::make_shared<OnnxArgs>();
   CLI::App* onnx = group->add_subcommand("onnx", "Write a checkpoint's model as an ONNX graph");
-  onnx->add_option("--checkpoint", oa->checkpoint, "liftkit checkpoint (.pt)")->required()->check(CLI::ExistingFile);
-  onnx->add_option("--out", oa->out, "Output .onnx file (written atomically)")->required();
+  input_file(onnx->add_option("--checkpoint", oa->checkpoint, "liftkit checkpoint (.pt)")->required());
+  output_file(onnx->add_option("--out", oa->out, "Output .onnx file (written atomically)")->required());
   add_opset_tta(onnx, oa->options);
   out.push_back({onnx, [oa] {
                    const auto m = exporting::export_checkpoint(oa->checkpoint, oa->options);
@@ -68,8 +68,8 @@ void register_export_commands(CLI::App& root, CLI::App& bench, std::vector<Comma
   };
   auto ta = std::make_shared<TritonArgs>();
   CLI::App* triton = group->add_subcommand("triton", "Add a checkpoint's model to a Triton model repository");
-  triton->add_option("--checkpoint", ta->checkpoint, "liftkit checkpoint (.pt)")->required()->check(CLI::ExistingFile);
-  triton->add_option("--repo", ta->repo, "Triton model repository directory (created if missing)")->required();
+  input_file(triton->add_option("--checkpoint", ta->checkpoint, "liftkit checkpoint (.pt)")->required());
+  output_dir(triton->add_option("--repo", ta->repo, "Triton model repository directory (created if missing)")->required());
   triton->add_option("--name", ta->triton.name, "Model name (its directory in the repository)")->required();
   triton->add_option("--instances", ta->triton.instances, "instance_group count")
       ->capture_default_str()
@@ -102,10 +102,9 @@ void register_export_commands(CLI::App& root, CLI::App& bench, std::vector<Comma
   import_group->require_subcommand(1);
   CLI::App* vp3d = import_group->add_subcommand(
       "videopose3d", "Convert a checkpoint of VideoPose3D's run.py (e.g. pretrained_h36m_cpn.bin)");
-  vp3d->add_option("--checkpoint", ia->checkpoint, "VideoPose3D checkpoint (.bin, legacy or zip torch.save)")
-      ->required()
-      ->check(CLI::ExistingFile);
-  vp3d->add_option("--out", ia->out, "liftkit checkpoint to write (.pt)")->required();
+  input_file(vp3d->add_option("--checkpoint", ia->checkpoint, "VideoPose3D checkpoint (.bin, legacy or zip torch.save)")
+                 ->required());
+  output_file(vp3d->add_option("--out", ia->out, "liftkit checkpoint to write (.pt)")->required());
   vp3d->add_flag("--causal", ia->causal, "The model was trained with --causal (weights do not record it)");
   out.push_back({vp3d, [ia] {
                    const models::ModelConfig cfg = exporting::import_videopose3d(ia->checkpoint, ia->out, ia->causal);
@@ -120,15 +119,14 @@ void register_export_commands(CLI::App& root, CLI::App& bench, std::vector<Comma
   auto ba = std::make_shared<BenchArgs>();
   CLI::App* be = bench.add_subcommand("export", "ONNX Runtime against LibTorch: window latency and sequence frames/s");
   be->add_option("--config", ba->config, "Run config whose model is timed (file or shipped name)")->capture_default_str();
-  be->add_option("--checkpoint", ba->checkpoint, "Time this checkpoint's model instead of --config's")
-      ->check(CLI::ExistingFile);
+  input_file(be->add_option("--checkpoint", ba->checkpoint, "Time this checkpoint's model instead of --config's"));
   be->add_option("--frames", ba->options.frames, "Frames of the long sequence")
       ->capture_default_str()
       ->check(CLI::Range(int64_t{1}, int64_t{10000000}));
   be->add_option("--repeats", ba->options.repeats, "Timed runs per case (median reported)")
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
-  be->add_option("--runner", ba->options.runner, "export/ort/run_onnx.js (default: $LIFTKIT_ORT_RUNNER or the source tree's)");
+  input_file(be->add_option("--runner", ba->options.runner, "export/ort/run_onnx.js (default: $LIFTKIT_ORT_RUNNER or the source tree's)"));
   out.push_back({be, [ba] {
                    exporting::BenchExportOptions options = ba->options;
                    options.threads = at::get_num_threads();

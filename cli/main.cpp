@@ -8,6 +8,7 @@
 #include <iostream>
 #include <string>
 #include <cstdlib>
+#include <filesystem>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -15,6 +16,7 @@
 #include <torch/torch.h>
 
 #include "cli/commands.h"
+#include "core/atomic_file.h"
 #include "core/error.h"
 
 namespace {
@@ -99,6 +101,14 @@ int main(int argc, char** argv) {
   try {
     for (const auto& command : commands) {
       if (command.app->parsed()) {
+        const auto paths = liftkit::cli::given_paths(*command.app);
+        liftkit::core::check_path_uses(paths);
+        // Each output file's temporaries left by killed processes ("<name>.tmp-<pid>").
+        for (const auto& use : paths)
+          if (use.role == liftkit::core::PathRole::OutputFile) {
+            const std::filesystem::path p(use.path);
+            liftkit::core::remove_stale_temp_files(p.parent_path().string(), std::cerr, p.filename().string());
+          }
         command.run();
         return 0;
       }

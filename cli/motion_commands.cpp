@@ -38,14 +38,14 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
   };
   auto ba = std::make_shared<BvhArgs>();
   CLI::App* bvh = root.add_subcommand("bvh", "3D joint positions (liftkit-pose or predictions file) to a BVH animation");
-  bvh->add_option("--positions", ba->positions,
-                  "liftkit-pose file (positions_3d) or predictions file (eval --save-predictions, infer --save-3d)")
-      ->required()
-      ->check(CLI::ExistingFile);
+  input_file(bvh->add_option("--positions", ba->positions,
+                              "liftkit-pose file (positions_3d) or predictions file (eval --save-predictions, "
+                              "infer --save-3d)")
+                 ->required());
   bvh->add_option("--subject", ba->subject, "Subject (default: the only one)");
   bvh->add_option("--action", ba->action, "Action (default: the only one)");
   bvh->add_option("--camera", ba->camera, "Camera of a predictions file (default: the only one)");
-  bvh->add_option("--out", ba->out, "BVH file to write")->required();
+  output_file(bvh->add_option("--out", ba->out, "BVH file to write")->required());
   add_motion_options(bvh, ba->options.smooth, ba->options.interp, ba->options.units);
   out.push_back({bvh, [ba] {
                    const auto src = exporting::load_positions(ba->positions, ba->subject, ba->action, ba->camera);
@@ -65,11 +65,10 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
   // ---- liftkit infer ----
   auto ia = std::make_shared<exporting::InferOptions>();
   CLI::App* infer = root.add_subcommand("infer", "2D keypoints of a video (AlphaPose JSON or liftkit-pose) to a BVH");
-  infer->add_option("--checkpoint", ia->checkpoint, "liftkit checkpoint (.pt)")->required()->check(CLI::ExistingFile);
-  infer->add_option("--keypoints", ia->keypoints, "AlphaPose results JSON, or a liftkit-pose file")
-      ->required()
-      ->check(CLI::ExistingFile);
-  infer->add_option("--out", ia->out, "BVH file to write")->required();
+  input_file(infer->add_option("--checkpoint", ia->checkpoint, "liftkit checkpoint (.pt)")->required());
+  input_file(infer->add_option("--keypoints", ia->keypoints, "AlphaPose results JSON, or a liftkit-pose file")
+                 ->required());
+  output_file(infer->add_option("--out", ia->out, "BVH file to write")->required());
   infer->add_option("--width", ia->width, "Image width, pixels (AlphaPose input)")->check(CLI::Range(1, 1 << 20));
   infer->add_option("--height", ia->height, "Image height, pixels (AlphaPose input)")->check(CLI::Range(1, 1 << 20));
   infer->add_option("--fps", ia->fps, "Frame rate (default: the dataset's, or 50)")->check(CLI::Range(0.001, 10000.0));
@@ -81,8 +80,8 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
   infer->add_option("--subject", ia->subject, "liftkit-pose input: subject");
   infer->add_option("--action", ia->action, "liftkit-pose input: action");
   infer->add_option("--camera", ia->camera, "liftkit-pose input: camera");
-  infer->add_option("--save-3d", ia->save_3d, "Also write the 3D predictions (HDF5, camera frame)");
-  infer->add_option("--view", ia->view, "Also write an HTML viewer of the BVH");
+  output_file(infer->add_option("--save-3d", ia->save_3d, "Also write the 3D predictions (HDF5, camera frame)"));
+  output_file(infer->add_option("--view", ia->view, "Also write an HTML viewer of the BVH"));
   infer->add_option("--device", ia->device, "cpu, cuda or cuda:N")->capture_default_str();
   infer->add_option("--precision", ia->precision, "fp32, or bf16: the model's matmuls and convolutions in bfloat16")
       ->check(CLI::IsMember({"fp32", "bf16"}))
@@ -97,8 +96,8 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
   };
   auto va = std::make_shared<ViewArgs>();
   CLI::App* view = root.add_subcommand("view", "A self-contained HTML page that plays a BVH file");
-  view->add_option("bvh", va->bvh, "BVH file")->required()->check(CLI::ExistingFile);
-  view->add_option("--out", va->out, "HTML file to write")->required();
+  input_file(view->add_option("bvh", va->bvh, "BVH file")->required());
+  output_file(view->add_option("--out", va->out, "HTML file to write")->required());
   out.push_back({view, [va] {
                    exporting::write_viewer(va->bvh, va->out);
                    std::cout << "wrote " << va->out << "\n";

@@ -244,10 +244,9 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
   CLI::App* train_app = root.add_subcommand("train", "Train a lifting model from a TOML config");
   train_app->add_option("--config", train_args->config,
                         "Run config (TOML file, or a shipped name such as videopose3d_27f)");
-  train_app->add_option("--data", train_args->data,
-                        "liftkit-pose HDF5 file (default: the config's data.path, else synthetic data)")
-      ->check(CLI::ExistingFile);
-  train_app->add_option("--out", train_args->out, "Run directory (default: runs/<config>-<time>)");
+  input_file(train_app->add_option("--data", train_args->data,
+                                    "liftkit-pose HDF5 file (default: the config's data.path, else synthetic data)"));
+  output_dir(train_app->add_option("--out", train_args->out, "Run directory (default: runs/<config>-<time>)"));
   train_app->add_option("--set", train_args->sets, "Override a config key: table.key=value (repeatable)");
   train_app->add_option("--resume", train_args->resume, "Continue the run in RUN_DIR from its last.pt")
       ->check(CLI::ExistingDirectory);
@@ -295,8 +294,7 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
   CLI::App* bench_train_app =
       bench.add_subcommand("train", "Training throughput: sampler + forward + backward + Adam per step");
   bench_train_app->add_option("--config", bt->config, "Run config (file or shipped name)")->required();
-  bench_train_app->add_option("--data", bt->data, "liftkit-pose HDF5 file (default: as `train`)")
-      ->check(CLI::ExistingFile);
+  input_file(bench_train_app->add_option("--data", bt->data, "liftkit-pose HDF5 file (default: as `train`)"));
   bench_train_app->add_option("--batches", bt->options.batches, "Timed steps")
       ->capture_default_str()
       ->check(CLI::Range(int64_t{1}, int64_t{1000000}));
@@ -305,8 +303,8 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
       ->check(CLI::Range(int64_t{0}, int64_t{1000000}));
   bench_train_app->add_option("--set", bt->sets, "Override a config key: table.key=value (repeatable)");
   bench_train_app->add_option("--device", bt->device, "cpu or cuda")->capture_default_str();
-  bench_train_app->add_option("--profile", bt->options.profile,
-                              "Write LibTorch's op profile of the timed steps here (Chrome trace JSON)");
+  output_file(bench_train_app->add_option("--profile", bt->options.profile,
+                                          "Write LibTorch's op profile of the timed steps here (Chrome trace JSON)"));
   bt->split.add_to(bench_train_app);
   out.push_back(Command{bench_train_app, [bt] {
                           std::vector<std::string> sets = bt->sets;
@@ -329,9 +327,8 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
   CLI::App* bench_eval_app =
       bench.add_subcommand("eval", "Evaluation throughput and memory of a config's Dense model");
   bench_eval_app->add_option("--config", be->config, "Run config (file or shipped name)")->required();
-  bench_eval_app->add_option("--data", be->data,
-                             "liftkit-pose HDF5 file: only its joint count is used (default 17)")
-      ->check(CLI::ExistingFile);
+  input_file(bench_eval_app->add_option("--data", be->data,
+                                        "liftkit-pose HDF5 file: only its joint count is used (default 17)"));
   bench_eval_app->add_option("--frames", be->options.frames, "Timed sequence length")
       ->capture_default_str()
       ->check(CLI::Range(int64_t{1}, int64_t{100000000}));

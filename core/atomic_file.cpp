@@ -2,6 +2,7 @@
 #include "core/atomic_file.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -12,6 +13,7 @@
 #include <cstring>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "core/error.h"
 #include "core/fault_injection.h"
@@ -150,6 +152,32 @@ void AtomicFile::commit() {
 
 std::string temp_path_beside(const std::string& path) {
   return path + ".tmp-" + std::to_string(::getpid());
+}
+
+void remove_stale_temp_files(const std::string& dir, std::ostream& out, const std::string& name) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  std::vector<fs::path> stale;
+  for (const auto& entry : fs::directory_iterator(dir.empty() ? "." : dir, ec)) {
+    const std::string file = entry.path().filename().string();
+    const size_t at = file.rfind(".tmp-");
+    if (at == std::string::npos || (!name.empty() && file.compare(0, at, name) != 0) ||
+        (!name.empty() && at != name.size()))
+      continue;
+    const std::string digits = file.substr(at + 5);
+    if (digits.empty() || digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos)
+      continue;
+    const pid_t pid = static_cast<pid_t>(std::stol(digits));
+    if (pid == ::getpid()) continue;
+    if (pid > 0 && (::kill(pid, 0) == 0 || errno == EPERM)) continue;  // still running
+    stale.push_back(entry.path());
+  }
+  for (const auto& path : stale) {
+    const bool directory = fs::is_directory(fs::symlink_status(path, ec));
+    if (fs::remove_all(path, ec) > 0 && !ec)
+      out << "removed " << path.string() << ": a temporary " << (directory ? "directory" : "file")
+          << " left by a process that is no longer running\n";
+  }
 }
 
 bool same_file(const std::string& a, const std::string& b) {

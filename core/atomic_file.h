@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstddef>
+#include <ostream>
 #include <string>
 
 namespace liftkit::core {
@@ -35,6 +36,14 @@ class AtomicFile {
 // The temporary file every liftkit writer fills before renaming it over `path`:
 // "<path>.tmp-<pid>", in the same directory so the rename stays on one file system.
 std::string temp_path_beside(const std::string& path);
+
+// Removes what a killed writer leaves: "<name>.tmp-<pid>" files and directories in `dir`
+// (every name, or only `name`'s temporaries when given) whose process is no longer
+// running, one line each on `out`. Temporaries of live processes are kept. Every writer
+// applies it before it writes: the trainer to its run directory, the experiment runner to
+// its directory, `export triton` to the model's directory, and the CLI to the directory of
+// each output file.
+void remove_stale_temp_files(const std::string& dir, std::ostream& out, const std::string& name = "");
 
 // Whether two paths name the same file: the same inode when both exist (hard links and
 // symbolic links included), else the same absolute, normalised path. Outputs use it to

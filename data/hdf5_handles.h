@@ -23,6 +23,7 @@
 #include "core/atomic_file.h"
 #include "data/dataset.h"
 #include "core/error.h"
+#include "core/paths.h"
 
 namespace liftkit::data::h5 {
 
@@ -136,25 +137,6 @@ inline std::string class_name(H5T_class_t c) {
 
 // --- opening: refuse what is not a regular HDF5 file before HDF5 touches it ---
 
-// "a named pipe (FIFO)", "a directory", ... for a path that exists but is no regular file.
-inline std::string file_kind(const std::filesystem::file_status& st) {
-  namespace fs = std::filesystem;
-  switch (st.type()) {
-    case fs::file_type::directory:
-      return "a directory";
-    case fs::file_type::fifo:
-      return "a named pipe (FIFO)";
-    case fs::file_type::socket:
-      return "a socket";
-    case fs::file_type::character:
-      return "a character device";
-    case fs::file_type::block:
-      return "a block device";
-    default:
-      return "not a regular file";
-  }
-}
-
 // Throws unless `path` names an existing regular file (symbolic links followed). Checked
 // before any open: opening a FIFO with no writer blocks forever, a device may never end.
 inline void require_regular_file(const std::string& path, const std::string& expected) {
@@ -162,7 +144,7 @@ inline void require_regular_file(const std::string& path, const std::string& exp
   const std::filesystem::file_status st = std::filesystem::status(path, ec);
   if (!std::filesystem::exists(st)) fail({path, ""}, "no such file");
   if (!std::filesystem::is_regular_file(st))
-    fail({path, ""}, "is " + file_kind(st) + ", not a regular file; expected " + expected);
+    fail({path, ""}, "is " + core::describe_file_type(st) + ", not a regular file; expected " + expected);
 }
 
 // Opens an existing HDF5 file read-only; `expected` says what it should be, for messages.

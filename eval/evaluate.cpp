@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "core/error.h"
+#include "core/paths.h"
 #include "eval/accumulator.h"
 #include "eval/predict.h"
 
@@ -223,6 +224,7 @@ std::string explain_archive_error(std::string what) {
 }  // namespace
 
 models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch::Device device) {
+  core::require_regular_file(checkpoint_path, "a liftkit checkpoint (.pt)");  // a FIFO would block
   torch::serialize::InputArchive archive;
   try {
     // Always onto the CPU first, so a checkpoint written on a GPU loads anywhere.

@@ -8,7 +8,9 @@
 #include <filesystem>
 #include <map>
 #include <optional>
+#include <sstream>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "eval/evaluate.h"
 #include "eval/report.h"
@@ -77,6 +79,7 @@ ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::
   std::error_code ec;
   fs::create_directories(options.out_dir, ec);
   if (ec) throw Error(options.out_dir + ": cannot create the experiment directory: " + ec.message());
+  core::remove_stale_temp_files(options.out_dir, out);  // tables and plots of a killed run
 
   // Every run reads the same data (load_plan checks that data.* and synth.* agree).
   std::optional<data::Dataset> dataset;
@@ -91,12 +94,18 @@ ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::
     const std::string dir = options.out_dir + "/" + run.name;
     const std::string eval_json = dir + "/eval.json";
     const int64_t done = epochs_done_in(dir, run), epochs = run.config.train.epochs;
-    const bool train = done < epochs, evaluate = train || !fs::exists(eval_json);
+    const bool train = done < epochs;
+    // A kill after last.pt and before best.pt (or the metrics) leaves a finished run with
+    // stale files: repaired as `train --resume` would, then evaluated again.
+    std::ostringstream repaired;
+    if (!train) train::repair_run(dir, run.config.train, repaired);
+    const bool evaluate = train || !repaired.str().empty() || !fs::exists(eval_json);
     out << fmt::format("== run {}/{} {} ({}): {} -> {}: {}\n", i + 1, plan.runs.size(), run.name, run.label,
                        run.config_path, dir,
                        train ? (done > 0 ? fmt::format("resuming after epoch {} of {}", done, epochs)
                                          : fmt::format("training {} epoch{}", epochs, epochs == 1 ? "" : "s"))
                              : evaluate ? "trained; evaluating" : "up to date");
+    out << repaired.str();
     out.flush();
     if (train) {
       fs::remove(eval_json, ec);  // stale once the weights change; rewritten below

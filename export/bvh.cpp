@@ -21,6 +21,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/paths.h"
 #include "data/text.h"
 
 namespace liftkit::exporting {
@@ -389,6 +390,7 @@ BvhMotion parse_bvh(const std::string& text, const std::string& source) {
 }
 
 BvhMotion read_bvh(const std::string& path) {
+  core::require_regular_file(path, "a BVH file");
   struct Closer {
     void operator()(std::FILE* f) const { std::fclose(f); }
   };

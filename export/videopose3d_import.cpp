@@ -9,6 +9,7 @@
 #include <set>
 
 #include "core/error.h"
+#include "core/paths.h"
 #include "data/h36m.h"
 #include "data/videopose3d_weights.h"
 #include "export/ort_runner.h"
@@ -38,6 +39,7 @@ void convert_with_python(const std::string& bin_path, const std::string& script,
 }  // namespace
 
 models::ModelConfig import_videopose3d(const std::string& bin_path, const std::string& out_path, bool causal) {
+  core::require_regular_file(bin_path, "a VideoPose3D checkpoint (.bin)");  // a FIFO would block python3
   core::TempDir dir("liftkit-import");
   const std::string script = (fs::path(dir.path()) / "videopose3d_checkpoint.py").string();
   std::ofstream(script) << kVideoPose3DCheckpointScript;

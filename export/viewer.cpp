@@ -9,6 +9,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/paths.h"
 #include "core/markup.h"
 #include "export/bvh.h"
 #include "export/viewer_template.h"  // generated from export/viewer/viewer.html: kViewerTemplate
@@ -64,6 +65,7 @@ std::string fill(const std::string& tmpl, const std::string& name, const std::st
 }
 
 std::string read_text(const std::string& path) {
+  core::require_regular_file(path, "a BVH file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path + ": cannot open for reading: " + std::strerror(errno));
   std::ostringstream text;

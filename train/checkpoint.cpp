@@ -12,6 +12,7 @@
 #include <cstring>
 
 #include "core/error.h"
+#include "core/paths.h"
 #include "core/atomic_file.h"
 #include "models/checksum.h"
 
@@ -156,6 +157,7 @@ void write_checkpoint(const std::string& path, models::LiftingModel& model,
 }
 
 CheckpointReader::CheckpointReader(const std::string& path, torch::Device device) : path_(path) {
+  core::require_regular_file(path, "a liftkit checkpoint (.pt)");  // a FIFO would block the open
   try {
     archive_.load_from(path, device);
   } catch (const c10::Error& e) {

@@ -14,6 +14,7 @@
 #include <string_view>
 
 #include "core/error.h"
+#include "core/paths.h"
 
 namespace liftkit::train {
 
@@ -327,6 +328,7 @@ TomlDocument parse_toml(const std::string& text, const std::string& source) {
 }
 
 TomlDocument read_toml_file(const std::string& path) {
+  core::require_regular_file(path, "a TOML config file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path + ": cannot open the config file");
   std::ostringstream buffer;

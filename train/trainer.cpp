@@ -139,29 +139,6 @@ class RunDirLock {
   int fd_ = -1;
 };
 
-// Removes "<name>.tmp-<pid>" files (core::temp_path_beside) whose process is gone: what a
-// kill in the middle of an atomic write leaves. Files of live processes are kept.
-void remove_stale_temp_files(const std::string& dir, std::ostream& out) {
-  std::error_code ec;
-  std::vector<fs::path> stale;
-  for (const auto& entry : fs::directory_iterator(dir, ec)) {
-    const std::string name = entry.path().filename().string();
-    const size_t at = name.rfind(".tmp-");
-    if (at == std::string::npos) continue;
-    const std::string digits = name.substr(at + 5);
-    if (digits.empty() || digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos)
-      continue;
-    const pid_t pid = static_cast<pid_t>(std::stol(digits));
-    if (pid == ::getpid()) continue;
-    if (pid > 0 && (::kill(pid, 0) == 0 || errno == EPERM)) continue;  // still running
-    stale.push_back(entry.path());
-  }
-  for (const auto& path : stale) {
-    if (fs::remove(path, ec))
-      out << "removed " << path.string() << ": a temporary file left by a process that is no longer running\n";
-  }
-}
-
 bool is_epoch_checkpoint_name(const std::string& name) {
   if (name.size() < 10 || name.rfind("epoch_", 0) != 0 || name.substr(name.size() - 3) != ".pt") return false;
   const std::string digits = name.substr(6, name.size() - 9);
@@ -649,7 +626,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
                      " or choose another --out");
   const std::string config_text = config_to_toml(config);
   if (!options.resume) check_fresh_run_dir(dir, config_text);
-  if (writer) remove_stale_temp_files(dir, out);
+  if (writer) core::remove_stale_temp_files(dir, out);
 
   // Data: sequences prepared once; batches are views of the sampler's reused buffers.
   const data::SequenceSet train_set = data::prepare_sequences(dataset, split_options(config, false), source);
@@ -912,6 +889,16 @@ TrainResult train(const RunConfig& config, const data::Dataset& dataset, const s
     if (options.group != nullptr) options.group->report_failure(e.what());
     throw;
   }
+}
+
+void repair_run(const std::string& run_dir, const TrainConfig& train_config, std::ostream& out) {
+  const std::string last_path = run_dir + "/last.pt";
+  if (!fs::exists(last_path)) return;
+  const RunDirLock lock(run_dir);
+  core::remove_stale_temp_files(run_dir, out);
+  const TrainingState state = CheckpointReader(last_path).state();
+  // A mid-epoch last.pt: the process that wrote it repaired the epoch files when it started.
+  if (state.steps_in_epoch == 0) repair_run_files(run_dir, last_path, state, train_config, out);
 }
 
 }  // namespace liftkit::train

@@ -77,6 +77,13 @@ struct TrainResult {
 TrainResult train(const RunConfig& config, const data::Dataset& dataset, const std::string& source,
                   const TrainOptions& options, std::ostream& out);
 
+// What a resume repairs before it trains, for a run that needs no more training (the
+// experiment runner calls it on a finished run): under the run directory's lock, removes
+// the temp files of processes that are gone and re-derives from last.pt what a kill after
+// writing it can leave stale (best.pt, epoch_NNN.pt, metrics.csv, loss.svg), saying so on
+// `out`. Nothing to do without last.pt.
+void repair_run(const std::string& run_dir, const TrainConfig& train_config, std::ostream& out);
+
 // The dataset a config asks for: `path_override`, else config.data.path, else
 // data::synthesize(config.data.synth). Sets `source` to the file name or "synthetic data".
 data::Dataset load_run_data(const DataConfig& config, const std::string& path_override,

@@ -20,3 +20,6 @@ add_test(NAME distributed COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_D
 # side by side; about half a minute on 2 cores.
 add_test(NAME precision COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_precision.py
                                 $<TARGET_FILE:liftkit>)
+# Every command's input/output paths (same file, FIFO, device, directory): issue 17.
+add_test(NAME io_guards COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_io_guards.py
+                                $<TARGET_FILE:liftkit>)

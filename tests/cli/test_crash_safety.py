@@ -2,7 +2,9 @@
 """End-to-end crash-safety tests of `liftkit train` (issue 9, "Crash safety"): a kill at any
 file-system call of the checkpoint and run-file writers, SIGINT/SIGTERM, a full disk and an
 unwritable run directory never lose the run, and resuming ends with exactly the weights and
-metrics of an uninterrupted run.
+metrics of an uninterrupted run. The same kill loop runs over `experiment run`, `export
+triton`, `bvh` and `infer` (issue 17): after each kill the same command again finishes, and
+its outputs equal the uninterrupted command's, with no temporary file left.
 
 Usage: test_crash_safety.py LIFTKIT
 Kills are injected with LIFTKIT_TEST_CRASH_AT (core/fault_injection.h): write:N, fsync:N,
@@ -25,6 +27,8 @@ import subprocess
 import sys
 import unittest
 
+import h5py
+import numpy as np
 import torch
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
@@ -69,6 +73,30 @@ def checkpoint_tensors(path):
             value = value[:, :METRICS_EXACT_COLUMNS]
         out[name] = value.clone()
     return out
+
+
+def hdf5_datasets(group, prefix=""):
+    """(path, dataset) for every dataset under an h5py group, sorted."""
+    import h5py
+    out = []
+    for name in sorted(group.keys()):
+        item = group[name]
+        if isinstance(item, h5py.Dataset):
+            out.append((prefix + name, item))
+        else:
+            out.extend(hdf5_datasets(item, prefix + name + "/"))
+    return out
+
+
+def equal(a, b):
+    """Bytes, lists and {name: tensor or array} mappings compared exactly."""
+    if isinstance(a, dict):
+        return sorted(a) == sorted(b) and all(equal(a[k], b[k]) for k in a)
+    if isinstance(a, torch.Tensor):
+        return isinstance(b, torch.Tensor) and torch.equal(a, b)
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.shape == b.shape and np.array_equal(a, b)
+    return a == b
 
 
 def sample(count):
@@ -166,6 +194,126 @@ class CrashSafetyTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
                     problems.append(problem)
         print(f"  {len(points)} kill points tried ({self.counts})", flush=True)
         self.assertEqual(problems, [])
+
+    # ---- the other writers: the same command again after a kill ------------------------
+
+    def counted(self, args):
+        """Runs `args` once, uninterrupted, counting its fault points: {kind: count}."""
+        r = liftkit(*args, env=crash_env("count"))
+        self.assert_exit(r, 0)
+        found = re.search(r"liftkit fault points: write=(\d+) fsync=(\d+) rename=(\d+) link=(\d+)", r.stderr)
+        self.assertIsNotNone(found, r.stderr)
+        return dict(zip(("write", "fsync", "rename", "link"), map(int, found.groups())))
+
+    def kill_loop(self, make_args, outputs, every=(), workers=2):
+        """For every sampled fault point of the command make_args(dir) (every point of the
+        kinds in `every`): kill there, run the
+        same command again (clean environment) and compare outputs(dir) ({name: bytes or
+        tensors}) with the uninterrupted run's; no ".tmp-" name may be left under dir."""
+        reference_dir = self.path(make_args.__name__ + "-reference")
+        counts = self.counted(make_args(reference_dir))
+        reference = outputs(reference_dir)
+        points = [f"{kind}:{n}" for kind, count in counts.items()
+                  for n in (range(1, count + 1) if kind in every else sample(count))]
+        self.assertTrue(points, f"{make_args.__name__} makes no file-system call to kill at: {counts}")
+
+        def one(point):
+            d = self.path(make_args.__name__ + "-" + point.replace(":", "-"))
+            crashed = liftkit(*make_args(d), env=crash_env(point))
+            if crashed.returncode != 137:
+                return f"{point}: expected exit 137 from the injected kill, got {crashed.returncode}: {crashed.stderr}"
+            again = liftkit(*make_args(d), env=clean_env())
+            if again.returncode != 0:
+                return f"{point}: the same command again failed (exit {again.returncode}): {again.stderr}"
+            got = outputs(d)
+            differing = [k for k in reference if k not in got or not equal(got[k], reference[k])]
+            if differing:
+                return f"{point}: differs from the uninterrupted run: {differing}"
+            left = [os.path.join(r, n) for r, ds, fs in os.walk(d) for n in ds + fs if ".tmp-" in n]
+            if left:
+                return f"{point}: temporary files left: {left}"
+            shutil.rmtree(d, ignore_errors=True)
+            return None
+
+        with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:
+            problems = [p for p in pool.map(one, points) if p]
+        print(f"  {make_args.__name__}: {len(points)} kill points tried ({counts})", flush=True)
+        self.assertEqual(problems, [])
+
+    def test_experiment_run_recovers_from_a_kill_at_any_point(self):
+        # LIFTKIT_TEST_CRASH_AT=rename:3 used to leave last.pt without best.pt: every rerun
+        # then failed on the missing best.pt.
+        plan = self.path("plan.toml")
+        with open(plan, "w") as f:
+            f.write('runs = ["a"]\n[shared]\nset = [\'data.subjects_train=["S1"]\', \'data.subjects_test=["S9"]\', '
+                    f'"train.batch_size=256", "train.epochs={EPOCHS}", "train.checkpoint_every=0"]\n'
+                    '[a]\nconfig = "smoke"\nlabel = "A"\nset = ["model.channels=16"]\n')
+
+        def experiment(d):
+            return ["--threads", 1, "experiment", "run", plan, "--data", self.data, "--out", d]
+
+        def outputs(d):
+            out = {name: checkpoint_tensors(os.path.join(d, "a", name)) for name in ("last.pt", "best.pt")}
+            for name in ("mpjpe.md", "p_mpjpe.md", "a/eval.json"):
+                with open(os.path.join(d, name), "rb") as f:
+                    out[name] = f.read()
+            out["a/metrics.csv"] = metrics_rows(os.path.join(d, "a"))
+            return out
+
+        # Every rename and link: between them lie the publications of last.pt, best.pt, the
+        # metrics, eval.json and the tables.
+        self.kill_loop(experiment, outputs, every=("rename", "link"))
+
+    def motion_inputs(self):
+        """A checkpoint (the reference run's) and a BVH-able dataset (the test data)."""
+        return os.path.join(self.reference, "best.pt"), self.data
+
+    def test_export_triton_recovers_from_a_kill_at_any_point(self):
+        checkpoint, _ = self.motion_inputs()
+
+        def triton(d):
+            return ["--threads", 1, "export", "triton", "--checkpoint", checkpoint, "--repo", d, "--name", "m"]
+
+        def outputs(d):
+            # The newest version is the export (a kill after its rename left a complete one,
+            # and the command again adds the next version, as any second export does).
+            versions = sorted(int(v) for v in os.listdir(os.path.join(d, "m")) if v.isdigit())
+            out = {}
+            with open(os.path.join(d, "m", str(versions[-1]), "model.onnx"), "rb") as f:
+                out["model.onnx"] = f.read()
+            with open(os.path.join(d, "m", "config.pbtxt"), "rb") as f:
+                out["config.pbtxt"] = f.read()
+            return out
+
+        self.kill_loop(triton, outputs)
+
+    def test_bvh_and_infer_recover_from_a_kill_at_any_point(self):
+        checkpoint, data = self.motion_inputs()
+
+        def bvh(d):
+            os.makedirs(d, exist_ok=True)
+            return ["bvh", "--positions", data, "--subject", "S9", "--action", "Walking 1", "--out",
+                    os.path.join(d, "walk.bvh")]
+
+        def infer(d):
+            os.makedirs(d, exist_ok=True)
+            return ["--threads", 1, "infer", "--checkpoint", checkpoint, "--keypoints", data, "--subject", "S9",
+                    "--action", "Walking 1", "--camera", "54138969", "--out", os.path.join(d, "walk.bvh"),
+                    "--save-3d", os.path.join(d, "walk.h5"), "--view", os.path.join(d, "walk.html")]
+
+        def outputs(d):
+            out = {}
+            for name in sorted(os.listdir(d)):
+                if name.endswith(".h5"):
+                    with h5py.File(os.path.join(d, name), "r") as f:
+                        out[name] = {k: np.array(v) for k, v in hdf5_datasets(f)}
+                else:
+                    with open(os.path.join(d, name), "rb") as f:
+                        out[name] = f.read()
+            return out
+
+        self.kill_loop(bvh, outputs)
+        self.kill_loop(infer, outputs)
 
     # The point after the last call of the run: nothing to kill, the run is complete.
     def test_a_point_past_the_last_call_does_not_fire(self):

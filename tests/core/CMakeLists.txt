@@ -1,4 +1,4 @@
 # The core suite: the shared utilities every library uses (torch-free, starts instantly).
-add_executable(liftkit_core_tests bench_stats_test.cpp markup_test.cpp)
+add_executable(liftkit_core_tests bench_stats_test.cpp markup_test.cpp paths_test.cpp)
 target_link_libraries(liftkit_core_tests PRIVATE liftkit_core GTest::gtest_main liftkit_warnings)
 add_test(NAME core COMMAND liftkit_core_tests)
