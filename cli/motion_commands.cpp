@@ -24,7 +24,7 @@ void add_motion_options(CLI::App* app, double& smooth, int64_t& interp, std::str
       ->check(CLI::Range(0.0, 0.999999));
   app->add_option("--interp", interp, "Frames inserted between each pair (rotations interpolated)")
       ->capture_default_str()
-      ->check(CLI::Range(int64_t{0}, int64_t{100}));
+      ->check(CLI::Range(int64_t{0}, exporting::kMaxInterp));
   app->add_option("--units", units, "BVH units")->capture_default_str()->check(CLI::IsMember({"cm", "m"}));
 }
 

@@ -12,6 +12,7 @@
 #include <iostream>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <torch/torch.h>
@@ -163,6 +164,9 @@ std::string run_dir_line(const std::string& dir) {
   return line;
 }
 
+// --nproc's bound: ranks beyond a few per core only contend for the same cores.
+constexpr int kRanksPerCore = 4;
+
 void run_train(TrainArgs a) {
   a.split.append_sets(a.sets);
   train::TrainOptions options;
@@ -192,6 +196,17 @@ void run_train(TrainArgs a) {
   if (a.nproc > 1 && !train::launched_as_rank()) {
     if (std::getenv("WORLD_SIZE") != nullptr && std::string(std::getenv("WORLD_SIZE")) != "1")
       throw UsageError("--nproc: WORLD_SIZE is already set (torchrun or Slurm starts the ranks): drop --nproc");
+    // Each rank is a LibTorch process (~0.6 s to start, hundreds of MB): refuse what cannot
+    // run usefully here before starting any of them.
+    const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    if (a.nproc > kRanksPerCore * cores)
+      throw UsageError(fmt::format("--nproc {}: more ranks than {} per core of this machine ({} core{}): use at "
+                                   "most --nproc {} here (more machines: docs/scaling.md)",
+                                   a.nproc, kRanksPerCore, cores, cores == 1 ? "" : "s", kRanksPerCore * cores));
+    if (a.nproc > cfg.train.batch_size)
+      throw UsageError(fmt::format("--nproc {}: more ranks than train.batch_size = {}: every rank needs at least "
+                                   "one sample of each global batch",
+                                   a.nproc, cfg.train.batch_size));
     train::LaunchOptions launch;
     launch.nproc = a.nproc;
     launch.argv = train::own_command_line();

@@ -51,6 +51,17 @@ void check_split_subjects(const Dataset& dataset, const std::vector<std::string>
 // "Walking 1", "WalkDog 2", "WalkTogether 1").
 bool matches_action_prefix(const std::string& action, const std::vector<std::string>& prefixes);
 
+// The largest magnitude a value of the data may have: normalised 2D is about [-1, 1], 3D is
+// metres (root-relative, or a root within a few km of the camera). Larger values are a unit
+// or export bug.
+inline constexpr float kMaxAbsValue = 1e4f;
+
+// Throws liftkit::Error naming `source`, the sequence, frame and joint of the first value of
+// `set` that is not finite or exceeds +-kMaxAbsValue; `role` says which split ("training",
+// "validation", "test"). Every consumer checks before LibTorch sees the values (which would
+// otherwise fail deep inside, e.g. an SVD, or turn the loss inf).
+void check_sequence_values(const SequenceSet& set, const std::string& source, const char* role);
+
 // `source` names the file in error messages (unknown subject, missing 3D, ...).
 SequenceSet prepare_sequences(const Dataset& dataset, const SplitOptions& split,
                               const std::string& source);

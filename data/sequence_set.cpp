@@ -204,4 +204,27 @@ SequenceSet prepare_sequences(const Dataset& dataset, const SplitOptions& split,
   return set;
 }
 
+void check_sequence_values(const SequenceSet& set, const std::string& source, const char* role) {
+  constexpr float kLimit = kMaxAbsValue;
+  const int64_t joints = set.num_joints;
+  auto check = [&](const std::vector<float>& values, int dims, const char* what) {
+    if (values.empty()) return;
+    for (const auto& seq : set.sequences) {
+      const int64_t begin = seq.offset * joints * dims, end = (seq.offset + seq.frames) * joints * dims;
+      for (int64_t i = begin; i < end; ++i) {
+        const float v = values[static_cast<size_t>(i)];
+        if (std::isfinite(v) && std::fabs(v) <= kLimit) continue;
+        const int64_t frame = (i - begin) / (joints * dims), joint = (i - begin) / dims % joints;
+        throw Error(fmt::format("{}: {} data, subject {} action '{}' camera {}: {} of frame {} (after "
+                                "downsample/subset) joint {} is {}; every value must be finite and within "
+                                "+-{:g}",
+                                source, role, seq.subject, seq.action, seq.camera, what, frame, joint, v,
+                                kLimit));
+      }
+    }
+  };
+  check(set.inputs_2d, 2, "a 2D keypoint (normalised)");
+  check(set.targets_3d, 3, "a 3D position (metres)");
+}
+
 }  // namespace liftkit::data

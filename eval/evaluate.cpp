@@ -179,6 +179,7 @@ EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
       split.action_names = {action_name};
       split.require_3d = true;
       const auto set = data::prepare_sequences(dataset, split, source);
+      data::check_sequence_values(set, source, "test");
       const auto part = evaluate(model, set, options, save ? &records : nullptr);
       if (!any) {
         total = part;

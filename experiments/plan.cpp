@@ -42,6 +42,20 @@ std::string string_of(const TomlEntry& e) {
   return e.value.string;
 }
 
+// A label or description: one line of text for the tables (a newline would end a markdown
+// row, a tab or escape code would garble a terminal).
+std::string text_of(const TomlEntry& e) {
+  const std::string s = string_of(e);
+  for (size_t i = 0; i < s.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(s[i]);
+    if (c < 0x20 || c == 0x7f)
+      fail(e.origin, fmt::format("{} holds a control character (0x{:02X} at byte {}); expected one line of "
+                                 "printable text",
+                                 e.key, static_cast<unsigned>(c), i + 1));
+  }
+  return s;
+}
+
 std::vector<std::string> strings_of(const TomlEntry& e, const char* example) {
   const auto bad = [&] {
     fail(e.origin, fmt::format("{} must be an array of strings, e.g. {}", e.key, example));
@@ -141,7 +155,7 @@ Plan load_plan(const std::string& path, const PlanOverrides& overrides) {
   plan.path = path;
   const TomlTable& root = doc.tables.at(0);
   check_keys(root, kRootKeys, "the plan's top level");
-  if (const TomlEntry* e = root.find("description")) plan.description = string_of(*e);
+  if (const TomlEntry* e = root.find("description")) plan.description = text_of(*e);
   const TomlEntry* runs_entry = root.find("runs");
   if (!runs_entry)
     fail(path, "no runs; expected a top-level runs = [\"name\", ...] naming one [name] table per run");
@@ -190,7 +204,7 @@ Plan load_plan(const std::string& path, const PlanOverrides& overrides) {
     run.name = name;
     run.origin = t.origin;
     run.label = name;
-    if (const TomlEntry* e = t.find("label")) run.label = string_of(*e);
+    if (const TomlEntry* e = t.find("label")) run.label = text_of(*e);
     const TomlEntry* config = t.find("config");
     if (!config) fail(t.origin, fmt::format("[{}] has no config; expected config = \"videopose3d_27f\" (a "
                                             "shipped name) or a config file's path", name));

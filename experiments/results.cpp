@@ -50,10 +50,24 @@ std::string csv_field(const std::string& s) {
   return out + "\"";
 }
 
-// Markdown cells cannot hold a bare '|'.
+// A markdown table cell shows `s` as it is: '|' would end the cell, markdown's inline
+// syntax (\ ` * _ [ ] < >) would format it, and HTML (<script>, &amp;) would be markup in
+// renderers that pass HTML through. Backslash escapes for the first, character references
+// for & < >.
 std::string md_cell(const std::string& s) {
   std::string out;
-  for (char c : s) out += c == '|' ? std::string("\\|") : std::string(1, c);
+  for (char c : s) {
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '|': case '\\': case '`': case '*': case '_': case '[': case ']':
+        out += '\\';
+        out += c;
+        break;
+      default: out += c;
+    }
+  }
   return out;
 }
 
@@ -128,7 +142,7 @@ std::string markdown_table(const ExperimentResults& results, double eval::Errors
 
   std::string out = fmt::format(
       "{}{} in mm on {} after {} epoch{}, {} test-time flip augmentation; parameters in millions.\n\n",
-      results.description.empty() ? "" : results.description + ". ", metric_name,
+      results.description.empty() ? "" : md_cell(results.description) + ". ", metric_name,
       fmt::join(results.subjects_test, ", "), results.epochs, plural(results.epochs),
       tta ? "with" : "without");
   auto line = [&](const std::vector<std::string>& cells) {

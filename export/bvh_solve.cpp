@@ -39,7 +39,6 @@ constexpr double kUpArmShare = 0.5;  // LeftUpArm / RightUpArm halfway from the 
 // Weight of the last frame's hinge axis against the new one (whose length is the sine of the bend):
 // limbs bent well over 15 deg follow their hinge plane, nearly straight ones keep their twist.
 constexpr double kHingePrior = 0.25;
-constexpr int64_t kMaxInterp = 1000;  // frames between two input frames, at most
 
 // How a joint's world rotation follows from the positions (docs/bvh.md, "Local frames").
 enum class Rule {

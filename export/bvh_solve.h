@@ -20,6 +20,10 @@ enum class PositionFrame {
   CameraYDown  // liftkit eval --save-predictions' predictions_3d (camera: x right, y down, z forward)
 };
 
+// The most frames --interp may insert between two input frames (the CLI and the library
+// check the same bound; docs/bvh.md states it).
+inline constexpr int64_t kMaxInterp = 1000;
+
 struct BvhSolveOptions {
   double fps = 50.0;         // frames per second of the input
   double smooth = 0.0;       // p_t = a p_{t-1} + (1 - a) x_t on positions, 0 <= a < 1

@@ -3,10 +3,12 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cmath>
 
 #include "data/dataset.h"
 #include "core/error.h"
 #include "data/predictions.h"
+#include "data/sampler.h"
 
 namespace liftkit::exporting {
 namespace {
@@ -75,6 +77,15 @@ PositionsSource load_positions(const std::string& path, const std::string& subje
   if (out.positions.rank() != 3 || out.positions.dim(1) != 17 || out.positions.dim(2) != 3)
     throw Error(fmt::format("{}: expected 17-joint positions [T, 17, 3], found [{}]", path,
                             fmt::join(out.positions.shape, ", ")));
+  if (out.positions.dim(0) == 0)
+    throw Error(fmt::format("{}: {} has 0 frames; expected at least one frame of positions", path, out.description));
+  // Metres: a value beyond the data's bound is a unit or export bug, not a motion to write.
+  const auto& v = out.positions.values;
+  for (size_t i = 0; i < v.size(); ++i)
+    if (!std::isfinite(v[i]) || std::fabs(v[i]) > data::kMaxAbsValue)
+      throw Error(fmt::format("{}: {}: coordinate {} of joint {} in frame {} is {}; expected positions in metres, "
+                              "finite and within +-{:g}",
+                              path, out.description, "xyz"[i % 3], i / 3 % 17, i / 51, v[i], data::kMaxAbsValue));
   return out;
 }
 

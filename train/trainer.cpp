@@ -283,32 +283,6 @@ void repair_run_files(const std::string& dir, const std::string& last_path, cons
   }
 }
 
-// Throws naming the file and position of the first value of `set` that is not finite or is
-// absurdly large (a unit or export bug): LibTorch would otherwise fail deep inside, or the
-// loss turn inf and be blamed on the learning rate.
-void check_data_values(const data::SequenceSet& set, const std::string& source, const char* role) {
-  constexpr float kLimit = 1e4f;  // normalised 2D is about [-1, 1]; 3D is metres, root-relative
-  const int64_t joints = set.num_joints;
-  auto check = [&](const std::vector<float>& values, int dims, const char* what) {
-    if (values.empty()) return;
-    for (const auto& seq : set.sequences) {
-      const int64_t begin = seq.offset * joints * dims, end = (seq.offset + seq.frames) * joints * dims;
-      for (int64_t i = begin; i < end; ++i) {
-        const float v = values[static_cast<size_t>(i)];
-        if (std::isfinite(v) && std::fabs(v) <= kLimit) continue;
-        const int64_t frame = (i - begin) / (joints * dims), joint = (i - begin) / dims % joints;
-        throw Error(fmt::format("{}: {} data, subject {} action '{}' camera {}: {} of frame {} (after "
-                                "downsample/subset) joint {} is {}; every value must be finite and within "
-                                "+-{:g}",
-                                source, role, seq.subject, seq.action, seq.camera, what, frame, joint, v,
-                                kLimit));
-      }
-    }
-  };
-  check(set.inputs_2d, 2, "a 2D keypoint (normalised)");
-  check(set.targets_3d, 3, "a 3D position (metres)");
-}
-
 // Resumed weights must be numbers: NaN weights would only show as a NaN loss later.
 void check_finite_parameters(models::LiftingModel& model, const std::string& path) {
   torch::NoGradGuard no_grad;
@@ -631,8 +605,8 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
   // Data: sequences prepared once; batches are views of the sampler's reused buffers.
   const data::SequenceSet train_set = data::prepare_sequences(dataset, split_options(config, false), source);
   const data::SequenceSet test_set = data::prepare_sequences(dataset, split_options(config, true), source);
-  check_data_values(train_set, source, "training");
-  check_data_values(test_set, source, "validation");
+  data::check_sequence_values(train_set, source, "training");
+  data::check_sequence_values(test_set, source, "validation");
 
   const models::ModelConfig model_cfg = model_config_for(config, dataset);
   torch::manual_seed(tc.seed);

@@ -9,6 +9,7 @@ Ends with "N passed, N failed".
 import concurrent.futures
 import json
 import os
+import re
 import subprocess
 import sys
 import unittest
@@ -64,6 +65,29 @@ class CliTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
             with self.subTest(args=args):
                 self.assert_exit(result, 2)
         self.assertFalse(os.path.exists(self.path("x.h5")))
+
+    def test_nproc_beyond_the_machine_is_refused_up_front(self):
+        # It used to start 1000 ranks on 2 cores and was still running after a minute.
+        cores = os.cpu_count() or 1
+        r = liftkit("train", "--config", "smoke", "--out", self.path("np"), "--nproc", 4 * cores + 1)
+        self.assert_exit(r, 2)
+        self.assertIn(f"--nproc {4 * cores + 1}: more ranks than 4 per core", r.stderr)
+        r = liftkit("train", "--config", "smoke", "--out", self.path("np"), "--nproc", 2,
+                    "--set", "train.batch_size=1")
+        self.assert_exit(r, 2)
+        self.assertIn("more ranks than train.batch_size = 1", r.stderr)
+        self.assertFalse(os.path.exists(self.path("np")))
+
+    def test_interp_bound_is_the_one_docs_bvh_md_states(self):
+        docs = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "docs", "bvh.md")
+        with open(docs) as f:
+            stated = re.search(r"`--interp k` \(0 to (\d+)\)", f.read())
+        self.assertIsNotNone(stated)
+        bound = int(stated.group(1))
+        r = liftkit("bvh", "--positions", self.synth, "--out", self.path("i.bvh"), "--interp", bound + 1)
+        self.assert_exit(r, 2)
+        self.assertIn(f"not in range 0 to {bound}", r.stderr)  # CLI11's range, as the CLI checks it
+        self.assertFalse(os.path.exists(self.path("i.bvh")))
 
     # ---- data synth / inspect ----
 

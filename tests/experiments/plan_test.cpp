@@ -138,6 +138,11 @@ TEST(Plan, MistakesNameTheLineAndWhatWasExpected) {
        "epochs: expected table.key=value"},
       {"runs = [\"x\"]\n[shared]\nset = [\"model.filter_widths=[4]\"]\n[x]\nconfig = \"a\"\n",
        p + ":3 (set model.filter_widths=[4])", "filter_widths"},
+      // Labels and the description are one line of the tables (issue 17: a newline broke mpjpe.md).
+      {"runs = [\"x\"]\n[x]\nconfig = \"a\"\nlabel = \"two\\nlines\"\n", p + ":4",
+       "label holds a control character (0x0A at byte 4); expected one line of printable text"},
+      {"description = \"a\\tb\"\nruns = [\"x\"]\n[x]\nconfig = \"a\"\n", p + ":1",
+       "description holds a control character (0x09 at byte 2)"},
   };
   for (const auto& c : cases) {
     const std::string message = error_of([&] { d.load(c.text); });

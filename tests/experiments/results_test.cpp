@@ -92,6 +92,20 @@ TEST(Results, MarkdownTableHasThePublishedLayout) {
   EXPECT_EQ(cells(p_rows[5])[16], "-");
 }
 
+TEST(Results, MarkdownCellsShowLabelsAsWritten) {
+  // A label may hold markdown and HTML syntax: each is shown, never rendered or run.
+  ExperimentResults r = two_runs();
+  r.runs[0].label = "<script>alert(1)</script> a|b *c* [d](e) `f` x_y & \\";
+  r.description = "Table <b>X</b>";
+  const std::string md = markdown_table(r, &eval::Errors::mpjpe_mm, "MPJPE (Protocol #1)");
+  EXPECT_EQ(md.find("<script>"), std::string::npos) << md;
+  EXPECT_EQ(md.find("<b>"), std::string::npos) << md;
+  EXPECT_NE(md.find("&lt;script&gt;alert(1)&lt;/script&gt; a\\|b \\*c\\* \\[d\\](e) \\`f\\` x\\_y &amp; \\\\"),
+            std::string::npos)
+      << md;
+  EXPECT_EQ(split(md, '\n').size(), 6u) << md;
+}
+
 TEST(Results, CsvHasEveryMetricExactly) {
   const auto lines = split(results_csv(two_runs()), '\n');
   ASSERT_EQ(lines.size(), 7u);  // header + (2 groups + Avg) per run

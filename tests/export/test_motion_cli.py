@@ -14,6 +14,7 @@ Ends with "N passed, N failed".
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import unittest
@@ -202,6 +203,49 @@ class MotionCli(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         self.assertEqual(gapped.shape[0], T)
         far = [t for t in range(T) if min(abs(t - g) for g in (5, 6, 10, 11, 12, 30)) > 13]
         np.testing.assert_allclose(gapped[far], full[far], atol=1e-5)
+
+    def test_absurd_or_empty_positions_are_refused_naming_the_file(self):
+        # Predictions scaled by 1e30 used to become a BVH; 0 frames failed naming no file.
+        scaled, empty = self.path("scaled.h5"), self.path("empty.h5")
+        for path, change in ((scaled, "scale"), (empty, "empty")):
+            shutil.copy(self.predictions, path)
+            with h5py.File(path, "r+") as dst:
+                g = dst[f"subjects/S9/actions/{self.action}"]
+                for name in ("predictions_3d", "targets_3d"):
+                    if name not in g:
+                        continue
+                    data = np.array(g[name])
+                    attrs = dict(g[name].attrs)
+                    del g[name]
+                    data = data * 1e30 if change == "scale" else data[:, :0]
+                    g.create_dataset(name, data=data.astype(np.float32))
+                    for k, v in attrs.items():
+                        g[name].attrs[k] = v
+        pick = ["--camera", self.cameras[0]]
+        r = liftkit("bvh", "--positions", scaled, *pick, "--out", self.path("scaled.bvh"))
+        self.assert_exit(r, 1)
+        self.assertIn(scaled, r.stderr)
+        self.assertIn("expected positions in metres", r.stderr)
+        self.assertFalse(os.path.exists(self.path("scaled.bvh")))
+        r = liftkit("bvh", "--positions", empty, *pick, "--out", self.path("empty.bvh"))
+        self.assert_exit(r, 1)
+        self.assertIn(empty, r.stderr)
+        self.assertFalse(os.path.exists(self.path("empty.bvh")))
+
+    def test_eval_refuses_absurd_values_naming_the_file_and_sequence(self):
+        # 3e38 in the test data used to reach a LibTorch SVD failure that named no file.
+        bad = self.path("absurd.h5")
+        shutil.copy(self.data, bad)
+        with h5py.File(bad, "r+") as dst:
+            d = dst[f"subjects/S9/actions/{self.action}/positions_3d"]
+            values = np.array(d)
+            values[3, 5, 0] = 3e38
+            d[...] = values
+        r = liftkit("eval", "--checkpoint", self.checkpoint, "--data", bad, "--subjects", "S9")
+        self.assert_exit(r, 1)
+        self.assertIn(bad, r.stderr)
+        self.assertIn(f"test data, subject S9 action '{self.action}'", r.stderr)
+        self.assertNotIn("LibTorch", r.stderr)
 
     def test_infer_argument_errors(self):
         json_path = self.alphapose_json()
