@@ -54,6 +54,7 @@ find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(tomlplusplus 3 REQUIRED)     # compiled mode: tomlplusplus::tomlplusplus
 find_package(nlohmann_json 3 REQUIRED)
+find_package(ZLIB REQUIRED)                # CRC-32 of checkpoint archives (core/zip_check.h)
 # Python runs the VideoPose3D checkpoint reader (python3-torch) and the test helpers
 # (python3-numpy/h5py/onnx). Debian's own interpreter is preferred over whatever python3 comes
 # first on PATH (a pyenv or venv shim lacks those packages); -DPython3_EXECUTABLE overrides it.

@@ -1,6 +1,10 @@
 // `liftkit eval`: score a checkpoint on Human3.6M-format data with the four protocols,
 // print the published-table view, optionally write JSON and the predictions.
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
 #include <CLI/CLI.hpp>
+#include <functional>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -46,16 +50,26 @@ void run_eval(const EvalArgs& args) {
                 " non-finite metric(s): the model's predictions hold NaN or infinity" +
                 (save || !args.json.empty() ? "; nothing written" : ""));
   }
-  // Predictions first: the larger file, the likelier to meet a full disk. Each write is
-  // atomic, and a failure exits 1 naming the file with nothing half-written.
-  if (save) {
-    data::write_predictions(options.save_predictions, dataset.skeleton, dataset.fps, records);
-    std::cerr << "wrote " << options.save_predictions << "\n";
-  }
-  if (!args.json.empty()) {
-    eval::write_json(report, args.json);
-    std::cerr << "wrote " << args.json << "\n";
-  }
+  // Each output on its own: a failure (a full disk, most likely for the larger predictions
+  // file) leaves nothing half-written, does not stop the other from being written, and
+  // ends the command with exit 1 naming every file that could not be written.
+  std::vector<std::string> failed;
+  auto write = [&](const std::string& path, const std::function<void()>& writer) {
+    try {
+      writer();
+      std::cerr << "wrote " << path << "\n";
+    } catch (const Error& e) {
+      std::cerr << "error: " << e.what() << "\n";
+      failed.push_back(path);
+    }
+  };
+  if (save)
+    write(options.save_predictions,
+          [&] { data::write_predictions(options.save_predictions, dataset.skeleton, dataset.fps, records); });
+  if (!args.json.empty()) write(args.json, [&] { eval::write_json(report, args.json); });
+  if (!failed.empty())
+    throw Error(fmt::format("could not write {} (the errors above); the other results were written",
+                            fmt::join(failed, " or ")));
 }
 
 }  // namespace

@@ -13,6 +13,7 @@
 
 #include "core/error.h"
 #include "data/hdf5_handles.h"
+#include "data/text.h"
 
 namespace liftkit::data {
 namespace {
@@ -110,69 +111,123 @@ int64_t fill_gaps(FloatArray& xy, const std::vector<uint8_t>& observed, const st
   return filled;
 }
 
+namespace {
+
+// "a string (\"high\")", "a list", "null", "1.5": what a JSON value is, for messages.
+std::string type_of(const nlohmann::json& v) {
+  if (v.is_string()) {
+    const std::string s = v.get<std::string>();
+    return fmt::format("a string (\"{}\")", escaped(s.size() > 20 ? s.substr(0, 20) + "..." : s));
+  }
+  if (v.is_array()) return "a list";
+  if (v.is_object()) return "an object";
+  if (v.is_null()) return "null";
+  if (v.is_boolean()) return v.get<bool>() ? "true" : "false";
+  return v.dump();
+}
+
+}  // namespace
+
+namespace {
+
+// Detections -> the followed person's best detection per frame: frame -> (score, H36M
+// keypoints).
+using BestPerFrame = std::map<int64_t, std::pair<double, std::vector<float>>>;
+
+// One detection (index i of the list) into `best`.
+void take_detection(const nlohmann::json& d, size_t i, const std::string& path, const AlphaPoseOptions& options,
+                    BestPerFrame& best) {
+  auto bad = [&](const std::string& what) { return Error(fmt::format("{}: detection {}: {}", path, i, what)); };
+  if (!d.is_object()) throw bad("expected an object {image_id, keypoints, score}");
+  if (!d.contains("image_id") || !d["image_id"].is_string()) throw bad("expected a string 'image_id'");
+  const auto frame = frame_number(d["image_id"].get<std::string>());
+  if (!frame) throw bad(fmt::format("image_id \"{}\" holds no frame number", d["image_id"].get<std::string>()));
+  if (!d.contains("keypoints") || !d["keypoints"].is_array() || d["keypoints"].size() != 3 * kJoints)
+    throw bad("expected 'keypoints' with 51 numbers (x, y, score for COCO's 17 keypoints)");
+  std::vector<float> k;
+  for (const auto& v : d["keypoints"]) {
+    if (!v.is_number() || !std::isfinite(v.get<double>())) throw bad("'keypoints' holds a value that is not a finite number");
+    // Converted to float only when it fits (a larger double is undefined behaviour as a
+    // float); far outside any image, x and y would overflow in the joint midpoints.
+    const double x = v.get<double>();
+    if (std::abs(x) > kMaxKeypointValue)
+      throw bad(fmt::format("'keypoints' holds {}; expected pixel coordinates and scores within +-{:g}", x,
+                            kMaxKeypointValue));
+    k.push_back(static_cast<float>(x));
+  }
+  if (d.contains("score") && (!d["score"].is_number() || !std::isfinite(d["score"].get<double>())))
+    throw bad(fmt::format("'score' is {}; expected a finite number (the detection's confidence)", type_of(d["score"])));
+  const double score = d.contains("score") ? d["score"].get<double>() : 0.0;
+  if (options.person >= 0) {
+    if (!d.contains("idx")) throw bad("--person needs AlphaPose's tracking ids ('idx'); this detection has none");
+    // AlphaPose writes idx as a number, or as a list of one number. A list of several ids
+    // names several tracks, and --person could not say which detection is whose.
+    const nlohmann::json& idx = d["idx"].is_array() && d["idx"].size() == 1 ? d["idx"][0] : d["idx"];
+    // Compared as numbers: get<int64_t>() of 1.5 would be 1, and of 1e30 undefined.
+    if (!idx.is_number() || !std::isfinite(idx.get<double>()) || std::floor(idx.get<double>()) != idx.get<double>())
+      throw bad(fmt::format("'idx' is {}; expected one tracking id (an integer, or a list of one)",
+                            idx.is_array() ? fmt::format("a list of {} values", idx.size()) : type_of(idx)));
+    if (idx.get<double>() != static_cast<double>(options.person)) return;
+  }
+  auto it = best.find(*frame);
+  if (it == best.end() || score > it->second.first) best[*frame] = {score, coco_to_h36m(k.data())};
+}
+
+// Parses `input` (a string or a stream) one detection at a time: each element of the
+// top-level list is taken and discarded as soon as it is complete, so memory holds one
+// detection and the per-frame result, not the document (a 368 MB file of 10^6 detections
+// used to peak at 2.1 GB).
+Keypoints2D keypoints_from(const BestPerFrame& best, const std::string& path, const AlphaPoseOptions& options);
+
+template <typename Input>
+Keypoints2D parse_stream(Input&& input, const std::string& path, const AlphaPoseOptions& options) {
+  using Event = nlohmann::json::parse_event_t;
+  BestPerFrame best;
+  size_t index = 0;
+  bool list = false;
+  const auto callback = [&](int depth, Event event, nlohmann::json& parsed) -> bool {
+    if (depth == 0 && (event == Event::array_start)) list = true;
+    if (depth == 0 && event == Event::object_start)
+      throw Error(path + ": expected AlphaPose's results JSON, a list of detections [{image_id, keypoints, score}, ...]");
+    if (!list || depth != 1) return true;
+    if (event == Event::object_end || event == Event::array_end || event == Event::value) {
+      take_detection(parsed, index++, path, options, best);
+      return false;  // discard it: the list stays empty
+    }
+    return true;
+  };
+  try {
+    const nlohmann::json doc = nlohmann::json::parse(std::forward<Input>(input), callback);
+    if (!doc.is_array())
+      throw Error(path + ": expected AlphaPose's results JSON, a list of detections [{image_id, keypoints, score}, ...]");
+  } catch (const nlohmann::json::parse_error& e) {
+    throw Error(fmt::format("{}: not valid JSON (byte {}): {}", path, e.byte, json_error_text(e.what())));
+  } catch (const nlohmann::json::exception& e) {
+    // A number beyond double's range (1e999) is an out_of_range error, not a parse_error.
+    throw Error(fmt::format("{}: not valid JSON: {}", path, json_error_text(e.what())));
+  }
+  return keypoints_from(best, path, options);
+}
+
+}  // namespace
+
 Keypoints2D read_alphapose(const std::string& path, const AlphaPoseOptions& options) {
   h5::require_regular_file(path, "an AlphaPose results file (JSON)");  // a FIFO would block
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path + ": cannot open the AlphaPose results file");
-  std::ostringstream text;
-  text << in.rdbuf();
+  Keypoints2D out = parse_stream(in, path, options);
   if (in.bad()) throw Error(path + ": cannot read the AlphaPose results file");
-  return parse_alphapose(text.str(), path, options);
+  return out;
 }
 
 Keypoints2D parse_alphapose(const std::string& text, const std::string& path,
                             const AlphaPoseOptions& options) {
-  nlohmann::json doc;
-  try {
-    doc = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
-    throw Error(fmt::format("{}: not valid JSON (byte {}): {}", path, e.byte, e.what()));
-  } catch (const nlohmann::json::exception& e) {
-    // A number beyond double's range (1e999) is an out_of_range error, not a parse_error.
-    throw Error(fmt::format("{}: not valid JSON: {}", path, e.what()));
-  }
-  if (!doc.is_array())
-    throw Error(path + ": expected AlphaPose's results JSON, a list of detections [{image_id, keypoints, score}, ...]");
+  return parse_stream(text, path, options);
+}
 
-  // frame -> (score, H36M keypoints) of the person followed.
-  std::map<int64_t, std::pair<double, std::vector<float>>> best;
-  for (size_t i = 0; i < doc.size(); ++i) {
-    const auto& d = doc[i];
-    auto bad = [&](const std::string& what) {
-      return Error(fmt::format("{}: detection {}: {}", path, i, what));
-    };
-    if (!d.is_object()) throw bad("expected an object {image_id, keypoints, score}");
-    if (!d.contains("image_id") || !d["image_id"].is_string()) throw bad("expected a string 'image_id'");
-    const auto frame = frame_number(d["image_id"].get<std::string>());
-    if (!frame) throw bad(fmt::format("image_id \"{}\" holds no frame number", d["image_id"].get<std::string>()));
-    if (!d.contains("keypoints") || !d["keypoints"].is_array() || d["keypoints"].size() != 3 * kJoints)
-      throw bad("expected 'keypoints' with 51 numbers (x, y, score for COCO's 17 keypoints)");
-    std::vector<float> k;
-    for (const auto& v : d["keypoints"]) {
-      if (!v.is_number() || !std::isfinite(v.get<double>())) throw bad("'keypoints' holds a value that is not a finite number");
-      // Converted to float only when it fits (a larger double is undefined behaviour as a
-      // float); far outside any image, x and y would overflow in the joint midpoints.
-      const double x = v.get<double>();
-      if (std::abs(x) > kMaxKeypointValue)
-        throw bad(fmt::format("'keypoints' holds {}; expected pixel coordinates and scores within +-{:g}", x,
-                              kMaxKeypointValue));
-      k.push_back(static_cast<float>(x));
-    }
-    const double score = d.contains("score") && d["score"].is_number() ? d["score"].get<double>() : 0.0;
-    if (options.person >= 0) {
-      if (!d.contains("idx")) throw bad("--person needs AlphaPose's tracking ids ('idx'); this detection has none");
-      const auto& idx = d["idx"];
-      // AlphaPose writes idx as a number, or a list of numbers when tracking merged ids.
-      // Compared as numbers: get<int64_t>() of 1.5 would be 1, and of 1e30 undefined.
-      const auto is_person = [&](const nlohmann::json& v) {
-        return v.is_number() && v.get<double>() == static_cast<double>(options.person);
-      };
-      const bool match = is_person(idx) || (idx.is_array() && std::any_of(idx.begin(), idx.end(), is_person));
-      if (!match) continue;
-    }
-    auto it = best.find(*frame);
-    if (it == best.end() || score > it->second.first) best[*frame] = {score, coco_to_h36m(k.data())};
-  }
+namespace {
+
+Keypoints2D keypoints_from(const BestPerFrame& best, const std::string& path, const AlphaPoseOptions& options) {
   if (best.empty())
     throw Error(options.person >= 0 ? fmt::format("{}: no detection of person {} (idx)", path, options.person)
                                     : fmt::format("{}: no detections", path));
@@ -200,5 +255,7 @@ Keypoints2D parse_alphapose(const std::string& text, const std::string& path,
   out.joints_filled = fill_gaps(out.pixels, observed, path);
   return out;
 }
+
+}  // namespace
 
 }  // namespace liftkit::data

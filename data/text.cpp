@@ -152,4 +152,12 @@ size_t display_width(const std::string& text) {
   return width;
 }
 
+std::string json_error_text(const std::string& what) {
+  if (what.rfind("[json.exception.", 0) == 0) {
+    const size_t end = what.find("] ");
+    if (end != std::string::npos) return what.substr(end + 2);
+  }
+  return what;
+}
+
 }  // namespace liftkit::data

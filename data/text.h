@@ -17,6 +17,11 @@ std::string name_text_problem(const std::string& text);
 // JSON or terminal output built from it is valid UTF-8.
 std::string valid_utf8(const std::string& text);
 
+// nlohmann::json's exception text in liftkit's words: without its "[json.exception.
+// parse_error.101] " tag, e.g. "parse error at line 1, column 5: syntax error while parsing
+// value - invalid literal; last read: 'x'".
+std::string json_error_text(const std::string& what);
+
 // `text` for an error message: valid UTF-8 as is, tab/newline/CR as \t \n \r, other
 // control characters and invalid bytes as \xNN, so the message stays one readable line.
 std::string escaped(const std::string& text);

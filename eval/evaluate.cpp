@@ -12,6 +12,7 @@
 
 #include "core/error.h"
 #include "core/paths.h"
+#include "core/zip_check.h"
 #include "eval/accumulator.h"
 #include "eval/predict.h"
 
@@ -226,6 +227,7 @@ std::string explain_archive_error(std::string what) {
 
 models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch::Device device) {
   core::require_regular_file(checkpoint_path, "a liftkit checkpoint (.pt)");  // a FIFO would block
+  core::verify_zip_archive(checkpoint_path, "a liftkit checkpoint (.pt)");    // every record
   torch::serialize::InputArchive archive;
   try {
     // Always onto the CPU first, so a checkpoint written on a GPU loads anywhere.

@@ -15,6 +15,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "data/text.h"
 #include "data/h36m.h"
 #include "train/plot_svg.h"
 
@@ -103,7 +104,7 @@ void read_eval_json(const std::string& path, RunResult& run) {
       run.groups.push_back(GroupResult{group, values.at("frames").get<int64_t>(), errors_of(values)});
     run.average = errors_of(j.at("average"));
   } catch (const nlohmann::json::exception& e) {
-    throw Error(path + ": not an evaluation written by liftkit eval (" + e.what() + ")");
+    throw Error(path + ": not an evaluation written by liftkit eval (" + data::json_error_text(e.what()) + ")");
   }
 }
 

@@ -60,6 +60,35 @@ def main_with_paths(case_class, doc, module, names=("LIFTKIT",)):
     return run_suite(case_class)
 
 
+def reseal_zip(path):
+    """Recomputes the CRC-32 of every entry of the zip at `path` in place (local headers and
+    central directory), after a test edited bytes inside an entry: liftkit then sees a
+    consistent archive and its own checks (tensor checksums, config fields) are the ones
+    under test, not the archive check (core/zip_check.h) that any edit trips first."""
+    import struct
+    import zlib
+    with open(path, "r+b") as f:
+        data = bytearray(f.read())
+        eocd = data.rfind(b"PK\x05\x06")
+        assert eocd >= 0, path
+        entries, cd_size, cd_offset = struct.unpack("<HII", data[eocd + 10:eocd + 20])
+        p = cd_offset
+        for _ in range(entries):
+            assert data[p:p + 4] == b"PK\x01\x02", path
+            method, = struct.unpack("<H", data[p + 10:p + 12])
+            size, = struct.unpack("<I", data[p + 20:p + 24])
+            name_len, extra_len, comment_len = struct.unpack("<HHH", data[p + 28:p + 34])
+            local, = struct.unpack("<I", data[p + 42:p + 46])
+            ln, le = struct.unpack("<HH", data[local + 26:local + 30])
+            raw = bytes(data[local + 30 + ln + le:local + 30 + ln + le + size])
+            crc = zlib.crc32(raw if method == 0 else zlib.decompress(raw, -15))
+            data[p + 16:p + 20] = struct.pack("<I", crc)
+            data[local + 14:local + 18] = struct.pack("<I", crc)
+            p += 46 + name_len + extra_len + comment_len
+        f.seek(0)
+        f.write(bytes(data))
+
+
 def run_side_by_side(run, cases, workers=3):
     """{name: args} -> {name: run(*args)}, up to `workers` at a time (each liftkit process
     spends about a second loading LibTorch, so independent runs overlap well)."""

@@ -13,6 +13,7 @@
 
 #include "core/error.h"
 #include "core/paths.h"
+#include "core/zip_check.h"
 #include "core/atomic_file.h"
 #include "models/checksum.h"
 
@@ -158,6 +159,7 @@ void write_checkpoint(const std::string& path, models::LiftingModel& model,
 
 CheckpointReader::CheckpointReader(const std::string& path, torch::Device device) : path_(path) {
   core::require_regular_file(path, "a liftkit checkpoint (.pt)");  // a FIFO would block the open
+  core::verify_zip_archive(path, "a liftkit checkpoint (.pt)");    // every record, not only those read
   try {
     archive_.load_from(path, device);
   } catch (const c10::Error& e) {

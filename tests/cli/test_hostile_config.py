@@ -15,7 +15,7 @@ import unittest
 import zipfile
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths, reseal_zip  # noqa: E402
 
 LIFTKIT = None
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -155,6 +155,7 @@ class HostileConfigTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         for name in ("best.pt", "last.pt"):
             at, size = largest_record_data(os.path.join(run, name))
             flip_byte(os.path.join(run, name), at + size // 2)
+            reseal_zip(os.path.join(run, name))  # past the archive's CRCs: the tensor checksums catch it
         r = liftkit("eval", "--checkpoint", os.path.join(run, "best.pt"), "--data", self.data,
                     "--subjects", "S9")
         self.assert_exit(r, 1)
@@ -176,6 +177,7 @@ class HostileConfigTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
             data = f.read()
         with open(last, "wb") as f:
             f.write(data.replace(b"videopose3d", b"videopose3x", 1))
+        reseal_zip(last)  # a consistent archive: the config reader is under test
         r = liftkit("train", "--resume", run)
         self.assert_exit(r, 1)
         self.assertIn(last + ": 'model/config/family': unknown model family 'videopose3x'", text(r))

@@ -765,10 +765,18 @@ def checkpoint_cases(b):
 
     ckpt("flipped_byte_in_weights", flip_in(lambda i: i.filename == biggest.filename, 0.5), ["damaged"])
     ckpt("flipped_byte_in_data_pkl", flip_in(lambda i: i.filename == "archive/data.pkl", 0.3), [])
-    ckpt("family_renamed", good.replace(b"videopose3d", b"videopose3x", 1), ["videopose3x"])
-
     def zipped(**kw):
         return lambda path: rezip(good_path, path, **kw)
+
+    def renamed_family(path):
+        # Edited inside its archive entry, whose CRC-32 is then recomputed (the bytes edited in
+        # place would be reported as damage, as zip_check does for any changed byte).
+        with zipfile.ZipFile(good_path) as z:
+            entry = next(i.filename for i in z.infolist() if b"videopose3d" in z.read(i.filename))
+            data = z.read(entry).replace(b"videopose3d", b"videopose3x", 1)
+        rezip(good_path, path, replace={entry: data})
+    ckpt("family_renamed", renamed_family, ["videopose3x"])
+    ckpt("family_renamed_in_place", good.replace(b"videopose3d", b"videopose3x", 1), ["damaged", "CRC-32"])
     ckpt("zip_missing_tensor", zipped(drop={biggest.filename}), [])
     ckpt("zip_missing_data_pkl", zipped(drop={"archive/data.pkl"}), [])
     ckpt("zip_missing_version", zipped(drop={"archive/version"}), [])
@@ -927,7 +935,10 @@ def alphapose_cases(b):
     ap("joint_never_confident", [det(i, keypoints=[v if j % 3 != 2 else 0.0 for j, v in enumerate(d["keypoints"])])
                                  for i, d in enumerate(good)], ["never detected"])
     ap("deeply_nested", b"[" * 100000 + b"]" * 100000, [])
-    ap("score_string", [det(0, score="high")] + good[1:], [], code=0)  # a score that is no number counts 0
+    ap("score_string", [det(0, score="high")] + good[1:], ["detection 0", "'score' is a string"])
+    ap("idx_two_tracks", [dict(d, idx=[1, 2]) for d in good], ["detection 0", "'idx' is a list of 2 values"],
+       extra=["--person", "1"])
+    ap("syntax_error_in_own_words", b'[{"image_id" 1}]', ["not valid JSON", "parse error at line 1"])
     b.case("alphapose_no_image_size", "alphapose", lambda d, p: [
         "--threads", 1, "infer", "--checkpoint", fx["checkpoint"], "--keypoints", p[0], "--out",
         os.path.join(d, "out.bvh")], 2, lambda d, p: [p[0], "--width"], [("results.json", raw)])

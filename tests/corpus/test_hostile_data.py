@@ -100,11 +100,13 @@ class HostileDataTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         out, js = self.path("full_pred.h5"), self.path("full_pred.json")
         r = liftkit("--threads", "1", "eval", "--checkpoint", self.checkpoint, "--data",
                     self.data, "--subjects", "S9", "--save-predictions", out, "--json", js,
-                    file_limit_bytes=16 * 1024)
-        self.assert_refused(r, 1, out, "File too large")
+                    file_limit_bytes=64 * 1024)
+        self.assert_refused(r, 1, out, "File too large", f"could not write {out}")
         self.assertIn("MPJPE", r.stdout)  # the table was printed before the write failed
         self.assert_nothing_left(out)
-        self.assert_nothing_left(js)
+        # Issue 17: what can be written still is (the JSON is a few kB).
+        with open(js) as f:
+            self.assertIn("average", json.load(f))
 
     # ---- D9: huge claimed shapes, huge --frames ----
 
@@ -161,11 +163,13 @@ class HostileDataTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     def test_fifo_is_refused_without_hanging(self):
         fifo = self.path("pipe.h5")
         os.mkfifo(fifo)
-        for args in (["data", "inspect", fifo],
-                     ["--threads", "1", "eval", "--checkpoint", self.checkpoint, "--data", fifo]):
+        # data inspect's reader refuses it (exit 1); eval's --data is checked with every
+        # command's paths before any work (a usage error, exit 2).
+        for args, code, words in ((["data", "inspect", fifo], 1, ["not a regular file"]),
+                                  (["--threads", "1", "eval", "--checkpoint", self.checkpoint, "--data", fifo], 2,
+                                   ["--data", "expected a regular file"])):
             with self.subTest(args=args[:2]):
-                self.assert_refused(liftkit(*args, timeout=60), 1, fifo, "FIFO",
-                                    "not a regular file")
+                self.assert_refused(liftkit(*args, timeout=60), code, fifo, "FIFO", *words)
         self.assertTrue(stat.S_ISFIFO(os.stat(fifo).st_mode))
 
     # ---- D20: a filter this HDF5 lacks ----
@@ -249,7 +253,6 @@ class HostileDataTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         before = {p: open(p, "rb").read() for p in (keep, ckpt)}
         cases = [
             (["--save-predictions", keep], "--save-predictions", "--data"),
-            (["--save-predictions", link], "--save-predictions", "--data"),
             (["--json", ckpt], "--json", "--checkpoint"),
             (["--json", keep], "--json", "--data"),
             (["--json", self.path("x.out"), "--save-predictions", self.path("x.out")],
@@ -264,6 +267,14 @@ class HostileDataTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         for p, content in before.items():
             self.assertEqual(open(p, "rb").read(), content, f"{p} was changed")
         self.assert_nothing_left(self.path("x.out"))
+        # An output that is a symbolic link to an input: the atomic write replaces the link,
+        # and the input is untouched (issue 17).
+        r = liftkit("--threads", "1", "eval", "--checkpoint", ckpt, "--data", keep, "--subjects", "S9",
+                    "--save-predictions", link)
+        self.assert_exit(r, 0)
+        self.assertFalse(os.path.islink(link))
+        for p, content in before.items():
+            self.assertEqual(open(p, "rb").read(), content, f"{p} was changed")
 
 
 if __name__ == "__main__":

@@ -180,15 +180,43 @@ TEST(AlphaPoseText, CoordinatesBeyondFloatOrAnyImageAreRefused) {
   EXPECT_THROW(parse_alphapose(text, "far.json", {}), Error);
 }
 
-TEST(AlphaPoseText, TrackingIdsCompareAsNumbers) {
-  // idx 1.5 is not person 1 (get<int64_t> truncated it to 1); 1e30 is no one (it was UB).
-  std::string text = "[" + detection("1.jpg", coco_pose(0, 0), 0.9, 7) + "," + detection("2.jpg", coco_pose(0, 0), 0.9, 8) + "]";
-  text.replace(text.find("\"idx\": 7") + 7, 1, "1.5");
-  text.replace(text.find("\"idx\": 8") + 7, 1, "[1e30, 2]");
-  EXPECT_THROW(parse_alphapose(text, "ids.json", {1, 0.3}), Error);  // no detection of person 1
-  const Keypoints2D two = parse_alphapose(text, "ids.json", {2, 0.3});
+// The message parse_alphapose throws for `text`, or "" when it accepts it.
+std::string alphapose_error(const std::string& text, const AlphaPoseOptions& options) {
+  try {
+    parse_alphapose(text, "ids.json", options);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(AlphaPoseText, TrackingIdsAreOneIntegerAndScoresNumbers) {
+  const std::string text = "[" + detection("1.jpg", coco_pose(0, 0), 0.9, 7) + "," + detection("2.jpg", coco_pose(0, 0), 0.9, 8) + "]";
+  auto with = [&](const std::string& from, const std::string& to) {
+    std::string t = text;
+    t.replace(t.find(from), from.size(), to);
+    return t;
+  };
+  // A list of one id is AlphaPose's own form: person 2 is the second detection.
+  const Keypoints2D two = parse_alphapose(with("\"idx\": 8", "\"idx\": [2]"), "ids.json", {2, 0.3});
   EXPECT_EQ(two.first_frame, 2);
   EXPECT_EQ(two.pixels.dim(0), 1);
+  // Refused, naming the detection and the field (issue 17: these were accepted or misread).
+  // 1.5 is no integer (get<int64_t> truncated it to 1); [1, 2] names two tracks.
+  for (const auto& [idx, why] : std::vector<std::pair<std::string, std::string>>{
+           {"1.5", "'idx' is 1.5"}, {"[1, 2]", "'idx' is a list of 2 values"}, {"\"1\"", "'idx' is a string"},
+           {"null", "'idx' is null"}}) {
+    const std::string message = alphapose_error(with("\"idx\": 7", "\"idx\": " + idx), {1, 0.3});
+    EXPECT_NE(message.find("ids.json: detection 0: " + why), std::string::npos) << idx << ": " << message;
+  }
+  const std::string score = alphapose_error(with("\"score\": 0.900000", "\"score\": \"high\""), {});
+  EXPECT_NE(score.find("ids.json: detection 0: 'score' is a string (\"high\"); expected a finite number"),
+            std::string::npos)
+      << score;
+  // JSON syntax errors in liftkit's words, without the library's "[json.exception...]" tag.
+  const std::string syntax = alphapose_error("[{\"image_id\" 1}]", {});
+  EXPECT_NE(syntax.find("ids.json: not valid JSON (byte"), std::string::npos) << syntax;
+  EXPECT_EQ(syntax.find("json.exception"), std::string::npos) << syntax;
 }
 
 TEST(AlphaPoseText, AFrameSpanBeyondTheLimitIsRefusedBeforeAllocating) {

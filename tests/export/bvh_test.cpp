@@ -347,8 +347,9 @@ TEST(BvhRoundTrip, WriteThenReadAFile) {
       error_of([&] { write_bvh(bad, path); }).rfind(path + ": BVH motion: expected frames x channels", 0),
       0u);
   const std::string missing = (dir / "missing.bvh").string();
-  EXPECT_EQ(error_of([&] { read_bvh(missing); }), missing + ": cannot open: No such file or directory");
-  EXPECT_EQ(error_of([&] { read_bvh(dir.string()); }).rfind(dir.string() + ": cannot read: ", 0), 0u);
+  EXPECT_EQ(error_of([&] { read_bvh(missing); }), missing + ": no such file; expected a BVH file");
+  EXPECT_EQ(error_of([&] { read_bvh(dir.string()); }),
+            dir.string() + ": is a directory, not a regular file; expected a BVH file");
   std::ofstream(dir / "broken.bvh") << "HIERARCHY\nROOT a\n{\nOFFSET 0 0\n}\n";
   EXPECT_EQ(
       error_of([&] { read_bvh((dir / "broken.bvh").string()); }),

@@ -14,7 +14,9 @@ Ends with "N passed, N failed".
 import json
 import os
 import re
+import resource
 import shutil
+import signal
 import subprocess
 import sys
 import unittest
@@ -246,6 +248,53 @@ class MotionCli(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         self.assertIn(bad, r.stderr)
         self.assertIn(f"test data, subject S9 action '{self.action}'", r.stderr)
         self.assertNotIn("LibTorch", r.stderr)
+
+    def test_eval_writes_the_json_when_the_predictions_meet_a_full_disk(self):
+        # A full disk for the predictions used to leave --json unwritten though the table printed.
+        predictions, report = self.path("full.h5"), self.path("full.json")
+        limit = 256 * 1024  # the JSON is a few kB, the predictions of S9 a few MB
+
+        def small_disk():
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+            resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+        r = subprocess.run([LIFTKIT, "--threads", "2", "eval", "--checkpoint", self.checkpoint, "--data", self.data,
+                            "--subjects", "S9", "--save-predictions", predictions, "--json", report],
+                           capture_output=True, text=True, timeout=600, preexec_fn=small_disk)
+        self.assert_exit(r, 1)
+        self.assertIn(f"could not write {predictions}", r.stderr)
+        self.assertFalse(os.path.exists(predictions))
+        self.assertEqual([n for n in os.listdir(self.tmp.name) if n.startswith("full.h5.tmp-")], [])
+        with open(report) as f:
+            self.assertIn("average", json.load(f))
+
+    def test_a_damaged_archive_record_fails_every_checkpoint_reader(self):
+        # One flipped byte in each of the checkpoint's last records (the optimizer's state, which
+        # eval and export do not read): LibTorch alone did not notice; `unzip -t` does.
+        import zipfile
+        with zipfile.ZipFile(self.checkpoint) as z:
+            entries = [i for i in z.infolist() if i.file_size > 0 and i.compress_type == zipfile.ZIP_STORED]
+        for entry in entries[-3:]:
+            damaged = self.path("damaged.pt")
+            shutil.copy(self.checkpoint, damaged)
+            with open(damaged, "r+b") as f:
+                f.seek(entry.header_offset + 26)
+                name_len, extra_len = np.frombuffer(f.read(4), dtype="<u2")
+                at = entry.header_offset + 30 + int(name_len) + int(extra_len) + entry.file_size // 2
+                f.seek(at)
+                byte = f.read(1)
+                f.seek(at)
+                f.write(bytes([byte[0] ^ 0x5A]))
+            for args in (["eval", "--checkpoint", damaged, "--data", self.data, "--subjects", "S9"],
+                         ["export", "onnx", "--checkpoint", damaged, "--out", self.path("damaged.onnx")],
+                         ["infer", "--checkpoint", damaged, "--keypoints", self.data, "--subject", "S9",
+                          "--action", self.action, "--camera", self.cameras[0], "--out", self.path("damaged.bvh")]):
+                with self.subTest(entry=entry.filename, command=args[0]):
+                    r = liftkit(*args)
+                    self.assert_exit(r, 1)
+                    self.assertIn(f"{damaged}: damaged: the CRC-32 of archive entry '{entry.filename}'", r.stderr)
+        self.assertFalse(os.path.exists(self.path("damaged.onnx")))
+        self.assertFalse(os.path.exists(self.path("damaged.bvh")))
 
     def test_infer_argument_errors(self):
         json_path = self.alphapose_json()

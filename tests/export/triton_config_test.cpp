@@ -441,15 +441,17 @@ TEST_F(TritonRepoTest, RefusesAConfigItCannotRead) {
 TEST_F(TritonRepoTest, NonNumericSubdirectoriesAreIgnored) {
   const fs::path model = repo_ / "m";
   // Versions 2 and 10 (numeric order, not text order); everything else is not a version to
-  // Triton: leading zeros, names with letters, temporary directories, and files.
-  for (const char* dir : {"2", "10", "0", "007", "latest", "3a", "12.tmp-999", ".11"}) {
+  // Triton: leading zeros, names with letters, temporary directories, and files. A temporary
+  // directory of a live process (pid 1) is kept; one of a process that is gone is removed.
+  for (const char* dir : {"2", "10", "0", "007", "latest", "3a", "12.tmp-1", "13.tmp-999999999", ".11"}) {
     fs::create_directories(model / dir);
   }
   write_text(model / "99", "a file, not a version directory");
   const TritonModelWritten v = write(options("m"), sequence_inputs(), sequence_outputs(), "v11");
   EXPECT_EQ(v.version, 11);
   EXPECT_EQ(read_text(model / "11" / "model.onnx"), "v11");
-  EXPECT_TRUE(fs::is_directory(model / "12.tmp-999"));  // not ours: left alone
+  EXPECT_TRUE(fs::is_directory(model / "12.tmp-1"));           // a live writer's: left alone
+  EXPECT_FALSE(fs::exists(model / "13.tmp-999999999"));        // a killed writer's: removed
 }
 
 TEST_F(TritonRepoTest, WriteOnnxThrowingLeavesNothingBehind) {

@@ -29,5 +29,6 @@ liftkit_fuzzer(fuzz_dataset liftkit_data HDF5::HDF5)  # builds its inputs with H
 liftkit_fuzzer(fuzz_dataset_raw liftkit_data)
 liftkit_fuzzer(fuzz_alphapose liftkit_data)
 liftkit_fuzzer(fuzz_bvh liftkit_fuzz_bvh)
+liftkit_fuzzer(fuzz_zip)  # core/zip_check.cpp is in liftkit_core
 # `cmake --build DIR --target liftkit_fuzzers` builds them all.
 add_custom_target(liftkit_fuzzers DEPENDS ${LIFTKIT_FUZZ_TARGETS})

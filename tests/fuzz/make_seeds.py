@@ -176,7 +176,37 @@ def dataset_raw():
     put("fuzz_dataset_raw", "bad-empty", b"")
 
 
+def zip_archives():
+    """Small zips as LibTorch writes them (stored tensors, a deflated code record) and broken ones."""
+    import io
+    import zipfile
+
+    def archive(entries, zip64=False):
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w") as z:
+            for name, data, method in entries:
+                info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = method
+                with z.open(info, "w", force_zip64=zip64) as f:
+                    f.write(data)
+        return buf.getvalue()
+    good = archive([("archive/data.pkl", b"\x80\x02}q\x00.", zipfile.ZIP_STORED),
+                    ("archive/code/m.py", b"def forward(self):\n    return 1\n" * 4, zipfile.ZIP_DEFLATED),
+                    ("archive/data/0", bytes(range(64)), zipfile.ZIP_STORED)])
+    put("fuzz_zip", "valid-stored-and-deflated.pt", good)
+    put("fuzz_zip", "valid-zip64.pt", archive([("archive/version", b"3\n", zipfile.ZIP_STORED)], zip64=True))
+    bad = bytearray(good)
+    bad[30 + len("archive/data.pkl") + 2] ^= 0x5A  # inside archive/data.pkl's data
+    put("fuzz_zip", "bad-flipped-byte.pt", bytes(bad))
+    put("fuzz_zip", "bad-truncated.pt", good[: len(good) // 2])
+    renamed = bytearray(good)
+    renamed[30 + 9] ^= 0x20  # the local header's name differs from the central directory's
+    put("fuzz_zip", "bad-local-name.pt", bytes(renamed))
+    put("fuzz_zip", "bad-empty.pt", b"")
+
+
 if __name__ == "__main__":
+    zip_archives()
     toml_config()
     toml_set()
     bvh()

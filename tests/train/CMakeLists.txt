@@ -1,7 +1,7 @@
 # Trainer suite: TOML parser, configs, schedules, plots, checkpoints, resume, overfit.
 file(GLOB LIFTKIT_TRAIN_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(liftkit_train_tests ${LIFTKIT_TRAIN_TEST_SOURCES})
-target_link_libraries(liftkit_train_tests PRIVATE liftkit_train GTest::gtest liftkit_warnings fmt::fmt)
+target_link_libraries(liftkit_train_tests PRIVATE liftkit_train GTest::gtest liftkit_warnings fmt::fmt ZLIB::ZLIB)
 liftkit_use_torch(liftkit_train_tests)
 # The shipped configs are tested too; found through the source tree.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/config_test.cpp

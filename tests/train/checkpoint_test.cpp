@@ -12,6 +12,7 @@
 
 #include "core/error.h"
 #include "test_util.h"
+#include "tests/common/zip_reseal.h"
 #include "core/atomic_file.h"
 #include "train/checkpoint.h"
 #include "train/run_files.h"
@@ -139,7 +140,9 @@ TEST(Checkpoint, ErrorsNameTheFile) {
     CheckpointReader reader(junk);
     FAIL() << "expected an error";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find(junk + ": cannot read as a liftkit checkpoint"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find(junk + ": no zip end-of-central-directory record; expected a liftkit "
+                                                 "checkpoint"),
+              std::string::npos)
         << e.what();
   }
   EXPECT_THROW(CheckpointReader(dir.file("absent.pt")), Error);
@@ -165,6 +168,24 @@ std::string read_bytes(const std::string& path) {
 
 void write_bytes(const std::string& path, const std::string& bytes) {
   std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
+}
+
+// An edited checkpoint: first as it is, which the archive check refuses naming the entry
+// (core/zip_check.h), then resealed (every CRC-32 recomputed) so that the check under test,
+// liftkit's own checksums, sees the edit.
+void write_edited(const std::string& path, std::string bytes) {
+  write_bytes(path, bytes);
+  const std::string unsealed = [&] {
+    try {
+      CheckpointReader reader(path);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  }();
+  EXPECT_EQ(unsealed.rfind(path + ": damaged: the CRC-32 of archive entry '", 0), 0u) << unsealed;
+  liftkit::testing::reseal_zip(bytes);
+  write_bytes(path, bytes);
 }
 
 // The message of the liftkit::Error `f` throws, "UsageError: ..." for a UsageError (a bad
@@ -202,7 +223,7 @@ TEST(Checkpoint, FlippedByteInsideATensorIsReportedAsDamage) {
   const size_t at = bytes.find(std::string(static_cast<const char*>(data.data_ptr()), 64));
   ASSERT_NE(at, std::string::npos);
   bytes[at + nbytes / 2] ^= 0x40;
-  write_bytes(path, bytes);
+  write_edited(path, bytes);
 
   CheckpointReader reader(path);
   const models::ModelConfig cfg = reader.model_config();
@@ -234,7 +255,7 @@ TEST(Checkpoint, DamagedModelConfigNamesTheFile) {
   for (const auto& [at, expected] : cases) {
     std::string damaged = bytes;
     damaged[at] = at == family + 10 ? 'x' : '\x01';
-    write_bytes(path, damaged);
+    write_edited(path, damaged);
     CheckpointReader reader(path);
     const std::string msg = data_error_of([&] { reader.model_config(); });
     EXPECT_EQ(msg.rfind(path + expected, 0), 0u) << msg;
@@ -278,7 +299,7 @@ TEST(Checkpoint, FlippedByteInOptimizerStateOrRunFactsIsReportedAsDamage) {
   }
   std::string damaged = bytes;
   damaged[moment_at + static_cast<size_t>(moment.numel() * 2)] ^= 0x40;
-  write_bytes(path, damaged);
+  write_edited(path, damaged);
   {
     CheckpointReader reader(path);
     auto restored = models::make_model(reader.model_config(), models::Variant::Training);
@@ -290,7 +311,7 @@ TEST(Checkpoint, FlippedByteInOptimizerStateOrRunFactsIsReportedAsDamage) {
   }
   damaged = bytes;
   damaged[threads_at + 19] = '7';
-  write_bytes(path, damaged);
+  write_edited(path, damaged);
   {
     CheckpointReader reader(path);
     const std::string msg = data_error_of([&] { reader.state(); });

@@ -255,7 +255,8 @@ TEST(Toml, TablesAndKeysKeepFileOrder) {
 
 TEST(Toml, MissingFileIsAnError) {
   const std::string message = error_of([] { read_toml_file("/nonexistent/dir/run.toml"); });
-  EXPECT_NE(message.find("/nonexistent/dir/run.toml: cannot open"), std::string::npos) << message;
+  EXPECT_NE(message.find("/nonexistent/dir/run.toml: no such file; expected a TOML config file"), std::string::npos)
+      << message;
 }
 
 TEST(Toml, OverridesReplaceOrAdd) {
