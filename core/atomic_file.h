@@ -45,11 +45,6 @@ std::string temp_path_beside(const std::string& path);
 // each output file.
 void remove_stale_temp_files(const std::string& dir, std::ostream& out, const std::string& name = "");
 
-// Whether two paths name the same file: the same inode when both exist (hard links and
-// symbolic links included), else the same absolute, normalised path. Outputs use it to
-// refuse overwriting an input.
-bool same_file(const std::string& a, const std::string& b);
-
 // Writes `text` to `path` through an AtomicFile.
 void write_text_atomically(const std::string& path, const std::string& text);
 
