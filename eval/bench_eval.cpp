@@ -3,14 +3,19 @@
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
+#include <torch/csrc/autograd/profiler_legacy.h>
 
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <functional>
+#include <memory>
+#include <sstream>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "core/atomic_file.h"
 #include "core/bench_stats.h"
 #include "core/error.h"
 #include "data/sampler.h"
@@ -63,6 +68,12 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
         "bench eval: expected frames >= 1, repeats >= 1, window_frames >= 1 and "
         "long_frames >= 0, got {}, {}, {}, {}",
         options.frames, options.repeats, options.window_frames, options.long_frames));
+  if (!options.profile.empty()) {  // refused before the runs, not after
+    const std::filesystem::path dir = std::filesystem::path(options.profile).parent_path();
+    if (!dir.empty() && !std::filesystem::is_directory(dir))
+      throw UsageError("bench eval: --profile " + options.profile + ": the directory " + dir.string() +
+                       " does not exist");
+  }
 
   torch::manual_seed(options.seed);
   auto model = models::make_model(cfg, models::Variant::Dense);
@@ -116,6 +127,14 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
   }
   const std::vector<double> seconds = median_seconds(options.repeats, runs, options.device);
   result.peak_rss_mb = core::proc_status_mib("VmHWM");
+  if (!options.profile.empty()) {  // untimed: the profiler's own cost stays out of the figures
+    std::ostringstream trace;
+    {
+      torch::autograd::profiler::RecordProfile profiler(trace);
+      forward_in(options.precision, nullptr);
+    }
+    core::write_text_atomically(options.profile, trace.str());
+  }
 
   const double flops = models::dense_flops_per_frame(cfg);
   const double frames = static_cast<double>(options.frames);
@@ -178,6 +197,8 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
   if (options.long_frames > 0)
     out << fmt::format(", {:.0f} MiB for {} frames", result.long_peak_rss_mb, options.long_frames);
   out << fmt::format(" (RSS before: {:.0f} MiB)\n", baseline_mb);
+  if (!options.profile.empty())
+    out << fmt::format("  profile of one more (untimed) dense forward: {} (Chrome trace)\n", options.profile);
   return result;
 }
 

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <optional>
 #include <ostream>
+#include <string>
 
 #include "models/model.h"
 #include "models/precision.h"
@@ -20,6 +21,9 @@ struct BenchEvalOptions {
   // bf16: fp32 and bf16 side by side (the same model and input, timed runs interleaved).
   models::Precision precision = models::Precision::kFp32;
   torch::Device device = torch::kCPU;  // where the model and the windows run
+  // When set: after the timed runs, one more windowed forward of the timed sequence runs
+  // under LibTorch's profiler (its op trace, Chrome JSON, written here atomically).
+  std::string profile;
 };
 
 // One precision's timings.

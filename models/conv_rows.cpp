@@ -1,6 +1,8 @@
 // Channels-last convolutions on rows [N, C] and BatchNorm folding (see layers.h).
 #include "models/layers.h"
 
+#include <vector>
+
 namespace liftkit::models {
 
 namespace {
@@ -30,6 +32,38 @@ torch::Tensor strided_conv_rows(const torch::Tensor& x, const torch::Tensor& wei
   const torch::Tensor xs = x.reshape({n / w, w * c_in});  // [N/W, W*C_in]
   const torch::Tensor wt = weight.permute({0, 2, 1}).reshape({c_out, w * c_in});
   return linear_rows(xs, wt, bias);  // [N/W, C_out]
+}
+
+torch::Tensor dilated_conv_rows(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
+                                int64_t dilation) {
+  TORCH_CHECK(x.dim() == 4 && x.is_contiguous(), "dilated_conv_rows: x must be contiguous [B, T, R, C_in], got ",
+              x.sizes());
+  TORCH_CHECK(weight.dim() == 3 && weight.size(1) == x.size(3), "dilated_conv_rows: weight must be [C_out, ",
+              x.size(3), ", W], got ", weight.sizes());
+  TORCH_CHECK(!bias.defined() || (bias.dim() == 1 && bias.size(0) == weight.size(0)),
+              "dilated_conv_rows: bias must be [", weight.size(0), "], got ", bias.sizes());
+  const int64_t b = x.size(0), t = x.size(1), r = x.size(2), c_in = x.size(3), w = weight.size(2);
+  const int64_t t_out = t - (w - 1) * dilation;
+  TORCH_CHECK(dilation >= 1 && t_out >= 1, "dilated_conv_rows: ", t, " frames are too few for width ", w,
+              " and dilation ", dilation);
+  // Tap k's input rows are one contiguous block per sequence (frames k*d .. k*d + t_out - 1),
+  // so each tap is one GEMM on a view, accumulated in place: no [rows, W, C_in] gather.
+  std::vector<torch::Tensor> taps;
+  for (int64_t k = 0; k < w; ++k) taps.push_back(weight.select(2, k).t());  // [C_in, C_out]
+  std::vector<torch::Tensor> parts;
+  for (int64_t i = 0; i < b; ++i) {
+    const torch::Tensor xi = x.select(0, i);
+    torch::Tensor acc;
+    for (int64_t k = 0; k < w; ++k) {
+      const torch::Tensor rows = xi.narrow(0, k * dilation, t_out).view({t_out * r, c_in});
+      if (!acc.defined())
+        acc = bias.defined() ? torch::addmm(bias, rows, taps[k]) : rows.mm(taps[k]);
+      else  // in place, so not autocast: the later taps in the first one's dtype (bf16 under autocast)
+        acc.addmm_(rows.to(acc.scalar_type()), taps[k].to(acc.scalar_type()));
+    }
+    parts.push_back(acc);
+  }
+  return b == 1 ? parts[0] : torch::cat(parts);  // [B * t_out * R, C_out]
 }
 
 BatchNormAffine batch_norm_affine(const torch::nn::BatchNorm1d& bn) {

@@ -122,6 +122,14 @@ torch::Tensor GraphConvImpl::forward(const torch::Tensor& x) {
                     attention_softmax_);
 }
 
+torch::Tensor GraphConvImpl::forward_affine_relu(const torch::Tensor& x, const torch::Tensor& scale,
+                                                 const torch::Tensor& shift) {
+  TORCH_CHECK(x.dim() == 3 && x.size(1) == joints_ && x.size(2) == weight.size(1), "graph conv: expected [F, ",
+              joints_, ", ", weight.size(1), "], got ", x.sizes());
+  const torch::Tensor z = torch::matmul(x, weight.t());  // [F, J, C_out]
+  return mix_nodes_scaled_affine_relu(mixing(z), z, modulation, self_weight, scale, shift);
+}
+
 GcnAttentionModelImpl::GcnAttentionModelImpl(const ModelConfig& cfg, Variant variant)
     : cfg_(cfg), opts_(cfg.get<GcnAttentionOptions>()), variant_(variant) {
   if (auto problem = find_config_problem(cfg)) raise_config_problem(*problem);
@@ -164,6 +172,10 @@ torch::Tensor GcnAttentionModelImpl::forward(torch::Tensor x) {
               "gcn_attention (training variant): input must have exactly R = ", receptive_field_,
               " frames, got ", x.size(1));
   const bool train = is_training();
+  // Evaluation without autograd: each BN folded into the op before it (the graph conv's BN
+  // and ReLU into its output pass, the temporal BN into the conv weight) and the Dense
+  // variant's dilated taps as accumulated GEMMs on views, not gathered (docs/models.md).
+  const bool inference = !train && !torch::GradMode::is_enabled();
   const int64_t b = x.size(0);
   int64_t t = x.size(1);
   torch::Tensor h = x;  // [B, t, J, C_in]
@@ -175,10 +187,27 @@ torch::Tensor GcnAttentionModelImpl::forward(torch::Tensor x) {
     torch::nn::Conv1d tconv(temporal_convs->ptr<torch::nn::Conv1dImpl>(i));
     // Graph conv over the joints of every frame, then BN + ReLU: rows [B*t*J, C_out]
     // (BN per joint: the same memory as rows [B*t, J*C_out]).
-    torch::Tensor g = gconv.forward(h.reshape({b * t, J, s.in}));
-    g = batch_norm_relu_dropout_rows(opts_.joint_norm ? g.reshape({b * t, J * s.out}) : g.reshape({b * t * J, s.out}),
-                                     gbn, 0.0, train)
-            .view({b * t * J, s.out});
+    torch::Tensor g;
+    if (inference) {
+      const BatchNormAffine a = batch_norm_affine(gbn);
+      g = gconv.forward_affine_relu(h.reshape({b * t, J, s.in}), opts_.joint_norm ? a.scale.view({J, s.out}) : a.scale,
+                                    opts_.joint_norm ? a.shift.view({J, s.out}) : a.shift)
+              .view({b * t * J, s.out});
+    } else {
+      g = gconv.forward(h.reshape({b * t, J, s.in}));
+      g = batch_norm_relu_dropout_rows(
+              opts_.joint_norm ? g.reshape({b * t, J * s.out}) : g.reshape({b * t * J, s.out}), gbn, 0.0, train)
+              .view({b * t * J, s.out});
+    }
+    if (inference && !strided && s.width > 1) {
+      const BatchNormAffine a = batch_norm_affine(tbn);
+      const int64_t t_out = t - (s.width - 1) * s.dilation;
+      h = dilated_conv_rows(g.view({b, t, J, s.out}), fold_scale(tconv->weight, a.scale), a.shift, s.dilation)
+              .relu_()
+              .view({b, t_out, J, s.out});
+      t = t_out;
+      continue;
+    }
     // Temporal conv: gather the w taps of each output frame as consecutive rows.
     torch::Tensor taps;  // [B, t_out, J, w, C] flattened to rows [B*t_out*J*w, C]
     int64_t t_out = t;

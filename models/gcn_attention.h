@@ -62,6 +62,9 @@ class GraphConvImpl : public torch::nn::Module {
   torch::Tensor mixing(const torch::Tensor& z);
   // x: [F, J, C_in] (F frames) -> M (X W): [F, J, C_out] (BN and ReLU follow in the model).
   torch::Tensor forward(const torch::Tensor& x);
+  // Inference only: relu(forward(x) * scale + shift) in one pass over the output (the
+  // inference-mode BN that follows, as an affine map: scale, shift [J, C_out] or [C_out]).
+  torch::Tensor forward_affine_relu(const torch::Tensor& x, const torch::Tensor& scale, const torch::Tensor& shift);
 
   torch::Tensor weight;            // [C_out, C_in]
   torch::Tensor intrinsic;         // [J, J] or undefined

@@ -89,6 +89,14 @@ torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x);
 torch::Tensor mix_nodes_scaled(const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
                                const torch::Tensor& self_weight);
 
+// Inference only (no autograd; refused when an operand requires grad): the graph conv
+// and the inference-mode BatchNorm and ReLU that follow it, in one pass over the output:
+// relu(mix_nodes_scaled(m, x, node_scale, self_weight) * scale + shift), with scale and
+// shift [V, C] (a BN feature per node and channel) or [C] (shared by the nodes).
+torch::Tensor mix_nodes_scaled_affine_relu(const torch::Tensor& m, const torch::Tensor& x,
+                                           const torch::Tensor& node_scale, const torch::Tensor& self_weight,
+                                           const torch::Tensor& scale, const torch::Tensor& shift);
+
 // ---- Channels-last convolution and BN folding -------------------------------------
 // A sequence batch [B, T, C] flattened to rows [B*T, C]. Weights stay in Conv1d layout
 // [C_out, C_in, W] so that both model variants share parameter names and shapes.
@@ -98,6 +106,14 @@ torch::Tensor mix_nodes_scaled(const torch::Tensor& m, const torch::Tensor& x, c
 // undefined. Returns [N/W, C_out].
 torch::Tensor strided_conv_rows(const torch::Tensor& x, const torch::Tensor& weight,
                                 const torch::Tensor& bias = {});
+
+// A dilated conv over frames of rows grouped as [B, T, R, C_in] (R rows per frame, e.g.
+// joints), as W accumulated GEMMs on views of x instead of one GEMM on gathered taps:
+// out[b, t, r] = bias + sum_k weight[:, :, k] x[b, t + k * dilation, r]. x contiguous;
+// weight [C_out, C_in, W]; bias [C_out] or undefined. Returns rows [B * T_out * R, C_out],
+// T_out = T - (W - 1) * dilation. Differentiable (used by the Dense variants' evaluation).
+torch::Tensor dilated_conv_rows(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
+                                int64_t dilation);
 
 // Inference-mode batch norm as an affine map: y = x * scale + shift, both [C], from the
 // running statistics. Folding scale into a preceding conv weight makes BN free.

@@ -5,6 +5,7 @@
 #include <ATen/Parallel.h>
 
 #include <algorithm>
+#include <optional>
 #include <vector>
 
 #include "models/layers.h"
@@ -33,9 +34,12 @@ __attribute__((always_inline)) inline T dot(const T* a, const T* b, int64_t c) {
 
 // mix_nodes_scaled, per graph: y = s * x (s: [V, C], or x itself when s is null), then
 // out_i = sum_j M_ij y_j + g * x_i (g: [C], or no self term when null). y: scratch [V, C].
+// With bn_a (inference only): then out_i = relu(out_i * bn_a_i + bn_b_i), bn_a/bn_b [V, C]
+// (bn_stride = C) or [C] (bn_stride = 0).
 template <typename T>
 __attribute__((always_inline)) inline void scaled_forward(const T* m, int64_t m_stride, const T* x, const T* s,
-                                                          const T* g, T* out, T* y, int64_t n0, int64_t n1,
+                                                          const T* g, const T* bn_a, const T* bn_b,
+                                                          int64_t bn_stride, T* out, T* y, int64_t n0, int64_t n1,
                                                           int64_t v, int64_t c) {
   for (int64_t n = n0; n < n1; ++n) {
     const T* mn = m + n * m_stride;
@@ -58,6 +62,11 @@ __attribute__((always_inline)) inline void scaled_forward(const T* m, int64_t m_
         const T w = mn[i * v + j];
         const T* yj = yn + j * c;
         for (int64_t k = 0; k < c; ++k) o[k] += w * yj[k];
+      }
+      if (bn_a) {
+        const T* ai = bn_a + i * bn_stride;
+        const T* bi = bn_b + i * bn_stride;
+        for (int64_t k = 0; k < c; ++k) o[k] = std::max(o[k] * ai[k] + bi[k], T(0));
       }
     }
   }
@@ -114,8 +123,9 @@ __attribute__((always_inline)) inline void scaled_backward(const T* m, int64_t m
 }
 
 LIFTKIT_SIMD_CLONES void scaled_forward_f(const float* m, int64_t ms, const float* x, const float* s, const float* g,
-                                          float* o, float* y, int64_t n0, int64_t n1, int64_t v, int64_t c) {
-  scaled_forward<float>(m, ms, x, s, g, o, y, n0, n1, v, c);
+                                          const float* a, const float* b, int64_t bs, float* o, float* y, int64_t n0,
+                                          int64_t n1, int64_t v, int64_t c) {
+  scaled_forward<float>(m, ms, x, s, g, a, b, bs, o, y, n0, n1, v, c);
 }
 LIFTKIT_SIMD_CLONES void scaled_backward_f(const float* m, int64_t ms, const float* x, const float* s,
                                            const float* g, const float* grad, float* gx, float* gm, float* gs,
@@ -123,13 +133,14 @@ LIFTKIT_SIMD_CLONES void scaled_backward_f(const float* m, int64_t ms, const flo
                                            int64_t c) {
   scaled_backward<float>(m, ms, x, s, g, grad, gx, gm, gs, gg, y, h, n0, n1, v, c);
 }
-void scaled_forward_any(const float* m, int64_t ms, const float* x, const float* s, const float* g, float* o,
-                        float* y, int64_t n0, int64_t n1, int64_t v, int64_t c) {
-  scaled_forward_f(m, ms, x, s, g, o, y, n0, n1, v, c);
+void scaled_forward_any(const float* m, int64_t ms, const float* x, const float* s, const float* g, const float* a,
+                        const float* b, int64_t bs, float* o, float* y, int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  scaled_forward_f(m, ms, x, s, g, a, b, bs, o, y, n0, n1, v, c);
 }
-void scaled_forward_any(const double* m, int64_t ms, const double* x, const double* s, const double* g, double* o,
-                        double* y, int64_t n0, int64_t n1, int64_t v, int64_t c) {
-  scaled_forward<double>(m, ms, x, s, g, o, y, n0, n1, v, c);
+void scaled_forward_any(const double* m, int64_t ms, const double* x, const double* s, const double* g,
+                        const double* a, const double* b, int64_t bs, double* o, double* y, int64_t n0, int64_t n1,
+                        int64_t v, int64_t c) {
+  scaled_forward<double>(m, ms, x, s, g, a, b, bs, o, y, n0, n1, v, c);
 }
 void scaled_backward_any(const float* m, int64_t ms, const float* x, const float* s, const float* g,
                          const float* grad, float* gx, float* gm, float* gs, float* gg, float* y, float* h,
@@ -150,27 +161,37 @@ int64_t grain(int64_t v, int64_t c) { return std::max<int64_t>(1, 32768 / std::m
 // not depend on the thread count or on which thread ran which chunk.
 int64_t reduction_chunks(int64_t n) { return std::max<int64_t>(1, std::min<int64_t>(n, 64)); }
 
+// The forward over all graphs; s, g, a, b empty ([0]) when absent. a, b: [V, C] or [C].
+torch::Tensor run_scaled_forward(const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& s,
+                                 const torch::Tensor& g, const torch::Tensor& a, const torch::Tensor& b) {
+  const bool has_s = s.numel() > 0, has_g = g.numel() > 0, has_a = a.numel() > 0;
+  const int64_t n = x.size(0), v = x.size(1), c = x.size(2);
+  const int64_t ms = m.dim() == 2 ? 0 : v * v;
+  const int64_t bs = has_a && a.dim() == 2 ? c : 0;
+  torch::Tensor out = torch::empty_like(x);
+  AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "mix_nodes_scaled", [&] {
+    const scalar_t* mp = m.data_ptr<scalar_t>();
+    const scalar_t* xp = x.data_ptr<scalar_t>();
+    const scalar_t* sp = has_s ? s.data_ptr<scalar_t>() : nullptr;
+    const scalar_t* gp = has_g ? g.data_ptr<scalar_t>() : nullptr;
+    const scalar_t* ap = has_a ? a.data_ptr<scalar_t>() : nullptr;
+    const scalar_t* bp = has_a ? b.data_ptr<scalar_t>() : nullptr;
+    scalar_t* op = out.data_ptr<scalar_t>();
+    at::parallel_for(0, n, grain(v, c), [&](int64_t n0, int64_t n1) {
+      std::vector<scalar_t> y(sp ? static_cast<size_t>(v * c) : 0);
+      scaled_forward_any(mp, ms, xp, sp, gp, ap, bp, bs, op, y.data(), n0, n1, v, c);
+    });
+  });
+  return out;
+}
+
 struct MixNodesScaledFn : public torch::autograd::Function<MixNodesScaledFn> {
   // s, g: empty ([0]) when absent (autograd's inputs may not be undefined); no gradient then.
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& m, const torch::Tensor& x,
                                const torch::Tensor& s, const torch::Tensor& g) {
     ctx->save_for_backward({m, x, s, g});
-    const bool has_s = s.numel() > 0, has_g = g.numel() > 0;
-    const int64_t n = x.size(0), v = x.size(1), c = x.size(2);
-    const int64_t ms = m.dim() == 2 ? 0 : v * v;
-    torch::Tensor out = torch::empty_like(x);
-    AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "mix_nodes_scaled", [&] {
-      const scalar_t* mp = m.data_ptr<scalar_t>();
-      const scalar_t* xp = x.data_ptr<scalar_t>();
-      const scalar_t* sp = has_s ? s.data_ptr<scalar_t>() : nullptr;
-      const scalar_t* gp = has_g ? g.data_ptr<scalar_t>() : nullptr;
-      scalar_t* op = out.data_ptr<scalar_t>();
-      at::parallel_for(0, n, grain(v, c), [&](int64_t n0, int64_t n1) {
-        std::vector<scalar_t> y(sp ? static_cast<size_t>(v * c) : 0);
-        scaled_forward_any(mp, ms, xp, sp, gp, op, y.data(), n0, n1, v, c);
-      });
-    });
-    return out;
+    const torch::Tensor none = torch::empty({0}, x.options());
+    return run_scaled_forward(m, x, s, g, none, none);
   }
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
     const auto saved = ctx->get_saved_variables();
@@ -207,35 +228,28 @@ struct MixNodesScaledFn : public torch::autograd::Function<MixNodesScaledFn> {
             has_g ? gg.sum(0) : torch::Tensor()};
   }
 };
-}  // namespace
 
-torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x) {
-  TORCH_CHECK(x.dim() == 3, "mix_nodes: x must be [N, V, C], got ", x.sizes());
-  const int64_t n = x.size(0), v = x.size(1);
-  TORCH_CHECK((m.dim() == 2 && m.size(0) == v && m.size(1) == v) ||
-                  (m.dim() == 3 && m.size(0) == n && m.size(1) == v && m.size(2) == v),
-              "mix_nodes: m must be [", v, ", ", v, "] or [", n, ", ", v, ", ", v, "], got ", m.sizes());
-  return mix_nodes_scaled(m, x, {}, {});  // the same kernel, no scale and no self term
-}
-
-torch::Tensor mix_nodes_scaled(const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
-                               const torch::Tensor& self_weight) {
-  TORCH_CHECK(x.dim() == 3, "mix_nodes_scaled: x must be [N, V, C], got ", x.sizes());
+void check_mix_args(const char* what, const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
+                    const torch::Tensor& self_weight) {
+  TORCH_CHECK(x.dim() == 3, what, ": x must be [N, V, C], got ", x.sizes());
   const int64_t n = x.size(0), v = x.size(1), c = x.size(2);
   TORCH_CHECK((m.dim() == 2 && m.size(0) == v && m.size(1) == v) ||
                   (m.dim() == 3 && m.size(0) == n && m.size(1) == v && m.size(2) == v),
-              "mix_nodes_scaled: m must be [", v, ", ", v, "] or [", n, ", ", v, ", ", v, "], got ", m.sizes());
+              what, ": m must be [", v, ", ", v, "] or [", n, ", ", v, ", ", v, "], got ", m.sizes());
   TORCH_CHECK(!node_scale.defined() || (node_scale.dim() == 2 && node_scale.size(0) == v && node_scale.size(1) == c),
-              "mix_nodes_scaled: node_scale must be [", v, ", ", c, "], got ", node_scale.sizes());
-  TORCH_CHECK(!self_weight.defined() || (self_weight.dim() == 1 && self_weight.size(0) == c),
-              "mix_nodes_scaled: self_weight must be [", c, "], got ", self_weight.sizes());
-  // The kernel: every operand on the CPU, and all double (tests) or all float32 / bf16. bf16
-  // (train.precision = bf16) takes the float kernel after a cast of the bf16 operand(s),
-  // against ATen's per-graph bf16 matmuls (where autocast would send matmul). The result
-  // stays float32: the BatchNorm that follows in both attention families normalises
-  // features that the (near-uniform) mixing has made alike across nodes, and bf16 rounding
-  // of its input would be most of what it sees of their differences.
-  const std::vector<torch::Tensor> operands = {m, x, node_scale, self_weight};
+              what, ": node_scale must be [", v, ", ", c, "], got ", node_scale.sizes());
+  TORCH_CHECK(!self_weight.defined() || (self_weight.dim() == 1 && self_weight.size(0) == c), what,
+              ": self_weight must be [", c, "], got ", self_weight.sizes());
+}
+
+// The kernel takes every operand on the CPU, and all double (tests) or all float32 / bf16.
+// bf16 (train.precision = bf16) takes the float kernel after a cast of the bf16 operand(s),
+// against ATen's per-graph bf16 matmuls (where autocast would send matmul). The result
+// stays float32: the BatchNorm that follows in both attention families normalises
+// features that the (near-uniform) mixing has made alike across nodes, and bf16 rounding
+// of its input would be most of what it sees of their differences.
+// Returns the kernel's type for these operands, or nullopt (other devices and type mixes).
+std::optional<torch::ScalarType> kernel_type(const std::vector<torch::Tensor>& operands) {
   auto all = [&](auto pred) {
     return std::all_of(operands.begin(), operands.end(), [&](const torch::Tensor& t) { return !t.defined() || pred(t); });
   };
@@ -244,16 +258,53 @@ torch::Tensor mix_nodes_scaled(const torch::Tensor& m, const torch::Tensor& x, c
   const bool flt = all([](const torch::Tensor& t) {
     return t.scalar_type() == torch::kFloat || t.scalar_type() == torch::kBFloat16;
   });
-  if (cpu && (dbl || flt)) {
-    const auto type = dbl ? torch::kDouble : torch::kFloat;
-    auto as = [&](const torch::Tensor& t) {
-      return t.defined() ? t.to(type).contiguous() : torch::empty({0}, x.options().dtype(type));
-    };
+  if (!cpu || !(dbl || flt)) return std::nullopt;
+  return dbl ? torch::kDouble : torch::kFloat;
+}
+
+// t contiguous in the kernel's type, or an empty [0] tensor when t is undefined.
+torch::Tensor kernel_operand(const torch::Tensor& t, const torch::Tensor& x, torch::ScalarType type) {
+  return t.defined() ? t.to(type).contiguous() : torch::empty({0}, x.options().dtype(type));
+}
+}  // namespace
+
+torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x) {
+  check_mix_args("mix_nodes", m, x, {}, {});
+  return mix_nodes_scaled(m, x, {}, {});  // the same kernel, no scale and no self term
+}
+
+torch::Tensor mix_nodes_scaled(const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
+                               const torch::Tensor& self_weight) {
+  check_mix_args("mix_nodes_scaled", m, x, node_scale, self_weight);
+  if (const auto type = kernel_type({m, x, node_scale, self_weight})) {
+    auto as = [&](const torch::Tensor& t) { return kernel_operand(t, x, *type); };
     return MixNodesScaledFn::apply(as(m), as(x), as(node_scale), as(self_weight));
   }
   // CUDA and other type mixes: the same arithmetic in ATen ops (batched matmul).
   torch::Tensor out = torch::matmul(m, node_scale.defined() ? x * node_scale : x);
   return self_weight.defined() ? out + x * self_weight : out;
+}
+
+torch::Tensor mix_nodes_scaled_affine_relu(const torch::Tensor& m, const torch::Tensor& x,
+                                           const torch::Tensor& node_scale, const torch::Tensor& self_weight,
+                                           const torch::Tensor& scale, const torch::Tensor& shift) {
+  check_mix_args("mix_nodes_scaled_affine_relu", m, x, node_scale, self_weight);
+  const int64_t v = x.size(1), c = x.size(2);
+  TORCH_CHECK(scale.defined() && shift.defined() && scale.sizes() == shift.sizes() &&
+                  ((scale.dim() == 2 && scale.size(0) == v && scale.size(1) == c) ||
+                   (scale.dim() == 1 && scale.size(0) == c)),
+              "mix_nodes_scaled_affine_relu: scale and shift must both be [", v, ", ", c, "] or [", c, "], got ",
+              scale.sizes(), " and ", shift.sizes());
+  const std::vector<torch::Tensor> operands = {m, x, node_scale, self_weight, scale, shift};
+  TORCH_CHECK(!torch::GradMode::is_enabled() ||
+                  std::none_of(operands.begin(), operands.end(),
+                               [](const torch::Tensor& t) { return t.defined() && t.requires_grad(); }),
+              "mix_nodes_scaled_affine_relu: inference only (an operand requires grad)");
+  if (const auto type = kernel_type(operands)) {
+    auto as = [&](const torch::Tensor& t) { return kernel_operand(t, x, *type); };
+    return run_scaled_forward(as(m), as(x), as(node_scale), as(self_weight), as(scale), as(shift));
+  }
+  return torch::relu(mix_nodes_scaled(m, x, node_scale, self_weight) * scale + shift);
 }
 
 }  // namespace liftkit::models

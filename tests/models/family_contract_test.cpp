@@ -75,6 +75,40 @@ TEST_P(FamilyContract, DenseEqualsTrainingOnEveryWindow) {
   EXPECT_GT(all.abs().max().item<double>(), 1e-3) << "a zero output would pass trivially";
 }
 
+// Evaluation without autograd takes fused paths (folded BN, in-place ReLU, GCNAttention's
+// graph conv + BN + ReLU in one pass and accumulated dilated taps); with autograd the plain
+// ops run. Both variants, B = 1 and 3: the same outputs.
+TEST_P(FamilyContract, InferencePathEqualsTheAutogradPath) {
+  std::vector<ModelConfig> cfgs = {tiny(GetParam())};
+  if (GetParam() == "gcn_attention") {  // BN per joint and channel, and shared over joints
+    ModelConfig shared = cfgs[0];
+    shared.get<GcnAttentionOptions>().joint_norm = false;
+    cfgs.push_back(shared);
+  }
+  for (const ModelConfig& cfg : cfgs) {
+    torch::manual_seed(8);
+    for (Variant variant : {Variant::Dense, Variant::Training}) {
+      auto model = make_model(cfg, variant);
+      test::randomise_batch_norms(*model, 6);
+      model->eval();
+      const int64_t R = model->receptive_field();
+      for (int64_t b : {1, 3}) {
+        const auto x = test::random_input(b, variant == Variant::Dense ? R + 11 : R, cfg, 9);
+        const auto with_grad = model->forward(x.clone().requires_grad_()).detach();
+        torch::Tensor without;
+        {
+          c10::InferenceMode inference;
+          without = model->forward(x);
+        }
+        const double diff = (with_grad - without).abs().max().item<double>();
+        EXPECT_LT(diff, 2e-5 * std::max(1.0, with_grad.abs().max().item<double>()))
+            << (variant == Variant::Dense ? "dense" : "training") << " B " << b;
+        EXPECT_GT(with_grad.abs().max().item<double>(), 1e-3) << "a zero output would pass trivially";
+      }
+    }
+  }
+}
+
 TEST_P(FamilyContract, CheckpointRoundTripGivesIdenticalOutputs) {
   const ModelConfig cfg = tiny(GetParam());
   torch::manual_seed(6);
@@ -313,6 +347,24 @@ TEST(Gradients, MixNodesScaled) {
   const auto xf = x.detach().to(torch::kFloat), mf = m.detach().to(torch::kFloat);
   const auto sf = s.detach().to(torch::kFloat), gf = g.detach().to(torch::kFloat);
   EXPECT_TRUE(torch::allclose(mix_nodes_scaled(mf, xf, sf, gf), torch::matmul(mf, xf * sf) + xf * gf, 1e-5, 1e-5));
+}
+
+TEST(MixNodesScaledAffineRelu, EqualsTheComposedOpsAndRefusesGradients) {
+  torch::manual_seed(16);
+  const auto x = torch::randn({70, 5, 6}), m = torch::softmax(torch::randn({70, 5, 5}), -1);
+  const auto s = 1.0 + 0.5 * torch::randn({5, 6}), g = torch::randn({6});
+  for (const auto& [scale, shift] : {std::pair{torch::randn({5, 6}), torch::randn({5, 6})},
+                                     std::pair{torch::randn({6}), torch::randn({6})}}) {
+    const auto want = torch::relu((torch::matmul(m, x * s) + x * g) * scale + shift);
+    const auto got = mix_nodes_scaled_affine_relu(m, x, s, g, scale, shift);
+    EXPECT_TRUE(torch::allclose(got, want, 1e-5, 1e-5)) << "scale " << scale.sizes();
+    EXPECT_GT((got == 0).sum().item<int64_t>(), 0) << "the ReLU must clip something";
+    EXPECT_TRUE(torch::allclose(mix_nodes_scaled_affine_relu(m[0], x, {}, {}, scale, shift),
+                                torch::relu(torch::matmul(m[0], x) * scale + shift), 1e-5, 1e-5));
+  }
+  EXPECT_THROW(mix_nodes_scaled_affine_relu(m, x, s, g, torch::randn({4, 6}), torch::randn({4, 6})), c10::Error);
+  EXPECT_THROW(mix_nodes_scaled_affine_relu(m, x, s.clone().requires_grad_(), g, torch::ones({6}), torch::zeros({6})),
+               c10::Error);
 }
 
 TEST(Gradients, FrameFieldAttentionBlock) {

@@ -94,6 +94,29 @@ TEST(ChannelsLastConv, StridedMatchesConv1d) {
   EXPECT_THROW(strided_conv_rows(x.narrow(0, 0, 10), weight), c10::Error);
 }
 
+TEST(ChannelsLastConv, DilatedMatchesConv1dPerRow) {
+  // [B, T, R, C_in]: R rows per frame (joints), each its own sequence for conv1d.
+  const int64_t t = 25, r = 4, c_in = 5, c_out = 7, w = 3, d = 3;
+  const torch::Tensor weight = torch::randn({c_out, c_in, w}), bias = torch::randn({c_out});
+  for (int64_t b : {1, 3}) {
+    const torch::Tensor x = torch::randn({b, t, r, c_in});
+    const torch::Tensor per_row = x.permute({0, 2, 3, 1}).reshape({b * r, c_in, t});
+    for (const torch::Tensor& bi : {bias, torch::Tensor()}) {
+      const torch::Tensor want = torch::conv1d(per_row, weight, bi, at::IntArrayRef{1}, at::IntArrayRef{0}, at::IntArrayRef{d});  // [B*R, C_out, T_out]
+      const int64_t t_out = want.size(2);
+      const torch::Tensor got = dilated_conv_rows(x, weight, bi, d)            // [B*T_out*R, C_out]
+                                    .view({b, t_out, r, c_out})
+                                    .permute({0, 2, 3, 1})
+                                    .reshape({b * r, c_out, t_out});
+      EXPECT_TRUE(torch::allclose(got, want, 1e-4, 1e-5)) << "B " << b << " bias " << bi.defined();
+    }
+  }
+  EXPECT_THROW(dilated_conv_rows(torch::randn({1, 6, r, c_in}), weight, bias, d), c10::Error);  // too short
+  const auto opts = torch::TensorOptions().dtype(torch::kDouble).requires_grad(true);
+  EXPECT_TRUE(gradcheck([](const auto& in) { return dilated_conv_rows(in[0], in[1], in[2], 2); },
+                        {torch::randn({2, 7, 2, 3}, opts), torch::randn({4, 3, 2}, opts), torch::randn({4}, opts)}));
+}
+
 TEST(ChannelsLastConv, GradientsMatchFiniteDifferences) {
   const auto opts = torch::TensorOptions().dtype(torch::kDouble).requires_grad(true);
   const torch::Tensor x = torch::randn({12, 4}, opts);
