@@ -1,5 +1,6 @@
 # liftkit: 3D human pose lifting on LibTorch. One library per top-level folder,
-# dependencies one way: core <- data <- models <- train / eval <- export, the CLI on top.
+# dependencies one way: core <- data <- models <- train / eval <- experiments / export / motion,
+# the CLI on top (docs/architecture.md).
 cmake_minimum_required(VERSION 3.20)
 project(liftkit VERSION 0.1 LANGUAGES C CXX)
 
@@ -91,6 +92,7 @@ add_subdirectory(train)
 add_subdirectory(eval)
 add_subdirectory(experiments)
 add_subdirectory(export)
+add_subdirectory(motion)
 add_subdirectory(cli)
 
 if(LIFTKIT_BUILD_TESTS)

@@ -9,6 +9,6 @@ add_executable(liftkit
   paths.cpp
 )
 target_link_libraries(liftkit PRIVATE liftkit_core liftkit_data liftkit_models liftkit_train liftkit_eval
-                      liftkit_experiments liftkit_export CLI11::CLI11 fmt::fmt
+                      liftkit_experiments liftkit_export liftkit_motion liftkit_infer CLI11::CLI11 fmt::fmt
                       nlohmann_json::nlohmann_json liftkit_warnings liftkit_include)
 liftkit_use_torch(liftkit)

@@ -3,6 +3,8 @@
 #pragma once
 
 #include <functional>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "core/paths.h"
@@ -15,8 +17,19 @@ class Option;
 namespace liftkit::cli {
 
 struct Command {
-  CLI::App* app;              // the leaf subcommand
-  std::function<void()> run;  // throws liftkit::Error / UsageError
+  // `run` returns the process's exit code, or nothing (then 0).
+  template <class F>
+  Command(CLI::App* leaf, F run_command) : app(leaf) {
+    if constexpr (std::is_same_v<std::invoke_result_t<F&>, int>)
+      run = std::move(run_command);
+    else
+      run = [f = std::move(run_command)]() mutable {
+        f();
+        return 0;
+      };
+  }
+  CLI::App* app;             // the leaf subcommand
+  std::function<int()> run;  // throws liftkit::Error / UsageError
 };
 
 // Path options by role: tag each option that names a file a command reads or writes, and

@@ -3,7 +3,6 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -21,6 +20,7 @@
 #include "data/dataset.h"
 #include "core/error.h"
 #include "data/h36m.h"
+#include "data/reports.h"
 #include "data/synth.h"
 
 namespace liftkit::cli {
@@ -44,79 +44,6 @@ std::string file_size_string(const std::string& path) {
   const auto bytes = fs::file_size(path, ec);
   if (ec) return "size unknown";
   return fmt::format("{:.1f} MB", static_cast<double>(bytes) / 1e6);
-}
-
-// "7 subjects, 210 actions, 4 cameras per subject, 126000 frames".
-// Frames count each action once (per camera they are the same), the 2D length.
-std::string dataset_counts(const data::Dataset& dataset) {
-  size_t actions = 0, max_cameras = 0;
-  int64_t frames = 0;
-  for (const auto& [name, subject] : dataset.subjects) {
-    actions += subject.actions.size();
-    max_cameras = std::max(max_cameras, subject.cameras.size());
-    for (const auto& [action_name, action] : subject.actions) frames += action.num_frames();
-  }
-  return fmt::format("{} subjects, {} actions, {} cameras per subject, {} frames",
-                     dataset.subjects.size(), actions, max_cameras, frames);
-}
-
-// ---- JSON for `data cameras --json` ----
-
-// Keys in the order written, and float numbers: each camera figure prints as the shortest
-// text that reads back as the same float ("1145.0499", not its double "1145.0498046875").
-using CameraJson = nlohmann::basic_json<nlohmann::ordered_map, std::vector, std::string, bool,
-                                        std::int64_t, std::uint64_t, float>;
-
-template <size_t N>
-CameraJson json_floats(const std::array<float, N>& values) {
-  for (const float v : values)
-    LIFTKIT_ASSERT(std::isfinite(v), "camera parameters must be finite for JSON");
-  return CameraJson(values);
-}
-
-CameraJson camera_json(const data::Camera& cam) {
-  CameraJson j;
-  j["id"] = cam.id;
-  j["res_w"] = cam.res_w;
-  j["res_h"] = cam.res_h;
-  j["focal_length"] = json_floats(cam.focal_length);
-  j["center"] = json_floats(cam.center);
-  j["radial_distortion"] = json_floats(cam.radial_distortion);
-  j["tangential_distortion"] = json_floats(cam.tangential_distortion);
-  j["orientation"] = json_floats(cam.orientation);
-  j["translation"] = json_floats(cam.translation);
-  return j;
-}
-
-template <size_t N>
-std::string text_floats(const std::array<float, N>& values) {
-  std::string out = "(";
-  for (size_t i = 0; i < N; ++i) out += fmt::format("{}{:g}", i ? ", " : "", values[i]);
-  return out + ")";
-}
-
-void print_cameras(const std::vector<std::string>& subjects, bool json) {
-  if (json) {
-    CameraJson out = CameraJson::object();
-    for (const auto& subject : subjects) {
-      CameraJson cameras = CameraJson::array();
-      for (const auto& cam : data::h36m_cameras(subject)) cameras.push_back(camera_json(cam));
-      out[subject] = std::move(cameras);
-    }
-    std::cout << out.dump(2) << "\n";
-    return;
-  }
-  for (const auto& subject : subjects) {
-    std::cout << subject << "\n";
-    for (const auto& cam : data::h36m_cameras(subject)) {
-      std::cout << fmt::format(
-          "  {}  {}x{} px  focal_length {}  center {}  radial {}  tangential {}\n"
-          "            orientation (w,x,y,z) {}  translation_m {}\n",
-          cam.id, cam.res_w, cam.res_h, text_floats(cam.focal_length), text_floats(cam.center),
-          text_floats(cam.radial_distortion), text_floats(cam.tangential_distortion),
-          text_floats(cam.orientation), text_floats(cam.translation));
-    }
-  }
 }
 
 // CLI11 checks that state their bounds as a person would: CLI::PositiveNumber and
@@ -208,7 +135,7 @@ void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command
                      const data::Dataset dataset = data::synthesize(opt->synth);
                      data::write_dataset(dataset, opt->out);
                      std::cout << fmt::format("wrote {}: {}, {} fps, {}\n", opt->out,
-                                              dataset_counts(dataset), dataset.fps,
+                                              data::dataset_counts(dataset), dataset.fps,
                                               file_size_string(opt->out));
                    }});
   }
@@ -225,9 +152,9 @@ void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command
         ->check(CLI::IsMember(known_subjects));
     app->add_flag("--json", opt->json, "JSON: {subject: [camera, ...]}");
     out.push_back({app, [opt, known_subjects] {
-                     print_cameras(opt->subject.empty() ? known_subjects
-                                                        : std::vector<std::string>{opt->subject},
-                                   opt->json);
+                     data::write_cameras(opt->subject.empty() ? known_subjects
+                                                              : std::vector<std::string>{opt->subject},
+                                         opt->json, std::cout);
                    }});
   }
 
@@ -253,10 +180,10 @@ void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command
                        synth.frames = 600;
                        synth.seed = 1;
                        dataset = data::synthesize(synth);
-                       std::cout << "data: synthetic, " << dataset_counts(dataset) << "\n";
+                       std::cout << "data: synthetic, " << data::dataset_counts(dataset) << "\n";
                      } else {
                        dataset = data::read_dataset(opt->data);
-                       std::cout << "data: " << opt->data << ", " << dataset_counts(dataset) << "\n";
+                       std::cout << "data: " << opt->data << ", " << data::dataset_counts(dataset) << "\n";
                      }
                      data::bench_data(dataset, opt->bench, std::cout);
                    }});

@@ -1,23 +1,17 @@
 // `liftkit eval`: score a checkpoint on Human3.6M-format data with the four protocols,
 // print the published-table view, optionally write JSON and the predictions.
 #include <fmt/format.h>
-#include <fmt/ranges.h>
 
 #include <CLI/CLI.hpp>
-#include <functional>
 #include <iostream>
 #include <memory>
 #include <string>
-#include <utility>
 #include <vector>
 
 #include "cli/commands.h"
-#include "core/atomic_file.h"
-#include "data/dataset.h"
 #include "core/error.h"
-#include "data/predictions.h"
+#include "eval/eval_job.h"
 #include "eval/evaluate.h"
-#include "eval/report.h"
 #include "models/precision.h"
 
 namespace liftkit::cli {
@@ -30,46 +24,17 @@ struct EvalArgs {
   bool mpjpe_only = false;
 };
 
+// `liftkit eval`: the arguments as eval::EvalJob; eval::run_eval_job does the work.
 void run_eval(const EvalArgs& args) {
-  const auto dataset = data::read_dataset(args.data);
-  eval::EvalOptions options = args.options;
-  options.tta = !args.no_tta;
-  options.precision = models::parse_precision(args.precision);
-  options.full_metrics = !args.mpjpe_only;
-  const bool save = !options.save_predictions.empty();
-  std::vector<data::PredictionRecord> records;
-  const auto report = eval::evaluate_checkpoint(args.checkpoint, dataset, options, args.data,
-                                                save ? &records : nullptr);
-  std::cout << eval::format_table(report) << std::flush;
-  // A diverged model (NaN or infinite outputs) is a failed evaluation, not a result:
-  // the table shows nan/inf, and nothing is written that a script could take for one.
-  const auto non_finite = eval::non_finite_metrics(report);
-  if (!non_finite.empty()) {
-    for (const auto& line : non_finite) std::cerr << "warning: " << line << "\n";
-    throw Error(args.checkpoint + ": evaluation gave " + std::to_string(non_finite.size()) +
-                " non-finite metric(s): the model's predictions hold NaN or infinity" +
-                (save || !args.json.empty() ? "; nothing written" : ""));
-  }
-  // Each output on its own: a failure (a full disk, most likely for the larger predictions
-  // file) leaves nothing half-written, does not stop the other from being written, and
-  // ends the command with exit 1 naming every file that could not be written.
-  std::vector<std::string> failed;
-  auto write = [&](const std::string& path, const std::function<void()>& writer) {
-    try {
-      writer();
-      std::cerr << "wrote " << path << "\n";
-    } catch (const Error& e) {
-      std::cerr << "error: " << e.what() << "\n";
-      failed.push_back(path);
-    }
-  };
-  if (save)
-    write(options.save_predictions,
-          [&] { data::write_predictions(options.save_predictions, dataset.skeleton, dataset.fps, records); });
-  if (!args.json.empty()) write(args.json, [&] { eval::write_json(report, args.json); });
-  if (!failed.empty())
-    throw Error(fmt::format("could not write {} (the errors above); the other results were written",
-                            fmt::join(failed, " or ")));
+  eval::EvalJob job;
+  job.checkpoint = args.checkpoint;
+  job.data = args.data;
+  job.json = args.json;
+  job.options = args.options;
+  job.options.tta = !args.no_tta;
+  job.options.precision = models::parse_precision(args.precision);
+  job.options.full_metrics = !args.mpjpe_only;
+  eval::run_eval_job(job, std::cout, std::cerr);
 }
 
 }  // namespace

@@ -15,7 +15,7 @@
 #include "export/bench_export.h"
 #include "export/onnx_export.h"
 #include "export/triton_config.h"
-#include "export/videopose3d_import.h"
+#include "train/videopose3d_import.h"
 #include "models/model.h"
 #include "train/config.h"
 #include "train/model_table.h"
@@ -107,7 +107,7 @@ void register_export_commands(CLI::App& root, CLI::App& bench, std::vector<Comma
   output_file(vp3d->add_option("--out", ia->out, "liftkit checkpoint to write (.pt)")->required());
   vp3d->add_flag("--causal", ia->causal, "The model was trained with --causal (weights do not record it)");
   out.push_back({vp3d, [ia] {
-                   const models::ModelConfig cfg = exporting::import_videopose3d(ia->checkpoint, ia->out, ia->causal);
+                   const models::ModelConfig cfg = train::import_videopose3d(ia->checkpoint, ia->out, ia->causal);
                    std::cout << fmt::format("wrote {}: {}\n", ia->out, models::describe(cfg));
                  }});
 

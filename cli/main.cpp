@@ -109,8 +109,9 @@ int main(int argc, char** argv) {
             const std::filesystem::path p(use.path);
             liftkit::core::remove_stale_temp_files(p.parent_path().string(), std::cerr, p.filename().string());
           }
-        command.run();
-        return 0;
+        const int code = command.run();
+        std::cout.flush();
+        return code;
       }
     }
     std::cerr << "error: no command given; see liftkit --help\n";

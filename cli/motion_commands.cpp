@@ -8,11 +8,11 @@
 #include <vector>
 
 #include "cli/commands.h"
-#include "export/bvh.h"
-#include "export/bvh_solve.h"
-#include "export/infer.h"
-#include "export/motion_files.h"
-#include "export/viewer.h"
+#include "motion/bvh.h"
+#include "motion/bvh_solve.h"
+#include "motion/infer.h"
+#include "motion/motion_files.h"
+#include "motion/viewer.h"
 
 namespace liftkit::cli {
 namespace {
@@ -24,7 +24,7 @@ void add_motion_options(CLI::App* app, double& smooth, int64_t& interp, std::str
       ->check(CLI::Range(0.0, 0.999999));
   app->add_option("--interp", interp, "Frames inserted between each pair (rotations interpolated)")
       ->capture_default_str()
-      ->check(CLI::Range(int64_t{0}, exporting::kMaxInterp));
+      ->check(CLI::Range(int64_t{0}, motion::kMaxInterp));
   app->add_option("--units", units, "BVH units")->capture_default_str()->check(CLI::IsMember({"cm", "m"}));
 }
 
@@ -34,7 +34,7 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
   // ---- liftkit bvh ----
   struct BvhArgs {
     std::string positions, subject, action, camera, out;
-    exporting::BvhSolveOptions options;
+    motion::BvhSolveOptions options;
   };
   auto ba = std::make_shared<BvhArgs>();
   CLI::App* bvh = root.add_subcommand("bvh", "3D joint positions (liftkit-pose or predictions file) to a BVH animation");
@@ -48,12 +48,12 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
   output_file(bvh->add_option("--out", ba->out, "BVH file to write")->required());
   add_motion_options(bvh, ba->options.smooth, ba->options.interp, ba->options.units);
   out.push_back({bvh, [ba] {
-                   const auto src = exporting::load_positions(ba->positions, ba->subject, ba->action, ba->camera);
-                   exporting::BvhSolveOptions options = ba->options;
+                   const auto src = motion::load_positions(ba->positions, ba->subject, ba->action, ba->camera);
+                   motion::BvhSolveOptions options = ba->options;
                    options.fps = src.fps;
-                   exporting::BvhSolveReport report;
-                   const auto motion = exporting::positions_to_bvh(src.positions, src.frame, options, &report);
-                   exporting::write_bvh(motion, ba->out);
+                   motion::BvhSolveReport report;
+                   const auto motion = motion::positions_to_bvh(src.positions, src.frame, options, &report);
+                   motion::write_bvh(motion, ba->out);
                    std::cout << fmt::format(
                        "wrote {}: {}, {} frames at {:g} fps, units {}; one-rotation fit residual: Hip median "
                        "{:.2f} max {:.2f} deg, Thorax median {:.2f} max {:.2f} deg; {} degenerate frames\n",
@@ -63,7 +63,7 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
                  }});
 
   // ---- liftkit infer ----
-  auto ia = std::make_shared<exporting::InferOptions>();
+  auto ia = std::make_shared<motion::InferOptions>();
   CLI::App* infer = root.add_subcommand("infer", "2D keypoints of a video (AlphaPose JSON or liftkit-pose) to a BVH");
   input_file(infer->add_option("--checkpoint", ia->checkpoint, "liftkit checkpoint (.pt)")->required());
   input_file(infer->add_option("--keypoints", ia->keypoints, "AlphaPose results JSON, or a liftkit-pose file")
@@ -88,7 +88,7 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
       ->capture_default_str();
   infer->add_flag("--no-tta", [ia](int64_t) { ia->tta = false; }, "Disable test-time flip augmentation");
   add_motion_options(infer, ia->smooth, ia->interp, ia->units);
-  out.push_back({infer, [ia] { exporting::infer(*ia, std::cout); }});
+  out.push_back({infer, [ia] { motion::infer(*ia, std::cout); }});
 
   // ---- liftkit view ----
   struct ViewArgs {
@@ -99,7 +99,7 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
   input_file(view->add_option("bvh", va->bvh, "BVH file")->required());
   output_file(view->add_option("--out", va->out, "HTML file to write")->required());
   out.push_back({view, [va] {
-                   exporting::write_viewer(va->bvh, va->out);
+                   motion::write_viewer(va->bvh, va->out);
                    std::cout << "wrote " << va->out << "\n";
                  }});
 }

@@ -4,15 +4,11 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
-#include <chrono>
 #include <cmath>
 #include <cstdlib>
-#include <ctime>
-#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <string>
-#include <thread>
 #include <vector>
 
 #include <torch/torch.h>
@@ -26,45 +22,12 @@
 #include "train/bench_train.h"
 #include "train/config.h"
 #include "train/model_table.h"
-#include "train/distributed.h"
-#include "train/launcher.h"
+#include "train/job.h"
 #include "train/trainer.h"
 
 namespace liftkit::cli {
 namespace {
 
-namespace fs = std::filesystem;
-
-// The shipped configs directory, or "" when it cannot be found (bare names then fail
-// with a clear message in resolve_config_path).
-std::string configs_dir_or_empty() {
-  try {
-    return train::find_configs_dir();
-  } catch (const Error&) {
-    return "";
-  }
-}
-
-// A config path (or a bare shipped name) with --set overrides, and --data recorded in it so
-// the resolved config saved with the run names the data actually used.
-train::RunConfig load_cli_config(const std::string& config, const std::vector<std::string>& sets,
-                                 const std::string& data_path, std::string* resolved_path = nullptr) {
-  const std::string path = train::resolve_config_path(config, configs_dir_or_empty());
-  if (resolved_path) *resolved_path = path;
-  train::RunConfig cfg = train::load_config(path, sets);
-  if (!data_path.empty()) cfg.data.path = data_path;
-  return cfg;
-}
-
-// runs/<config name>-YYYYmmdd-HHMMSS
-std::string default_run_dir(const std::string& config_path) {
-  const std::time_t now = std::time(nullptr);
-  std::tm local{};
-  localtime_r(&now, &local);
-  char stamp[32];
-  std::strftime(stamp, sizeof stamp, "%Y%m%d-%H%M%S", &local);
-  return "runs/" + fs::path(config_path).stem().string() + "-" + stamp;
-}
 
 // --subjects-train, --subjects-test, --actions, --downsample, --subset: shorthands for the
 // matching data.* --set overrides, so the split can be chosen without editing a config.
@@ -140,115 +103,22 @@ struct TrainArgs {
   std::string dist_backend;  // "" = from the device
 };
 
-// `text` as one shell word: bare when it holds only safe characters, else in single quotes.
-std::string shell_quoted(const std::string& text) {
-  if (!text.empty() && text.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
-                                              "0123456789_-./+=:,@%") == std::string::npos)
-    return text;
-  std::string out = "'";
-  for (const char c : text) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
-// "run directory: DIR (last.pt, best.pt, ...)": only the files that exist, and why best.pt
-// is missing when it is.
-std::string run_dir_line(const std::string& dir) {
-  std::vector<std::string> present;
-  for (const char* name : {"config.toml", "last.pt", "best.pt", "metrics.csv", "loss.svg"})
-    if (fs::exists(fs::path(dir) / name)) present.push_back(name);
-  std::string line = fmt::format("run directory: {} ({})", dir, fmt::join(present, ", "));
-  if (!fs::exists(fs::path(dir) / "last.pt"))
-    line += "; no epoch trained yet";
-  else if (!fs::exists(fs::path(dir) / "best.pt"))
-    line += "; no best.pt: the validation MPJPE was never finite";
-  return line;
-}
-
-// --nproc's bound: ranks beyond a few per core only contend for the same cores.
-constexpr int kRanksPerCore = 4;
-
-void run_train(TrainArgs a) {
+// `liftkit train`: the arguments as train::JobOptions; train::run_job does the rest.
+int run_train(TrainArgs a) {
   a.split.append_sets(a.sets);
-  train::TrainOptions options;
-  options.device = models::parse_device(a.device);
-  options.stop_after_epochs = a.stop_after;
-  train::RunConfig cfg;
-  if (!a.resume.empty()) {
-    if (!a.config.empty())
-      throw UsageError("--resume uses the run's saved config; change keys with --set instead of --config");
-    if (!a.out.empty()) throw UsageError("--resume continues in RUN_DIR itself; drop --out");
-    cfg = train::resume_config(a.resume, a.sets);
-    if (!a.data.empty()) cfg.data.path = fs::absolute(a.data).lexically_normal().string();
-    options.run_dir = a.resume;
-    options.resume = true;
-    options.allow_changes = a.allow_changes;
-  } else {
-    if (a.config.empty()) throw UsageError("train: --config is required (or --resume RUN_DIR)");
-    std::string path;
-    cfg = load_cli_config(a.config, a.sets, a.data, &path);
-    // Saved absolute, so that a resume from another directory reads the same file.
-    if (!cfg.data.path.empty()) cfg.data.path = fs::absolute(cfg.data.path).lexically_normal().string();
-    options.run_dir = a.out.empty() ? default_run_dir(path) : a.out;
-    if (a.allow_changes) throw UsageError("--allow-changes applies to --resume only");
-  }
-  // --nproc N: this process only launches and watches N ranks (each runs this command
-  // line again, with the run directory fixed so that every rank uses the same one).
-  if (a.nproc > 1 && !train::launched_as_rank()) {
-    if (std::getenv("WORLD_SIZE") != nullptr && std::string(std::getenv("WORLD_SIZE")) != "1")
-      throw UsageError("--nproc: WORLD_SIZE is already set (torchrun or Slurm starts the ranks): drop --nproc");
-    // Each rank is a LibTorch process (~0.6 s to start, hundreds of MB): refuse what cannot
-    // run usefully here before starting any of them.
-    const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-    if (a.nproc > kRanksPerCore * cores)
-      throw UsageError(fmt::format("--nproc {}: more ranks than {} per core of this machine ({} core{}): use at "
-                                   "most --nproc {} here (more machines: docs/scaling.md)",
-                                   a.nproc, kRanksPerCore, cores, cores == 1 ? "" : "s", kRanksPerCore * cores));
-    if (a.nproc > cfg.train.batch_size)
-      throw UsageError(fmt::format("--nproc {}: more ranks than train.batch_size = {}: every rank needs at least "
-                                   "one sample of each global batch",
-                                   a.nproc, cfg.train.batch_size));
-    train::LaunchOptions launch;
-    launch.nproc = a.nproc;
-    launch.argv = train::own_command_line();
-    if (a.resume.empty() && a.out.empty()) {
-      launch.argv.push_back("--out");
-      launch.argv.push_back(options.run_dir);
-    }
-    std::cout.flush();
-    std::exit(train::launch_local_ranks(launch, std::cerr));
-  }
-  const train::DistributedEnv env = train::distributed_env_from_environment();
-  std::unique_ptr<train::ProcessGroup> group;
-  if (env.world_size > 1) {
-    // --device cuda means this rank's GPU: cuda:LOCAL_RANK.
-    if (options.device.is_cuda() && !options.device.has_index())
-      options.device = torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(env.local_rank));
-    group = std::make_unique<train::ProcessGroup>(env, train::resolve_backend(a.dist_backend, options.device),
-                                                  std::chrono::seconds(a.dist_timeout_s), options.device);
-    options.group = group.get();
-    // A default run directory is named by the clock: rank 0's name is the job's.
-    options.run_dir = group->broadcast_text_from_rank0(options.run_dir);
-  } else if (!a.dist_backend.empty()) {
-    train::resolve_backend(a.dist_backend, options.device);  // checks the name
-  }
-  std::string source;
-  const data::Dataset dataset = train::load_run_data(cfg.data, "", source);
-  const train::TrainResult result = train::train(cfg, dataset, source, options, std::cout);
-  if (env.rank != 0) {
-    if (result.stop_signal != 0) std::exit(128 + result.stop_signal);
-    return;
-  }
-  std::cout << run_dir_line(options.run_dir) << "\n";
-  if (result.stop_signal != 0) {
-    // Stopped by SIGINT/SIGTERM (train.h): say how to continue, and exit as the shell
-    // reports a signal (130, 143) so scripts see the run did not finish.
-    if (fs::exists(fs::path(options.run_dir) / "last.pt"))
-      std::cout << "to continue this run: liftkit --threads " << torch::get_num_threads() << " train --resume "
-                << shell_quoted(options.run_dir) << (a.nproc > 1 ? fmt::format(" --nproc {}", a.nproc) : "")
-                << "\n";
-    std::cout.flush();
-    std::exit(128 + result.stop_signal);
-  }
+  train::JobOptions o;
+  o.config = a.config;
+  o.sets = a.sets;
+  o.data = a.data;
+  o.out = a.out;
+  o.resume = a.resume;
+  o.allow_changes = a.allow_changes;
+  o.device = a.device;
+  o.stop_after = a.stop_after;
+  o.nproc = a.nproc;
+  o.dist_timeout_s = a.dist_timeout_s;
+  o.dist_backend = a.dist_backend;
+  return train::run_job(o, std::cout, std::cerr);
 }
 
 }  // namespace
@@ -285,7 +155,7 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
                         "Data-parallel backend: gloo or nccl (default: nccl on CUDA, gloo on the CPU)")
       ->check(CLI::IsMember({"gloo", "nccl"}));
   train_args->split.add_to(train_app);
-  out.push_back(Command{train_app, [train_args] { run_train(*train_args); }});
+  out.push_back(Command{train_app, [train_args] { return run_train(*train_args); }});
 
   // ---- liftkit models ----
   auto configs_dir = std::make_shared<std::string>();
@@ -324,7 +194,7 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
   out.push_back(Command{bench_train_app, [bt] {
                           std::vector<std::string> sets = bt->sets;
                           bt->split.append_sets(sets);
-                          const train::RunConfig cfg = load_cli_config(bt->config, sets, bt->data);
+                          const train::RunConfig cfg = train::load_named_config(bt->config, sets, bt->data);
                           train::BenchTrainOptions options = bt->options;
                           options.device = models::parse_device(bt->device);
                           std::string source;
@@ -354,13 +224,15 @@ void register_train_commands(CLI::App& root, CLI::App& bench, std::vector<Comman
   bench_eval_app->add_option("--repeats", be->options.repeats, "Timed repeats (median reported)")
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
+  output_file(bench_eval_app->add_option("--profile", be->options.profile,
+                                         "Write LibTorch's op profile of one more dense forward here (Chrome trace JSON)"));
   bench_eval_app->add_option("--set", be->sets, "Override a config key: table.key=value (repeatable)");
   bench_eval_app->add_option("--device", be->device, "cpu, cuda or cuda:N")->capture_default_str();
   bench_eval_app->add_option("--precision", be->precision,
                              "fp32, or bf16 (timed beside fp32); default: the config's train.precision")
       ->check(CLI::IsMember({"fp32", "bf16"}));
   out.push_back(Command{bench_eval_app, [be] {
-                          const train::RunConfig cfg = load_cli_config(be->config, be->sets, "");
+                          const train::RunConfig cfg = train::load_named_config(be->config, be->sets, "");
                           models::ModelConfig model = cfg.model;
                           model.joints = models::joint_layout(data::h36m17_skeleton());
                           if (!be->data.empty()) {

@@ -1,8 +1,10 @@
-// Temp-file-then-rename writes with fsync of the file and of its directory (see atomic_file.h).
+// Temp-file-then-rename writes with fsync of the file and of its directory, hard-link copies,
+// no-replace renames (see atomic_file.h).
 #include "core/atomic_file.h"
 
 #include <fcntl.h>
 #include <signal.h>
+#include <stdio.h>  // renameat2, RENAME_NOREPLACE (glibc >= 2.28)
 #include <unistd.h>
 
 #include <atomic>
@@ -12,6 +14,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -141,13 +144,7 @@ void AtomicFile::commit() {
   committed_ = true;
   // Make the rename itself durable; a failure here loses nothing already on disk.
   const size_t slash = path_.find_last_of('/');
-  const std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path_.substr(0, slash));
-  const int dir_fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dir_fd >= 0) {
-    fault_point(FaultOp::Fsync);
-    ::fsync(dir_fd);
-    ::close(dir_fd);
-  }
+  sync_directory(slash == std::string::npos ? "." : (slash == 0 ? "/" : path_.substr(0, slash)));
 }
 
 std::string temp_path_beside(const std::string& path) {
@@ -184,6 +181,57 @@ void write_text_atomically(const std::string& path, const std::string& text) {
   AtomicFile file(path);
   file.write(text.data(), text.size());
   file.commit();
+}
+
+void sync_directory(const std::string& dir) {
+  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd >= 0) {
+    fault_point(FaultOp::Fsync);
+    ::fsync(fd);
+    ::close(fd);
+  }
+}
+
+void publish_copy(const std::string& src, const std::string& dst) {
+  const std::string temp = temp_path_beside(dst);
+  ::unlink(temp.c_str());
+  fault_point(FaultOp::Link);
+  if (::link(src.c_str(), temp.c_str()) == 0) {
+    fault_point(FaultOp::Rename);
+    if (::rename(temp.c_str(), dst.c_str()) == 0) return;
+    const std::string why = std::strerror(errno);
+    ::unlink(temp.c_str());
+    throw Error(dst + ": cannot rename " + temp + " over it: " + why);
+  }
+  // No hard links here (e.g. some network file systems): copy the bytes.
+  std::ifstream in(src, std::ios::binary);
+  if (!in) throw Error(src + ": cannot open to copy to " + dst);
+  AtomicFile file(dst);
+  char buffer[1 << 16];
+  while (in) {
+    in.read(buffer, sizeof buffer);
+    if (in.gcount() > 0) file.write(buffer, static_cast<size_t>(in.gcount()));
+  }
+  if (in.bad()) throw Error(src + ": read error while copying to " + dst);
+  file.commit();
+}
+
+void rename_no_replace(const std::string& from, const std::string& to, const std::string& if_exists) {
+  fault_point(FaultOp::Rename);
+  const std::string hint = if_exists.empty() ? "" : " (" + if_exists + ")";
+#ifdef RENAME_NOREPLACE
+  if (::renameat2(AT_FDCWD, from.c_str(), AT_FDCWD, to.c_str(), RENAME_NOREPLACE) == 0) return;
+  if (errno != ENOSYS && errno != EINVAL) {
+    const int err = errno;
+    throw Error(to + ": cannot rename " + from + " to it: " + std::strerror(err) + (err == EEXIST ? hint : ""));
+  }
+#endif
+  std::error_code ec;
+  if (std::filesystem::exists(to, ec)) throw Error(to + ": exists already" + hint);
+  if (::rename(from.c_str(), to.c_str()) != 0) {
+    const int err = errno;
+    throw Error(to + ": cannot rename " + from + " to it: " + std::strerror(err));
+  }
 }
 
 }  // namespace liftkit::core

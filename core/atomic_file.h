@@ -1,5 +1,6 @@
-// Crash-safe file writes: data goes to "<path>.tmp-<pid>" and is renamed over `path` only
-// once it is complete and flushed, so readers see the old file or the new one, never half.
+// Crash-safe publishing, once for every writer: data goes to "<path>.tmp-<pid>" and is
+// renamed over `path` only once it is complete and flushed, so readers see the old file or
+// the new one, never half; copies by hard link; directories renamed without replacing.
 #pragma once
 
 #include <cstddef>
@@ -47,5 +48,20 @@ void remove_stale_temp_files(const std::string& dir, std::ostream& out, const st
 
 // Writes `text` to `path` through an AtomicFile.
 void write_text_atomically(const std::string& path, const std::string& text);
+
+// Makes `dst` a copy of the finished file `src`, atomically: a hard link when the file
+// system allows (free; later renames over `src` do not affect it), else a byte copy
+// through an AtomicFile. Throws liftkit::Error naming dst on failure.
+void publish_copy(const std::string& src, const std::string& dst);
+
+// Publishes a finished file or directory `from` as `to` with one rename that refuses to
+// replace an existing `to` (renameat2 RENAME_NOREPLACE; where the kernel lacks it, a check
+// then rename(2)). Throws liftkit::Error naming `to`; when `to` exists, with `if_exists`
+// (e.g. "another export wrote this version meanwhile; run again") after the reason.
+void rename_no_replace(const std::string& from, const std::string& to, const std::string& if_exists);
+
+// fsync(2) of a directory, making renames into it durable; a failure here loses nothing,
+// so it is not reported.
+void sync_directory(const std::string& dir);
 
 }  // namespace liftkit::core

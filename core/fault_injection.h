@@ -5,7 +5,7 @@
 // LIFTKIT_TEST_CRASH_AT selects the point:
 //   write:N, fsync:N, rename:N, link:N  just before the N-th (1-based) such call made by
 //       core::AtomicFile (write, fsync of the file and of its directory, rename) and
-//       train::publish_copy (link, rename), counted over the whole process;
+//       core::publish_copy (link, rename), core::rename_no_replace (rename), counted over the whole process;
 //   NAME  at crash_point(NAME), e.g. "after_last_pt" (train/trainer.cpp: right after an
 //       epoch's last.pt is written);
 //   count  no crash: at exit, prints "liftkit fault points: write=W fsync=F rename=R link=L"

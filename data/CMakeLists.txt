@@ -15,6 +15,7 @@ add_library(liftkit_data
   predictions.cpp
   videopose3d_weights.cpp
   keypoints_2d.cpp
+  reports.cpp
 )
 target_link_libraries(liftkit_data
   PUBLIC liftkit_core liftkit_include

@@ -7,6 +7,8 @@
 
 #include "data/dataset.h"
 #include "data/hdf5_handles.h"
+#include "data/hdf5_read.h"
+#include "data/hdf5_write.h"
 #include "data/text.h"
 
 namespace liftkit::data {

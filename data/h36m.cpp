@@ -122,9 +122,10 @@ Skeleton h36m17_skeleton() {
   s.joint_names = {"Hip",       "RHip",   "RKnee",  "RFoot",     "LHip",   "LKnee",
                    "LFoot",     "Spine",  "Thorax", "Neck",      "Head",   "LShoulder",
                    "LElbow",    "LWrist", "RShoulder", "RElbow", "RWrist"};
-  s.parents = {-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15};
-  s.joints_left = {4, 5, 6, 11, 12, 13};
-  s.joints_right = {1, 2, 3, 14, 15, 16};
+  s.parents.assign(h36m::kParents.begin(), h36m::kParents.end());
+  using namespace h36m;
+  s.joints_left = {kLHip, kLKnee, kLFoot, kLShoulder, kLElbow, kLWrist};
+  s.joints_right = {kRHip, kRKnee, kRFoot, kRShoulder, kRElbow, kRWrist};
   return s;
 }
 

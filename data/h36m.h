@@ -1,6 +1,7 @@
 // The Human3.6M 17-joint layout, its public camera parameters, and action naming.
 #pragma once
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -8,8 +9,19 @@
 
 namespace liftkit::data {
 
-// 17 joints: Hip, RHip, RKnee, RFoot, LHip, LKnee, LFoot, Spine, Thorax, Neck/Nose, Head,
-// LShoulder, LElbow, LWrist, RShoulder, RElbow, RWrist.
+// The 17-joint layout's indices and parents, for code that names joints ("h36m17").
+namespace h36m {
+// clang-format off
+enum Joint : int {
+  kHip, kRHip, kRKnee, kRFoot, kLHip, kLKnee, kLFoot, kSpine, kThorax, kNeck, kHead,
+  kLShoulder, kLElbow, kLWrist, kRShoulder, kRElbow, kRWrist, kJointCount
+};
+// clang-format on
+inline constexpr std::array<int, kJointCount> kParents = {-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15};
+}  // namespace h36m
+
+// 17 joints (h36m::Joint): Hip, RHip, RKnee, RFoot, LHip, LKnee, LFoot, Spine, Thorax,
+// Neck/Nose, Head, LShoulder, LElbow, LWrist, RShoulder, RElbow, RWrist.
 Skeleton h36m17_skeleton();
 
 // "S1", "S5", "S6", "S7", "S8", "S9", "S11".

@@ -8,6 +8,8 @@
 #include <set>
 
 #include "data/hdf5_handles.h"
+#include "data/hdf5_read.h"
+#include "data/hdf5_write.h"
 
 namespace liftkit::data {
 namespace {

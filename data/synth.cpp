@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "data/camera.h"
+#include "core/numbers.h"
 #include "core/error.h"
 #include "data/h36m.h"
 #include "data/synth_motion.h"
@@ -24,7 +25,6 @@ using synth::Gait;
 using synth::PathKind;
 using synth::Rng;
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr int kJoints = 17;
 
 // A closed curve on the floor, x/y in metres, inside the region all four Human3.6M

@@ -8,11 +8,10 @@
 #include <type_traits>
 #include <vector>
 
+#include "core/numbers.h"
 #include "data/synth_motion.h"
 
 namespace liftkit::data::synth {
-
-inline constexpr double kPi = 3.14159265358979323846;
 
 inline double mix(double a, double b, double w) { return a + w * (b - a); }
 inline Vec3 mix(Vec3 a, Vec3 b, double w) {

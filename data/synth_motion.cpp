@@ -6,12 +6,11 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/numbers.h"
 #include "core/error.h"
 
 namespace liftkit::data::synth {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 Vec3 operator+(Vec3 a, Vec3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
 Vec3 operator-(Vec3 a, Vec3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }

@@ -5,36 +5,10 @@
 #include <cstdint>
 #include <cstdio>
 
+#include "core/utf8.h"
+
 namespace liftkit::data {
 namespace {
-
-// Decodes the code point at text[i]; returns its length in bytes, or 0 when the bytes
-// there are not valid UTF-8 (overlong forms, surrogates and values past U+10FFFF too).
-size_t decode(const std::string& text, size_t i, uint32_t& cp) {
-  const auto byte = [&](size_t k) { return static_cast<unsigned char>(text[k]); };
-  const unsigned char b0 = byte(i);
-  size_t len = 0;
-  uint32_t min = 0;
-  if (b0 < 0x80) {
-    cp = b0;
-    return 1;
-  } else if ((b0 & 0xE0) == 0xC0) {
-    len = 2, cp = b0 & 0x1Fu, min = 0x80;
-  } else if ((b0 & 0xF0) == 0xE0) {
-    len = 3, cp = b0 & 0x0Fu, min = 0x800;
-  } else if ((b0 & 0xF8) == 0xF0) {
-    len = 4, cp = b0 & 0x07u, min = 0x10000;
-  } else {
-    return 0;
-  }
-  if (i + len > text.size()) return 0;
-  for (size_t k = 1; k < len; ++k) {
-    if ((byte(i + k) & 0xC0) != 0x80) return 0;
-    cp = (cp << 6) | (byte(i + k) & 0x3Fu);
-  }
-  if (cp < min || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return 0;
-  return len;
-}
 
 bool is_wide(uint32_t cp) {
   return (cp >= 0x1100 && cp <= 0x115F) || (cp >= 0x2E80 && cp <= 0x303E) ||
@@ -82,7 +56,7 @@ std::string control_name(uint32_t cp) {
 std::string name_text_problem(const std::string& text) {
   for (size_t i = 0; i < text.size();) {
     uint32_t cp = 0;
-    const size_t len = decode(text, i, cp);
+    const size_t len = core::decode_utf8(text, i, cp);
     if (len == 0)
       return "byte " + std::to_string(i) + " (" + hex_byte(static_cast<unsigned char>(text[i])) +
              ") is not valid UTF-8";
@@ -100,7 +74,7 @@ std::string valid_utf8(const std::string& text) {
   out.reserve(text.size());
   for (size_t i = 0; i < text.size();) {
     uint32_t cp = 0;
-    const size_t len = decode(text, i, cp);
+    const size_t len = core::decode_utf8(text, i, cp);
     if (len == 0) {
       out += "\xEF\xBF\xBD";  // U+FFFD
       ++i;
@@ -116,7 +90,7 @@ std::string escaped(const std::string& text) {
   std::string out;
   for (size_t i = 0; i < text.size();) {
     uint32_t cp = 0;
-    const size_t len = decode(text, i, cp);
+    const size_t len = core::decode_utf8(text, i, cp);
     const bool control = len != 0 && (cp < 0x20 || cp == 0x7F || (cp >= 0x80 && cp <= 0x9F));
     if (len != 0 && !control) {
       out.append(text, i, len);
@@ -141,7 +115,7 @@ size_t display_width(const std::string& text) {
   size_t width = 0;
   for (size_t i = 0; i < text.size();) {
     uint32_t cp = 0;
-    const size_t len = decode(text, i, cp);
+    const size_t len = core::decode_utf8(text, i, cp);
     if (len == 0) {
       ++width, ++i;
       continue;

@@ -3,6 +3,7 @@
 #include <filesystem>
 
 #include "data/hdf5_handles.h"
+#include "data/hdf5_read.h"
 
 namespace liftkit::data {
 namespace {

@@ -6,6 +6,7 @@ add_library(liftkit_eval
   evaluate.cpp
   report.cpp
   bench_eval.cpp
+  eval_job.cpp
 )
 target_link_libraries(liftkit_eval PUBLIC liftkit_models liftkit_data liftkit_core liftkit_include
                       PRIVATE liftkit_warnings fmt::fmt nlohmann_json::nlohmann_json)

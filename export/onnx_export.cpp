@@ -71,8 +71,7 @@ std::vector<std::string> exportable_families() {
 }
 
 bool is_window_family(const std::string& family) {
-  const FamilyExporter* e = find_exporter(family);
-  return e && e->window;
+  return find_exporter(family) != nullptr && models::evaluated_by_window(family);
 }
 
 OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options) {
@@ -95,10 +94,10 @@ OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options) {
   const int64_t R = geo.receptive_field(), J = joints.num_joints_in, Jo = joints.num_joints_out;
   OnnxModel out;
   out.family = family;
-  out.window = exporter->window;
-  out.inputs.push_back(exporter->window ? OnnxTensor{kInputName, {-1, R, J, 2}, {"batch", "", "", ""}}
+  out.window = models::evaluated_by_window(family);
+  out.inputs.push_back(out.window ? OnnxTensor{kInputName, {-1, R, J, 2}, {"batch", "", "", ""}}
                                         : OnnxTensor{kInputName, {-1, -1, J, 2}, {"batch", "frames", "", ""}});
-  out.outputs.push_back(exporter->window ? OnnxTensor{kOutputName, {-1, 1, Jo, 3}, {"batch", "", "", ""}}
+  out.outputs.push_back(out.window ? OnnxTensor{kOutputName, {-1, 1, Jo, 3}, {"batch", "", "", ""}}
                                          : OnnxTensor{kOutputName, {-1, -1, Jo, 3}, {"batch", "frames_out", "", ""}});
   auto dims_of = [](const OnnxTensor& t) {
     std::vector<Dim> d;
@@ -121,7 +120,7 @@ OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options) {
   out.metadata = {
       {"liftkit.family", family},
       {"liftkit.config", models::describe(cfg)},
-      {"liftkit.kind", exporter->window ? "window" : "sequence"},
+      {"liftkit.kind", out.window ? "window" : "sequence"},
       {"liftkit.receptive_field", std::to_string(R)},
       {"liftkit.pad", std::to_string(model->pad())},
       {"liftkit.causal_shift", std::to_string(model->causal_shift())},

@@ -229,9 +229,9 @@ models::BatchNormAffine ExportSource::bn(const std::string& name) const {
 
 const std::vector<FamilyExporter>& family_exporters() {
   static const std::vector<FamilyExporter> table{
-      {models::VideoPose3DOptions::kFamily, false, &emit_videopose3d},
-      {models::GraphAttentionOptions::kFamily, true, &emit_graph_attention},
-      {models::GcnAttentionOptions::kFamily, false, &emit_gcn_attention},
+      {models::VideoPose3DOptions::kFamily, &emit_videopose3d},
+      {models::GraphAttentionOptions::kFamily, &emit_graph_attention},
+      {models::GcnAttentionOptions::kFamily, &emit_gcn_attention},
   };
   return table;
 }

@@ -34,9 +34,9 @@ class ExportSource {
 // (window families: T = R).
 using Emitter = std::string (*)(OnnxGraph& g, const ExportSource& src, const std::string& x);
 
+// Families that models::evaluated_by_window are exported as [B, R, J, 2] -> [B, 1, J, 3].
 struct FamilyExporter {
   const char* family;
-  bool window;  // exported as [B, R, J, 2] -> [B, 1, J, 3]
   Emitter emit;
 };
 

@@ -56,6 +56,11 @@ LiftingModel make_model(const ModelConfig& cfg, Variant variant);
 // One line on what a family is, for `liftkit models` and errors.
 std::string family_summary(const std::string& family);
 
+// Whether the family's Dense variant runs one R-frame window per output frame (a
+// single-frame network slid over the sequence: graph_attention) rather than one network
+// over the whole sequence. Exports of such a family take [B, R, J, 2] windows.
+bool evaluated_by_window(const std::string& family);
+
 int64_t count_parameters(const torch::nn::Module& module);
 
 // "cpu", "cuda" or "cuda:N" (the --device option); CUDA only when this LibTorch build has a

@@ -14,22 +14,33 @@ namespace {
 struct Family {
   const char* name;
   const char* summary;
+  bool windowed;  // the Dense variant runs one R-frame window per output frame
   LiftingModel (*make)(const ModelConfig&, Variant);
   double (*training_flops_per_frame)(const ModelConfig&);
   double (*dense_flops_per_frame)(const ModelConfig&);
 };
 
+// The rows, checked once against the FamilyOptions alternatives by name and order.
+std::vector<Family> checked(std::vector<Family> table) {
+  const std::vector<std::string> names = model_families();
+  LIFTKIT_ASSERT(table.size() == names.size(), "every FamilyOptions alternative needs a row in the family table");
+  for (size_t i = 0; i < table.size(); ++i)
+    LIFTKIT_ASSERT(names[i] == table[i].name,
+                   fmt::format("family table row {} is '{}', the options alternative '{}'", i, table[i].name, names[i]));
+  return table;
+}
+
 const std::vector<Family>& family_table() {
-  static const std::vector<Family> table{
-      {VideoPose3DOptions::kFamily, "temporal dilated convolutions (Pavllo et al. 2019)",
+  static const std::vector<Family> table = checked({
+      {VideoPose3DOptions::kFamily, "temporal dilated convolutions (Pavllo et al. 2019)", false,
        &make_temporal_model, &temporal_training_flops_per_frame, &temporal_dense_flops_per_frame},
       {GraphAttentionOptions::kFamily,
-       "single-frame VideoPose3D with frame-field graph attention; evaluated window by window",
+       "single-frame VideoPose3D with frame-field graph attention; evaluated window by window", true,
        &make_graph_attention_model, &graph_attention_flops_per_frame, &graph_attention_flops_per_frame},
       {GcnAttentionOptions::kFamily,
-       "per-frame graph convolution over the joints + temporal convolution, dense like VideoPose3D",
+       "per-frame graph convolution over the joints + temporal convolution, dense like VideoPose3D", false,
        &make_gcn_attention_model, &gcn_training_flops_per_frame, &gcn_dense_flops_per_frame},
-  };
+  });
   return table;
 }
 
@@ -44,13 +55,13 @@ const Family& find_family(const std::string& name) {
 }  // namespace
 
 LiftingModel make_model(const ModelConfig& cfg, Variant variant) {
-  LIFTKIT_ASSERT(family_table().size() == model_families().size(),
-                 "every FamilyOptions alternative needs a row in the family table");
   if (auto problem = find_config_problem(cfg)) raise_config_problem(*problem);
   return find_family(cfg.family()).make(cfg, variant);
 }
 
 std::string family_summary(const std::string& family) { return find_family(family).summary; }
+
+bool evaluated_by_window(const std::string& family) { return find_family(family).windowed; }
 
 // Registered parameters only (weights, BN affine, biases); BN running statistics are
 // buffers and are not counted.

@@ -47,6 +47,24 @@ class ExitCodeAssertions:
                          f"stderr: {result.stderr}")
 
 
+def tiny_synth_data(liftkit, path):
+    """The small data several suites share: synthetic S1 and S9, 60 frames per action, written
+    to `path` by `liftkit` (the suite's runner: liftkit(*args) -> CompletedProcess)."""
+    r = liftkit("data", "synth", "--out", path, "--subjects", "S1,S9", "--frames", "60")
+    assert r.returncode == 0, r.stderr
+    return path
+
+
+def tiny_run(liftkit, data, out, config="videopose3d_27f"):
+    """A 16-channel model of `config` trained for one epoch on S1 of tiny_synth_data (S9
+    validates) into run directory `out`; returns the path of its last.pt."""
+    r = liftkit("train", "--config", config, "--data", data, "--out", out,
+                "--subjects-train", "S1", "--subjects-test", "S9", "--set", "train.epochs=1",
+                "--set", "model.channels=16", "--set", "train.batch_size=512")
+    assert r.returncode == 0, r.stderr
+    return os.path.join(out, "last.pt")
+
+
 def main_with_paths(case_class, doc, module, names=("LIFTKIT",)):
     """The `main` of a suite whose command line is the paths it tests (the liftkit binary,
     scripts): sets each module-level name in `names` to the absolute path given for it, runs

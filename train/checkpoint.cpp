@@ -26,7 +26,30 @@ constexpr int64_t kHistoryColumns = 7;
 
 using models::Checksum;  // models/checksum.h
 
-int64_t state_checksum(const TrainingState& s, const torch::Tensor& history) {
+// The run facts of a checkpoint written before they had keys: "# run: key = value" lines
+// appended to its saved config (unrecorded where a line is missing).
+RunFacts legacy_run_facts(const std::string& config_toml) {
+  auto note = [&](const std::string& key) {
+    const std::string prefix = "# run: " + key + " = ";
+    std::istringstream lines(config_toml);
+    for (std::string line; std::getline(lines, line);)
+      if (line.rfind(prefix, 0) == 0) return line.substr(prefix.size());
+    return std::string();
+  };
+  auto number = [](const std::string& text) -> int64_t {
+    if (text.empty() || text.size() > 9 || text.find_first_not_of("0123456789") != std::string::npos) return 0;
+    return std::stoll(text);
+  };
+  RunFacts f;
+  f.intra_op_threads = number(note("intra_op_threads"));
+  f.processes = number(note("processes"));
+  f.data_fingerprint = note("data_fingerprint");
+  return f;
+}
+
+// facts_as_keys: the run facts have keys of their own (not so in older checkpoints, whose
+// facts are lines of config_toml and covered with it).
+int64_t state_checksum(const TrainingState& s, const torch::Tensor& history, bool facts_as_keys) {
   Checksum c;
   c.add(s.epochs_done);
   c.add(s.lr);
@@ -39,6 +62,11 @@ int64_t state_checksum(const TrainingState& s, const torch::Tensor& history) {
     c.add(s.epoch_loss_sum_m);
     c.add(s.epoch_samples);
     c.add(s.torch_rng);
+  }
+  if (facts_as_keys) {
+    c.add(s.facts.intra_op_threads);
+    c.add(s.facts.processes);
+    c.add(s.facts.data_fingerprint);
   }
   return c.value();
 }
@@ -128,6 +156,11 @@ void write_checkpoint(const std::string& path, models::LiftingModel& model,
   meta.write("bn_momentum", c10::IValue(state.bn_momentum));
   meta.write("sampler_rng", c10::IValue(state.sampler_rng));
   meta.write("config_toml", c10::IValue(state.config_toml));
+  if (state.facts.recorded()) {
+    meta.write("intra_op_threads", c10::IValue(state.facts.intra_op_threads));
+    meta.write("processes", c10::IValue(state.facts.processes));
+    meta.write("data_fingerprint", c10::IValue(state.facts.data_fingerprint));
+  }
   const torch::Tensor history = history_tensor(state.history);
   meta.write("history", history);
   meta.write("steps_in_epoch", c10::IValue(state.steps_in_epoch));
@@ -137,7 +170,7 @@ void write_checkpoint(const std::string& path, models::LiftingModel& model,
     LIFTKIT_ASSERT(state.torch_rng.defined(), "a mid-epoch checkpoint needs torch's generator state");
     meta.write("torch_rng", state.torch_rng);
   }
-  meta.write("state_checksum", c10::IValue(state_checksum(state, history)));
+  meta.write("state_checksum", c10::IValue(state_checksum(state, history, state.facts.recorded())));
   meta.write("optimizer_checksum", c10::IValue(optimizer_checksum(optimizer)));
   archive.write("liftkit", meta);
 
@@ -191,12 +224,20 @@ TrainingState CheckpointReader::state() {
     return v;
   };
   TrainingState s;
+  c10::IValue threads;  // the run facts' first key: absent in older checkpoints
   try {
     s.epochs_done = read("epochs_done").toInt();
     s.lr = read("lr").toDouble();
     s.bn_momentum = read("bn_momentum").toDouble();
     s.sampler_rng = read("sampler_rng").toStringRef();
     s.config_toml = read("config_toml").toStringRef();
+    if (meta.try_read("intra_op_threads", threads)) {
+      s.facts.intra_op_threads = threads.toInt();
+      s.facts.processes = read("processes").toInt();
+      s.facts.data_fingerprint = read("data_fingerprint").toStringRef();
+    } else {
+      s.facts = legacy_run_facts(s.config_toml);
+    }
   } catch (const c10::Error& e) {
     throw Error(path_ + ": liftkit training state has the wrong type: " + e.what_without_backtrace());
   }
@@ -221,7 +262,7 @@ TrainingState CheckpointReader::state() {
       throw Error(path_ + ": liftkit/torch_rng (a uint8 tensor) is missing in a mid-epoch checkpoint");
   }
   c10::IValue stored;
-  if (meta.try_read("state_checksum", stored) && (!stored.isInt() || stored.toInt() != state_checksum(s, history)))
+  if (meta.try_read("state_checksum", stored) && (!stored.isInt() || stored.toInt() != state_checksum(s, history, !threads.isNone())))
     throw Error(path_ + ": the training state (liftkit/...: epoch, schedules, sampler state, saved config and "
                         "run facts, history) does not match the checksum written with it: the file is damaged");
   return s;

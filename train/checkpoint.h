@@ -24,12 +24,23 @@ struct EpochMetrics {
   double samples_per_s = 0;        // training samples (output frames) per second
 };
 
+// Facts about a run that are not config keys, recorded in every checkpoint and compared
+// when it resumes (train/resume.h). Checkpoints from before they had keys of their own
+// carried them as "# run: key = value" lines of the saved config; those read back too.
+struct RunFacts {
+  int64_t intra_op_threads = 0;  // LibTorch's intra-op threads of the run; 0: not recorded
+  int64_t processes = 0;         // data-parallel ranks; 0: not recorded (then 1)
+  std::string data_fingerprint;  // "synthetic", or the data file's size and first-MiB hash; "": not recorded
+  bool recorded() const { return intra_op_threads > 0; }
+};
+
 struct TrainingState {
   int64_t epochs_done = 0;          // completed epochs; the next one is epochs_done (0-based)
   double lr = 0;                    // of the next epoch
   double bn_momentum = 0;           // of the next epoch
   std::string sampler_rng;          // data::ChunkSampler::rng_state() after the last epoch
   std::string config_toml;          // the resolved config (train/config.h)
+  RunFacts facts;                   // of the process that wrote the checkpoint
   std::vector<EpochMetrics> history;  // one row per completed epoch
   // Set when SIGINT/SIGTERM stopped training inside epoch `epochs_done` (0-based): the
   // weights and Adam state are those after its first `steps_in_epoch` steps, and resuming

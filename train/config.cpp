@@ -7,7 +7,8 @@
 #include <fmt/ranges.h>
 
 #include <algorithm>
-#include <map>
+#include <type_traits>
+#include <variant>
 #include <sstream>
 
 #include "core/error.h"
@@ -119,17 +120,55 @@ class TableReader {
 
 const std::vector<std::string> kTables{"model", "data", "synth", "train"};
 
-void check_subjects(const TableReader& r, const char* key, const std::vector<std::string>& subjects,
-                    bool allow_empty) {
-  r.check(allow_empty || !subjects.empty(), key, "must name at least one subject");
+// Reads every field of one table's list, then checks each value in list order.
+template <class Visit, class T>
+void read_table(TableReader& r, Visit visit, T& fields) {
+  visit(fields, [&](const char* key, auto& value, const char*, auto) { r.read(key, value); });
+  r.finish();
+  visit(fields, [&](const char* key, const auto& value, const char*, auto check) {
+    const std::string problem = check(value);
+    if (!problem.empty()) r.fail(key, problem);
+  });
+}
+
+std::string subjects_problem(const std::vector<std::string>& subjects, bool allow_empty) {
+  if (!allow_empty && subjects.empty()) return "must name at least one subject";
   for (size_t i = 0; i < subjects.size(); ++i) {
-    r.check(!subjects[i].empty(), key, "has an empty subject name");
+    if (subjects[i].empty()) return "has an empty subject name";
     for (size_t j = 0; j < i; ++j)
-      r.check(subjects[i] != subjects[j], key, "lists '" + subjects[i] + "' twice");
+      if (subjects[i] == subjects[j]) return "lists '" + subjects[i] + "' twice";
   }
+  return "";
 }
 
 }  // namespace
+
+namespace checks {
+std::string any_string(const std::string&) { return ""; }
+std::string any_bool(const bool&) { return ""; }
+std::string subject_list(const std::vector<std::string>& v) { return subjects_problem(v, false); }
+std::string optional_subject_list(const std::vector<std::string>& v) { return subjects_problem(v, true); }
+std::string synth_subjects(const std::vector<std::string>& v) {
+  if (std::string problem = optional_subject_list(v); !problem.empty()) return problem;
+  const std::vector<std::string> known = data::h36m_subjects();
+  for (const std::string& subject : v)
+    if (std::find(known.begin(), known.end(), subject) == known.end())
+      return fmt::format("names '{}', which is not a Human3.6M subject (the synthetic subjects are {})",
+                         data::escaped(subject), fmt::join(known, ", "));
+  return "";
+}
+std::string action_prefixes(const std::vector<std::string>&) { return ""; }
+std::string at_least_one(const int& v) { return v >= 1 ? "" : "must be >= 1, got " + std::to_string(v); }
+std::string at_least_one_i64(const int64_t& v) { return v >= 1 ? "" : "must be >= 1, got " + std::to_string(v); }
+std::string unit_fraction(const double& v) { return v > 0.0 && v <= 1.0 ? "" : "must be in (0, 1]"; }
+std::string positive_float(const double& v) { return v > 0.0 ? "" : "must be > 0"; }
+std::string non_negative_float(const double& v) { return v >= 0.0 ? "" : "must be >= 0"; }
+std::string non_negative_i64(const int64_t& v) { return v >= 0 ? "" : "must be >= 0 (0 = never)"; }
+std::string any_seed(const uint64_t&) { return ""; }
+std::string precision_name(const std::string& v) {
+  return v == "fp32" || v == "bf16" ? "" : "must be \"fp32\" or \"bf16\", got \"" + data::escaped(v) + "\"";
+}
+}  // namespace checks
 
 RunConfig config_from_toml(const TomlDocument& doc) {
   for (const auto& t : doc.tables) {
@@ -161,66 +200,17 @@ RunConfig config_from_toml(const TomlDocument& doc) {
   if (auto problem = models::find_options_problem(m.options)) model.fail(problem->key.c_str(), problem->message);
 
   TableReader data(doc, "data");
-  DataConfig& d = cfg.data;
-  data.read("path", d.path);
-  data.read("subjects_train", d.subjects_train);
-  data.read("subjects_test", d.subjects_test);
-  data.read("actions", d.actions);
-  data.read("downsample", d.downsample);
-  data.read("subset", d.subset);
-  data.finish();
-  check_subjects(data, "subjects_train", d.subjects_train, false);
-  check_subjects(data, "subjects_test", d.subjects_test, false);
-  for (const auto& s : d.subjects_test)
-    data.check(std::find(d.subjects_train.begin(), d.subjects_train.end(), s) == d.subjects_train.end(),
-               "subjects_test", "shares '" + s + "' with data.subjects_train");
-  data.check(d.downsample >= 1, "downsample", "must be >= 1, got " + std::to_string(d.downsample));
-  data.check(d.subset > 0.0 && d.subset <= 1.0, "subset", "must be in (0, 1]");
+  read_table(data, [](auto& d, auto&& f) { visit_data_fields(d, f); }, cfg.data);
+  for (const auto& subject : cfg.data.subjects_test)
+    data.check(std::find(cfg.data.subjects_train.begin(), cfg.data.subjects_train.end(), subject) ==
+                   cfg.data.subjects_train.end(),
+               "subjects_test", "shares '" + subject + "' with data.subjects_train");
 
   TableReader synth(doc, "synth");
-  data::SynthOptions& s = d.synth;
-  synth.read("subjects", s.subjects);
-  synth.read("frames", s.frames);
-  synth.read("seed", s.seed);
-  synth.read("noise_px", s.noise_px);
-  synth.read("fps", s.fps);
-  synth.finish();
-  check_subjects(synth, "subjects", s.subjects, true);
-  const std::vector<std::string> known = data::h36m_subjects();
-  for (const std::string& subject : s.subjects)
-    synth.check(std::find(known.begin(), known.end(), subject) != known.end(), "subjects",
-                fmt::format("names '{}', which is not a Human3.6M subject (the synthetic subjects are {})",
-                            data::escaped(subject), fmt::join(known, ", ")));
-  synth.check(s.frames >= 1, "frames", "must be >= 1, got " + std::to_string(s.frames));
-  synth.check(s.noise_px >= 0.0, "noise_px", "must be >= 0");
-  synth.check(s.fps > 0.0, "fps", "must be > 0");
+  read_table(synth, [](auto& d, auto&& f) { visit_synth_fields(d, f); }, cfg.data.synth);
 
   TableReader train(doc, "train");
-  TrainConfig& t = cfg.train;
-  train.read("epochs", t.epochs);
-  train.read("batch_size", t.batch_size);
-  train.read("lr", t.lr);
-  train.read("lr_decay", t.lr_decay);
-  train.read("amsgrad", t.amsgrad);
-  train.read("bn_momentum_start", t.bn_momentum_start);
-  train.read("bn_momentum_end", t.bn_momentum_end);
-  train.read("augment_flip", t.augment_flip);
-  train.read("seed", t.seed);
-  train.read("checkpoint_every", t.checkpoint_every);
-  train.read("sync_bn", t.sync_bn);
-  train.read("precision", t.precision);
-  train.finish();
-  train.check(t.epochs >= 1, "epochs", "must be >= 1, got " + std::to_string(t.epochs));
-  train.check(t.batch_size >= 1, "batch_size", "must be >= 1, got " + std::to_string(t.batch_size));
-  train.check(t.lr > 0.0, "lr", "must be > 0");
-  train.check(t.lr_decay > 0.0 && t.lr_decay <= 1.0, "lr_decay", "must be in (0, 1]");
-  train.check(t.bn_momentum_start > 0.0 && t.bn_momentum_start <= 1.0, "bn_momentum_start",
-              "must be in (0, 1]");
-  train.check(t.bn_momentum_end > 0.0 && t.bn_momentum_end <= 1.0, "bn_momentum_end",
-              "must be in (0, 1]");
-  train.check(t.checkpoint_every >= 0, "checkpoint_every", "must be >= 0 (0 = never)");
-  train.check(t.precision == "fp32" || t.precision == "bf16", "precision",
-              "must be \"fp32\" or \"bf16\", got \"" + data::escaped(t.precision) + "\"");
+  read_table(train, [](auto& d, auto&& f) { visit_train_fields(d, f); }, cfg.train);
   return cfg;
 }
 
@@ -232,21 +222,46 @@ RunConfig load_config(const std::string& path, const std::vector<std::string>& o
 
 namespace {
 
-TomlValue strings(const std::vector<std::string>& items) {
-  std::vector<TomlValue> out;
-  for (const auto& s : items) out.push_back(TomlValue::of_string(s));
-  return TomlValue::of_array(std::move(out));
-}
-TomlValue integers(const std::vector<int64_t>& items) {
+TomlValue toml_of(const std::string& v) { return TomlValue::of_string(v); }
+TomlValue toml_of(const char* v) { return TomlValue::of_string(v); }  // not the bool overload
+TomlValue toml_of(bool v) { return TomlValue::of_boolean(v); }
+TomlValue toml_of(int v) { return TomlValue::of_integer(v); }
+TomlValue toml_of(int64_t v) { return TomlValue::of_integer(v); }
+TomlValue toml_of(uint64_t v) { return TomlValue::of_integer(static_cast<int64_t>(v)); }
+TomlValue toml_of(double v) { return TomlValue::of_float(v); }
+TomlValue toml_of(const std::vector<int64_t>& items) {
   std::vector<TomlValue> out;
   for (int64_t i : items) out.push_back(TomlValue::of_integer(i));
   return TomlValue::of_array(std::move(out));
 }
+TomlValue toml_of(const std::vector<std::string>& items) {
+  std::vector<TomlValue> out;
+  for (const auto& s : items) out.push_back(TomlValue::of_string(s));
+  return TomlValue::of_array(std::move(out));
+}
 
-TomlValue toml_of(bool v) { return TomlValue::of_boolean(v); }
-TomlValue toml_of(int64_t v) { return TomlValue::of_integer(v); }
-TomlValue toml_of(double v) { return TomlValue::of_float(v); }
-TomlValue toml_of(const std::vector<int64_t>& v) { return integers(v); }
+// The tables after [model], each with its field list, in config.toml's order.
+template <class Config, class G>
+void for_each_table(Config& c, G&& g) {
+  g("data", [](auto& d, auto&& f) { visit_data_fields(d, f); }, c.data);
+  g("synth", [](auto& d, auto&& f) { visit_synth_fields(d, f); }, c.data.synth);
+  g("train", [](auto& d, auto&& f) { visit_train_fields(d, f); }, c.train);
+}
+
+// f(key, a's value, b's value) for every field of one list, a and b of the same type.
+template <class Visit, class T, class F>
+void zip_fields(Visit visit, const T& a, const T& b, F&& f) {
+  size_t i = 0;
+  visit(a, [&](const char* key, const auto& va, const char*, auto) {
+    size_t j = 0;
+    visit(b, [&](const char*, const auto& vb, const char*, auto) {
+      if constexpr (std::is_same_v<decltype(va), decltype(vb)>)
+        if (i == j) f(key, va, vb);
+      ++j;
+    });
+    ++i;
+  });
+}
 
 }  // namespace
 
@@ -257,45 +272,51 @@ std::string config_to_toml(const RunConfig& c) {
     if (comment && *comment) os << "  # " << comment;
     os << "\n";
   };
-  auto i64 = [](int64_t v) { return TomlValue::of_integer(v); };
-  auto f64 = [](double v) { return TomlValue::of_float(v); };
-  auto boolean = [](bool v) { return TomlValue::of_boolean(v); };
-  auto str = [](const std::string& v) { return TomlValue::of_string(v); };
-
   os << "# Resolved liftkit run config: every key, defaults included.\n";
-  line("description", str(c.description), "");
+  line("description", toml_of(c.description), "");
   os << "\n[model]\n";
-  line("family", str(c.model.family()), "see `liftkit models`");
+  line("family", toml_of(c.model.family()), "see `liftkit models`");
   models::for_each_field(c.model.options, [&](const char* key, const auto& value, const char* comment, auto) {
     line(key, toml_of(value), comment);
   });
-  os << "\n[data]\n";
-  line("path", str(c.data.path), "\"\" = synthesize from [synth]");
-  line("subjects_train", strings(c.data.subjects_train), "");
-  line("subjects_test", strings(c.data.subjects_test), "");
-  line("actions", strings(c.data.actions), "prefixes; [] = all");
-  line("downsample", i64(c.data.downsample), "");
-  line("subset", f64(c.data.subset), "");
-  os << "\n[synth]\n";
-  line("subjects", strings(c.data.synth.subjects), "[] = all 7");
-  line("frames", i64(c.data.synth.frames), "per action");
-  line("seed", i64(static_cast<int64_t>(c.data.synth.seed)), "");
-  line("noise_px", f64(c.data.synth.noise_px), "");
-  line("fps", f64(c.data.synth.fps), "");
-  os << "\n[train]\n";
-  line("epochs", i64(c.train.epochs), "");
-  line("batch_size", i64(c.train.batch_size), "output frames per step");
-  line("lr", f64(c.train.lr), "");
-  line("lr_decay", f64(c.train.lr_decay), "per epoch");
-  line("amsgrad", boolean(c.train.amsgrad), "");
-  line("bn_momentum_start", f64(c.train.bn_momentum_start), "");
-  line("bn_momentum_end", f64(c.train.bn_momentum_end), "");
-  line("augment_flip", boolean(c.train.augment_flip), "");
-  line("seed", i64(static_cast<int64_t>(c.train.seed)), "");
-  line("checkpoint_every", i64(c.train.checkpoint_every), "0 = never");
-  line("sync_bn", boolean(c.train.sync_bn), "data-parallel runs: BatchNorm statistics over the global batch");
-  line("precision", str(c.train.precision), "fp32 or bf16 (matmuls and convolutions)");
+  for_each_table(c, [&](const char* table, auto visit, const auto& fields) {
+    os << "\n[" << table << "]\n";
+    visit(fields, [&](const char* key, const auto& value, const char* comment, auto) {
+      line(key, toml_of(value), comment);
+    });
+  });
   return os.str();
+}
+
+std::vector<ConfigDifference> config_differences(const RunConfig& a, const RunConfig& b) {
+  std::vector<ConfigDifference> out;
+  auto add = [&](const std::string& key, const auto& va, const auto& vb) {
+    if (!(va == vb)) out.push_back({key, format_toml_value(toml_of(va)), format_toml_value(toml_of(vb))});
+  };
+  add("description", a.description, b.description);
+  if (a.model.family() != b.model.family()) {
+    add("model.family", std::string(a.model.family()), std::string(b.model.family()));
+  } else {
+    std::visit(
+        [&](const auto& oa) {
+          using O = std::decay_t<decltype(oa)>;
+          const O& ob = std::get<O>(b.model.options);
+          zip_fields([](const auto& o, auto&& f) { O::visit_fields(o, f); }, oa, ob,
+                     [&](const char* key, const auto& va, const auto& vb) { add(std::string("model.") + key, va, vb); });
+        },
+        a.model.options);
+  }
+  for_each_table(a, [&](const char* table, auto visit, const auto& fa) {
+    // the same table of b: found by its place in for_each_table's list
+    for_each_table(b, [&](const char* other, auto, const auto& fb) {
+      if constexpr (std::is_same_v<decltype(fa), decltype(fb)>)
+        if (std::string(table) == other)
+          zip_fields(visit, fa, fb, [&](const char* key, const auto& va, const auto& vb) {
+            add(std::string(table) + "." + key, va, vb);
+          });
+    });
+  });
+  return out;
 }
 
 }  // namespace liftkit::train

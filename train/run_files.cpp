@@ -1,17 +1,11 @@
-// metrics.csv, loss.svg, summary lines and checkpoint copies (see run_files.h).
+// metrics.csv, loss.svg, summary lines and checkpoint names (see run_files.h).
 #include "train/run_files.h"
 
-#include <unistd.h>
-
-#include <cerrno>
 #include <cstdio>
-#include <cstring>
-#include <fstream>
 #include <sstream>
 
 #include "core/error.h"
 #include "core/atomic_file.h"
-#include "core/fault_injection.h"
 #include "train/plot_svg.h"
 
 namespace liftkit::train {
@@ -47,30 +41,6 @@ std::string epoch_summary(const EpochMetrics& m, int64_t epochs) {
                 width, static_cast<long long>(m.epoch), static_cast<long long>(epochs),
                 m.train_mpjpe_mm, m.val_mpjpe_mm, m.lr, m.bn_momentum, m.seconds, m.samples_per_s);
   return buf;
-}
-
-void publish_copy(const std::string& src, const std::string& dst) {
-  const std::string temp = core::temp_path_beside(dst);
-  ::unlink(temp.c_str());
-  core::fault_point(core::FaultOp::Link);
-  if (::link(src.c_str(), temp.c_str()) == 0) {
-    core::fault_point(core::FaultOp::Rename);
-    if (::rename(temp.c_str(), dst.c_str()) == 0) return;
-    const std::string why = std::strerror(errno);
-    ::unlink(temp.c_str());
-    throw Error(dst + ": cannot rename " + temp + " over it: " + why);
-  }
-  // No hard links here (e.g. some network file systems): copy the bytes.
-  std::ifstream in(src, std::ios::binary);
-  if (!in) throw Error(src + ": cannot open to copy to " + dst);
-  core::AtomicFile file(dst);
-  char buffer[1 << 16];
-  while (in) {
-    in.read(buffer, sizeof buffer);
-    if (in.gcount() > 0) file.write(buffer, static_cast<size_t>(in.gcount()));
-  }
-  if (in.bad()) throw Error(src + ": read error while copying to " + dst);
-  file.commit();
 }
 
 std::string epoch_checkpoint_name(int64_t epoch) {

@@ -1,5 +1,5 @@
 // The human-readable files of a run directory: metrics.csv, loss.svg, the per-epoch summary
-// line, and cheap copies of a checkpoint (best.pt, epoch_NNN.pt).
+// line, and the names of checkpoint copies (best.pt, epoch_NNN.pt; copied by core::publish_copy).
 #pragma once
 
 #include <string>
@@ -17,10 +17,6 @@ void write_run_files(const std::string& run_dir, const std::vector<EpochMetrics>
 
 // "epoch   3/60  train  41.20 mm  val  48.91 mm  lr 9.03e-04  bn 0.0858  12.4 s  1352 samples/s"
 std::string epoch_summary(const EpochMetrics& m, int64_t epochs);
-
-// Makes `dst` a copy of the finished file `src`, atomically: a hard link when the file
-// system allows (free; later renames over `src` do not affect it), else a byte copy.
-void publish_copy(const std::string& src, const std::string& dst);
 
 // "epoch_007.pt" for epoch 7.
 std::string epoch_checkpoint_name(int64_t epoch);

@@ -15,6 +15,7 @@
 
 #include "core/error.h"
 #include "core/paths.h"
+#include "core/utf8.h"
 
 namespace liftkit::train {
 
@@ -114,44 +115,12 @@ void check_nesting(std::string_view text, const Where& where) {
   }
 }
 
-// Offset of the first byte of `text` that does not begin (or continue) a well-formed UTF-8
-// sequence, or npos. TOML documents are UTF-8 (the spec's first rule). toml++ 3.3 refuses
-// stray bytes too, but its message quotes the line, bad bytes and all, so the error text
-// itself would not be UTF-8; checked here first, the message names the line and the byte.
-size_t first_invalid_utf8(std::string_view text) {
-  const auto byte = [&](size_t i) { return static_cast<unsigned char>(text[i]); };
-  for (size_t i = 0; i < text.size();) {
-    const unsigned char c = byte(i);
-    if (c < 0x80) {
-      ++i;
-      continue;
-    }
-    size_t length = 0;
-    unsigned char lo = 0x80, hi = 0xBF;  // allowed range of the second byte
-    if (c >= 0xC2 && c <= 0xDF) {
-      length = 2;
-    } else if (c >= 0xE0 && c <= 0xEF) {
-      length = 3;
-      if (c == 0xE0) lo = 0xA0;  // overlong
-      if (c == 0xED) hi = 0x9F;  // UTF-16 surrogates
-    } else if (c >= 0xF0 && c <= 0xF4) {
-      length = 4;
-      if (c == 0xF0) lo = 0x90;  // overlong
-      if (c == 0xF4) hi = 0x8F;  // above U+10FFFF
-    } else {
-      return i;  // a continuation byte, an overlong lead (C0, C1) or F5..FF
-    }
-    if (i + length > text.size()) return i;
-    if (byte(i + 1) < lo || byte(i + 1) > hi) return i;
-    for (size_t k = 2; k < length; ++k)
-      if ((byte(i + k) & 0xC0) != 0x80) return i;
-    i += length;
-  }
-  return std::string_view::npos;
-}
 
 void check_utf8(std::string_view text, const Where& where) {
-  const size_t bad = first_invalid_utf8(text);
+  // TOML documents are UTF-8 (the spec's first rule). toml++ 3.3 refuses stray bytes too,
+  // but its message quotes the line, bad bytes and all, so the error text itself would not
+  // be UTF-8; checked here first, the message names the line and the byte.
+  const size_t bad = core::first_invalid_utf8(text);
   if (bad == std::string_view::npos) return;
   const size_t newline = bad == 0 ? std::string_view::npos : text.rfind('\n', bad - 1);
   const size_t line_begin = newline == std::string_view::npos ? 0 : newline + 1;

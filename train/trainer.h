@@ -59,9 +59,13 @@ struct TrainResult {
 // - "<name>.tmp-<pid>" files of processes that are no longer running are removed;
 // - a resume first repairs what a kill after writing last.pt can leave behind: best.pt
 //   (when last.pt's epoch is the best), epoch_NNN.pt, metrics.csv and loss.svg;
-// - last.pt's saved config records the intra-op thread count and the data file's
-//   fingerprint ("# run: ..." comment lines); a resume with another thread count warns that
-//   the results will not be bit-identical, other changes are refused (see allow_changes).
+// - last.pt records the run facts (TrainingState::facts: intra-op threads, processes, the
+//   data file's fingerprint); a resume with another thread or process count warns that the
+//   results will not be bit-identical, other changes are refused (see allow_changes).
+//
+// The rooms of this job: train/run_dir.h (lock, fresh-run check, repair), train/resume.h
+// (what a resume must agree on), train/data_parallel.h (the step context of a rank),
+// train/stop_signals.h, and the epoch loop in trainer.cpp.
 //
 // SIGINT / SIGTERM while training (handlers installed for the call, the previous ones
 // restored after it; a second signal kills at once): training stops after the current Adam

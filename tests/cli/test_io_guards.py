@@ -18,7 +18,8 @@ import sys
 import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths, run_side_by_side  # noqa: E402
+from suite_runner import (ClassTempDir, ExitCodeAssertions, main_with_paths, run_side_by_side,  # noqa: E402
+                          tiny_run, tiny_synth_data)
 
 LIFTKIT = None
 
@@ -36,15 +37,8 @@ class IoGuards(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         super().setUpClass()  # cls.tmp
-        cls.data = cls.path("synth.h5")
-        r = liftkit("data", "synth", "--out", cls.data, "--subjects", "S1,S9", "--frames", "60")
-        assert r.returncode == 0, r.stderr
-        run = cls.path("run")
-        r = liftkit("train", "--config", "videopose3d_27f", "--data", cls.data, "--out", run,
-                    "--subjects-train", "S1", "--subjects-test", "S9", "--set", "train.epochs=1",
-                    "--set", "model.channels=16", "--set", "train.batch_size=512")
-        assert r.returncode == 0, r.stderr
-        cls.checkpoint = os.path.join(run, "last.pt")
+        cls.data = tiny_synth_data(liftkit, cls.path("synth.h5"))
+        cls.checkpoint = tiny_run(liftkit, cls.data, cls.path("run"))
         cls.bvh = cls.path("walk.bvh")
         r = liftkit("bvh", "--positions", cls.data, "--subject", "S1", "--action", "Walking 1", "--out", cls.bvh)
         assert r.returncode == 0, r.stderr

@@ -2,6 +2,8 @@
 add_executable(liftkit_data_tests
   test_main.cpp
   format_test.cpp
+  format_validation_test.cpp
+  format_io_test.cpp
   camera_test.cpp
   synth_test.cpp
   sampler_test.cpp

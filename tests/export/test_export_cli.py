@@ -20,7 +20,7 @@ import onnx
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, ".."))
 sys.path.insert(0, HERE)
-from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths, tiny_run, tiny_synth_data  # noqa: E402
 import triton_schema  # noqa: E402
 
 LIFTKIT = None
@@ -38,18 +38,10 @@ class ExportCli(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         super().setUpClass()  # cls.tmp
-        cls.data = cls.path("synth.h5")
-        r = liftkit("data", "synth", "--out", cls.data, "--subjects", "S1,S9", "--frames", "60")
-        assert r.returncode == 0, r.stderr
+        cls.data = tiny_synth_data(liftkit, cls.path("synth.h5"))
         cls.checkpoints = {}
         for family, config in FAMILIES.items():
-            out = cls.path(f"run-{family}")
-            r = liftkit("train", "--config", config, "--data", cls.data, "--out", out,
-                        "--subjects-train", "S1", "--subjects-test", "S9",
-                        "--set", "train.epochs=1", "--set", "model.channels=16",
-                        "--set", "train.batch_size=512")
-            assert r.returncode == 0, f"training {family} failed:\n{r.stderr}"
-            cls.checkpoints[family] = os.path.join(out, "last.pt")
+            cls.checkpoints[family] = tiny_run(liftkit, cls.data, cls.path(f"run-{family}"), config)
 
     def fresh_dir(self, name):
         d = self.path(name)

@@ -1,29 +1,29 @@
-// The BVH reader (export/bvh.h parse_bvh). Accepted motions must run forward kinematics
+// The BVH reader (motion/bvh.h parse_bvh). Accepted motions must run forward kinematics
 // (first and last frame), format (format_bvh) and read back with the same structure.
-#include "export/bvh.h"
+#include "motion/bvh.h"
 #include "tests/fuzz/fuzz_util.h"
 
 using namespace liftkit;
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string text = fuzz::text_of(data, size);
-  exporting::BvhMotion motion;
-  if (!fuzz::accepts([&] { motion = exporting::parse_bvh(text, "fuzz.bvh"); })) return 0;
+  motion::BvhMotion motion;
+  if (!fuzz::accepts([&] { motion = motion::parse_bvh(text, "fuzz.bvh"); })) return 0;
   fuzz::check(static_cast<int64_t>(motion.values.size()) == motion.frames * motion.channel_count(),
               "values.size() != frames x channels");
   if (motion.frames > 0) {
-    exporting::pose_at(motion, 0);
-    exporting::pose_at(motion, motion.frames - 1);
+    motion::pose_at(motion, 0);
+    motion::pose_at(motion, motion.frames - 1);
   }
   std::string written;
   try {
-    written = exporting::format_bvh(motion);
+    written = motion::format_bvh(motion);
   } catch (const Error& e) {
     fuzz::check(false, "format_bvh refuses a motion parse_bvh accepted", e.what());
   }
-  exporting::BvhMotion back;
+  motion::BvhMotion back;
   try {
-    back = exporting::parse_bvh(written, "written.bvh");
+    back = motion::parse_bvh(written, "written.bvh");
   } catch (const Error& e) {
     fuzz::check(false, "parse_bvh refuses format_bvh's text", e.what());
   }

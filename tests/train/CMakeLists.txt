@@ -11,3 +11,6 @@ add_test(NAME train COMMAND liftkit_train_tests --gtest_filter=-EveryFamily/Fami
 # Every family trains to a stated accuracy (about a minute): its own entry, so ctest -j runs
 # it beside the rest of the suite.
 add_test(NAME train_learning COMMAND liftkit_train_tests --gtest_filter=EveryFamily/FamilyLearning.*)
+add_test(NAME videopose3d_import
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_videopose3d_checkpoint.py
+                 ${PROJECT_SOURCE_DIR}/train/videopose3d_checkpoint.py $<TARGET_FILE:liftkit>)

@@ -151,7 +151,7 @@ TEST(Checkpoint, ErrorsNameTheFile) {
 TEST(Checkpoint, PublishedCopiesSurviveReplacingTheSource) {
   TempDir dir("publish");
   core::write_text_atomically(dir.file("last.pt"), "epoch 1");
-  publish_copy(dir.file("last.pt"), dir.file("best.pt"));
+  core::publish_copy(dir.file("last.pt"), dir.file("best.pt"));
   core::write_text_atomically(dir.file("last.pt"), "epoch 2");
   std::ifstream best(dir.file("best.pt"));
   std::string text((std::istreambuf_iterator<char>(best)), std::istreambuf_iterator<char>());
@@ -262,9 +262,9 @@ TEST(Checkpoint, DamagedModelConfigNamesTheFile) {
   }
 }
 
-// Issue 9: the optimizer state and the run facts ("# run:" lines of the saved config: thread
-// count, data fingerprint) are covered by checksums too: a flipped byte in Adam's moments or
-// in the thread count is damage, not a resume from a silently different state.
+// Issue 9: the optimizer state and the run facts (thread count, processes, data
+// fingerprint) are covered by checksums too: a flipped byte in Adam's moments or in the
+// data fingerprint is damage, not a resume from a silently different state.
 TEST(Checkpoint, FlippedByteInOptimizerStateOrRunFactsIsReportedAsDamage) {
   TempDir dir("damaged_state");
   torch::manual_seed(1);
@@ -272,7 +272,7 @@ TEST(Checkpoint, FlippedByteInOptimizerStateOrRunFactsIsReportedAsDamage) {
   torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(1e-3).amsgrad(true));
   step_once(model, optimizer, 3);
   TrainingState state = sample_state(1);
-  state.config_toml += "# run: intra_op_threads = 1\n# run: data_fingerprint = synthetic\n";
+  state.facts = {1, 1, "4096 bytes, first MiB fnv1a64 0123456789abcdef"};
   const std::string path = dir.file("last.pt");
   write_checkpoint(path, model, optimizer, state);
   const std::string bytes = read_bytes(path);
@@ -286,8 +286,8 @@ TEST(Checkpoint, FlippedByteInOptimizerStateOrRunFactsIsReportedAsDamage) {
   const torch::Tensor moment = adam.exp_avg().contiguous();
   const size_t moment_at = bytes.find(std::string(static_cast<const char*>(moment.data_ptr()), 64));
   ASSERT_NE(moment_at, std::string::npos);
-  const size_t threads_at = bytes.find("intra_op_threads = 1");
-  ASSERT_NE(threads_at, std::string::npos);
+  const size_t facts_at = bytes.find("first MiB fnv1a64 0123456789abcdef");
+  ASSERT_NE(facts_at, std::string::npos);
 
   {  // undamaged: everything loads
     CheckpointReader reader(path);
@@ -310,7 +310,7 @@ TEST(Checkpoint, FlippedByteInOptimizerStateOrRunFactsIsReportedAsDamage) {
     EXPECT_NE(msg.find("the file is damaged"), std::string::npos) << msg;
   }
   damaged = bytes;
-  damaged[threads_at + 19] = '7';
+  damaged[facts_at + 18] = '7';  // the fingerprint's first hex digit
   write_edited(path, damaged);
   {
     CheckpointReader reader(path);
@@ -318,6 +318,34 @@ TEST(Checkpoint, FlippedByteInOptimizerStateOrRunFactsIsReportedAsDamage) {
     EXPECT_EQ(msg.rfind(path + ": the training state (liftkit/...", 0), 0u) << msg;
     EXPECT_NE(msg.find("the file is damaged"), std::string::npos) << msg;
   }
+}
+
+// The run facts round-trip as fields; a checkpoint from before they had keys carried them
+// as "# run:" lines of its saved config, which still read (and its checksum still holds).
+TEST(Checkpoint, RunFactsAreFieldsAndOldConfigLinesStillRead) {
+  TempDir dir("facts");
+  auto model = models::make_model(tiny_model(), models::Variant::Training);
+  torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(1e-3));
+  TrainingState state = sample_state(1);
+  state.facts = {3, 2, "synthetic"};
+  write_checkpoint(dir.file("new.pt"), model, optimizer, state);
+  const TrainingState back = CheckpointReader(dir.file("new.pt")).state();
+  EXPECT_EQ(back.facts.intra_op_threads, 3);
+  EXPECT_EQ(back.facts.processes, 2);
+  EXPECT_EQ(back.facts.data_fingerprint, "synthetic");
+  EXPECT_EQ(back.config_toml, state.config_toml);
+
+  TrainingState old = sample_state(1);  // facts unrecorded: no keys written
+  old.config_toml += "# run: intra_op_threads = 4\n# run: data_fingerprint = synthetic\n# run: processes = 2\n";
+  write_checkpoint(dir.file("old.pt"), model, optimizer, old);
+  const TrainingState legacy = CheckpointReader(dir.file("old.pt")).state();
+  EXPECT_EQ(legacy.facts.intra_op_threads, 4);
+  EXPECT_EQ(legacy.facts.processes, 2);
+  EXPECT_EQ(legacy.facts.data_fingerprint, "synthetic");
+
+  TrainingState none = sample_state(1);  // neither: unrecorded, and a resume compares nothing
+  write_checkpoint(dir.file("none.pt"), model, optimizer, none);
+  EXPECT_FALSE(CheckpointReader(dir.file("none.pt")).state().facts.recorded());
 }
 
 // A mid-epoch checkpoint (SIGINT/SIGTERM) keeps the step, the partial loss and torch's

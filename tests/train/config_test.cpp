@@ -194,6 +194,38 @@ TEST(Config, ResolvedTomlRoundTrips) {
 
 // [model] holds exactly its family's keys (models/options.h): the valid-key list is the
 // family's, and every key can be set from a file or with --set.
+// The typed comparison behind resume's refusals: every differing key, in config.toml's
+// order, with values as TOML writes them; another family is one difference, not a field list.
+TEST(Config, DifferencesNameEveryChangedKeyInOrder) {
+  RunConfig a, b;
+  EXPECT_TRUE(config_differences(a, b).empty());
+  b.description = "other";
+  b.model.get<models::VideoPose3DOptions>().channels = 64;
+  b.data.downsample = 2;
+  b.data.subjects_test = {"S11"};
+  b.data.synth.noise_px = 1.5;
+  b.train.lr = 0.01;
+  b.train.precision = "bf16";
+  std::vector<std::string> keys, values;
+  for (const ConfigDifference& d : config_differences(a, b)) {
+    keys.push_back(d.key);
+    values.push_back(d.before + " -> " + d.after);
+  }
+  EXPECT_EQ(keys, (std::vector<std::string>{"description", "model.channels", "data.subjects_test", "data.downsample",
+                                            "synth.noise_px", "train.lr", "train.precision"}));
+  EXPECT_EQ(values[1], "1024 -> 64");
+  EXPECT_EQ(values[2], "[\"S9\", \"S11\"] -> [\"S11\"]");
+  EXPECT_EQ(values[3], "1 -> 2");
+  EXPECT_EQ(values[6], "\"fp32\" -> \"bf16\"");
+
+  RunConfig c;
+  c.model.options = models::default_options("gcn_attention");
+  const auto family = config_differences(a, c);
+  ASSERT_EQ(family.size(), 1u);
+  EXPECT_EQ(family[0].key, "model.family");
+  EXPECT_EQ(family[0].before + " -> " + family[0].after, "\"videopose3d\" -> \"gcn_attention\"");
+}
+
 TEST(Config, ModelKeysAreTheFamilysOwn) {
   const std::string wrong = config_error("[model]\nfamily = \"gcn_attention\"\nfilter_widths = [3, 3]\n");
   EXPECT_NE(wrong.find("run.toml:3: unknown key 'filter_widths' in [model]; valid keys: family, channels, "

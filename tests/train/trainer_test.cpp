@@ -304,8 +304,11 @@ TEST(Trainer, ResumeRefusesChangedInputsAndWarnsOnThreads) {
   first.stop_after_epochs = 1;
   std::ostringstream log;
   train(cfg, ds, "tiny", first, log);
-  EXPECT_NE(CheckpointReader(dir.file("last.pt")).state().config_toml.find("# run: intra_op_threads = "),
-            std::string::npos);
+  const TrainingState saved = CheckpointReader(dir.file("last.pt")).state();
+  EXPECT_EQ(saved.facts.intra_op_threads, torch::get_num_threads());
+  EXPECT_EQ(saved.facts.processes, 1);
+  EXPECT_EQ(saved.facts.data_fingerprint, "synthetic");
+  EXPECT_EQ(saved.config_toml.find("# run:"), std::string::npos) << "the facts are fields, not config lines";
   TrainOptions again = quiet(dir.str());
   again.resume = true;
   again.stop_after_epochs = 1;

@@ -1,4 +1,4 @@
-#include "export/motion_files.h"
+#include "motion/motion_files.h"
 
 #include <fmt/format.h>
 
@@ -10,7 +10,7 @@
 #include "data/predictions.h"
 #include "data/sampler.h"
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 namespace {
 
 // `wanted` among `names`, or the only name when `wanted` is empty.
@@ -89,4 +89,4 @@ PositionsSource load_positions(const std::string& path, const std::string& subje
   return out;
 }
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion

@@ -1,7 +1,7 @@
 // 17 Human3.6M joint positions -> a 20-joint BVH animation (see bvh_solve.h and docs/bvh.md):
 // a rotation per joint from the positions (best fits at the Hip and the Thorax), relative to the
 // parent, as Z-X-Y Euler angles unwrapped over time; OFFSETs from median bone lengths.
-#include "export/bvh_solve.h"
+#include "motion/bvh_solve.h"
 
 #include <fmt/format.h>
 
@@ -12,26 +12,22 @@
 #include <cmath>
 #include <optional>
 
+#include "core/numbers.h"
 #include "core/error.h"
+#include "data/h36m.h"
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 namespace {
 
 using Eigen::Matrix3d;
 using Eigen::Quaterniond;
 using Eigen::Vector3d;
 
-// Human3.6M joints and their parents.
-// clang-format off
-enum H36m : int {
-  kHip, kRHip, kRKnee, kRFoot, kLHip, kLKnee, kLFoot, kSpine, kThorax, kNose, kHead,
-  kLShoulder, kLElbow, kLWrist, kRShoulder, kRElbow, kRWrist, kH36mJoints
-};
-constexpr std::array<int, kH36mJoints> kH36mParent = {-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15};
+// Human3.6M joints (kHip ... kRWrist) and their parents: data/h36m.h.
+using namespace data::h36m;
+constexpr int kH36mJoints = kJointCount;
 constexpr int kNone = -1;
-// clang-format on
 
-constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 constexpr double kMinSin = 1e-3;     // below this sine (about 0.06 deg) two directions count as parallel
 constexpr double kMinBone_m = 1e-6;  // shorter bones have no direction: coincident joints
 constexpr double kChestShare = 0.5;  // Chest sits halfway from Spine to Thorax
@@ -80,8 +76,8 @@ const std::array<JointSpec, 20> kJoints = {{
     {"LeftAnkle", 5, kLFoot, 1, kDown, Rule::Parent, {}, false, kFootEnd},
     {"Spine", 0, kSpine, 1, kUp, Rule::Spine, {kRHip, kLHip, kRShoulder, kLShoulder}, false, kZero},
     {"Chest", 7, kThorax, kChestShare, kUp, Rule::Parent, {}, false, kZero},
-    {"Thorax", 8, kThorax, 1 - kChestShare, kUp, Rule::Girdle, {kThorax, kNose, kRShoulder, kLShoulder}, false, kZero},
-    {"Neck", 9, kNose, 1, kUp, Rule::Hinge, {kHead, kNose, kThorax}, true, kZero},
+    {"Thorax", 8, kThorax, 1 - kChestShare, kUp, Rule::Girdle, {kThorax, kNeck, kRShoulder, kLShoulder}, false, kZero},
+    {"Neck", 9, kNeck, 1, kUp, Rule::Hinge, {kHead, kNeck, kThorax}, true, kZero},
     {"Head", 10, kHead, 1, kUp, Rule::Parent, {}, false, kHeadEnd},
     {"LeftShoulder", 9, kLShoulder, 1, kLeft, Rule::Hinge, {kLWrist, kLElbow, kLShoulder}, false, kZero},
     {"LeftUpArm", 12, kLElbow, kUpArmShare, kLeft, Rule::Parent, {}, false, kZero},
@@ -118,7 +114,7 @@ const std::vector<std::vector<int>>& children() {
   return table;
 }
 
-Vector3d bone_vector(const Pose& p, int bone) { return p[bone] - p[kH36mParent[bone]]; }
+Vector3d bone_vector(const Pose& p, int bone) { return p[bone] - p[kParents[bone]]; }
 Vector3d unit_or_zero(const Vector3d& v) { return v.norm() < kMinBone_m ? Vector3d::Zero() : v.normalized(); }
 double angle_deg(const Vector3d& a, const Vector3d& b) { return std::atan2(a.cross(b).norm(), a.dot(b)) * kRadToDeg; }
 
@@ -511,4 +507,4 @@ const std::vector<std::string>& bvh_joint_names() {
   return names;
 }
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion

@@ -1,11 +1,11 @@
 // `liftkit view`: one self-contained HTML page (data, code and styles inside it, nothing
 // fetched) that plays a BVH file's skeleton: play/pause, frame slider, speed, orbit camera,
-// "#frame=N" to open paused at frame N. The page is export/viewer/viewer.html. Torch-free.
+// "#frame=N" to open paused at frame N. The page is motion/viewer/viewer.html. Torch-free.
 #pragma once
 
 #include <string>
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 
 // The page for `bvh_text`, labelled `file_name` (e.g. "walk.bvh"): the template with
 // __LIFTKIT_NAME__ replaced by the HTML-escaped name (& < > " ') and __LIFTKIT_BVH__ by the
@@ -19,4 +19,4 @@ std::string viewer_html(const std::string& bvh_text, const std::string& file_nam
 // atomically. Throws liftkit::Error naming the path.
 void write_viewer(const std::string& bvh_path, const std::string& html_path);
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion

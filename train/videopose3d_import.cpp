@@ -1,4 +1,4 @@
-#include "export/videopose3d_import.h"
+#include "train/videopose3d_import.h"
 
 #include <fmt/format.h>
 
@@ -12,13 +12,13 @@
 #include "core/paths.h"
 #include "data/h36m.h"
 #include "data/videopose3d_weights.h"
-#include "export/ort_runner.h"
-#include "export/videopose3d_checkpoint_script.h"  // generated: kVideoPose3DCheckpointScript
+#include "core/process.h"
+#include "train/videopose3d_checkpoint_script.h"  // generated: kVideoPose3DCheckpointScript
 #include "models/model.h"
 #include "train/checkpoint.h"
 #include "train/config.h"
 
-namespace liftkit::exporting {
+namespace liftkit::train {
 namespace {
 
 namespace fs = std::filesystem;
@@ -96,4 +96,4 @@ models::ModelConfig import_videopose3d(const std::string& bin_path, const std::s
   return cfg;
 }
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::train

@@ -1,6 +1,6 @@
 // BVH reading and writing (see bvh.h): an iterative parser that reports "SOURCE:LINE: expected
 // X, found Y" for every malformed input, a locale-independent writer, and forward kinematics.
-#include "export/bvh.h"
+#include "motion/bvh.h"
 
 #include <fmt/format.h>
 
@@ -19,17 +19,17 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "core/numbers.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/paths.h"
 #include "data/text.h"
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 namespace {
 
 constexpr std::array<std::string_view, 6> kChannelNames = {"Xposition", "Yposition", "Zposition",
                                                            "Xrotation", "Yrotation", "Zrotation"};
-constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
 constexpr int64_t kInt64Max = std::numeric_limits<int64_t>::max();
 
 bool is_space(char c) { return c == ' ' || (c >= '\t' && c <= '\r'); }  // \t \n \v \f \r
@@ -440,4 +440,4 @@ BvhPose pose_at(const BvhMotion& motion, int64_t frame) {
   return pose;
 }
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion

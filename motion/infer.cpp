@@ -1,4 +1,4 @@
-#include "export/infer.h"
+#include "motion/infer.h"
 
 #include <fmt/format.h>
 
@@ -14,11 +14,11 @@
 #include "data/predictions.h"
 #include "eval/evaluate.h"
 #include "eval/predict.h"
-#include "export/viewer.h"
+#include "motion/viewer.h"
 #include "models/model.h"
 #include "models/precision.h"
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 namespace {
 
 struct VideoKeypoints {
@@ -152,4 +152,4 @@ InferReport infer(const InferOptions& o, std::ostream& log) {
   return report;
 }
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion

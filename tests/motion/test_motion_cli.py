@@ -26,7 +26,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, ".."))
-from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # noqa: E402
+from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths, tiny_run, tiny_synth_data  # noqa: E402
 
 LIFTKIT = None
 BVH_JOINTS = ["Hip", "RightHip", "RightKnee", "RightAnkle", "LeftHip", "LeftKnee", "LeftAnkle", "Spine", "Chest",
@@ -53,15 +53,8 @@ class MotionCli(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         super().setUpClass()  # cls.tmp
-        cls.data = cls.path("synth.h5")
-        r = liftkit("data", "synth", "--out", cls.data, "--subjects", "S1,S9", "--frames", "60")
-        assert r.returncode == 0, r.stderr
-        run = cls.path("run")
-        r = liftkit("train", "--config", "videopose3d_27f", "--data", cls.data, "--out", run,
-                    "--subjects-train", "S1", "--subjects-test", "S9", "--set", "train.epochs=1",
-                    "--set", "model.channels=16", "--set", "train.batch_size=512")
-        assert r.returncode == 0, r.stderr
-        cls.checkpoint = os.path.join(run, "last.pt")
+        cls.data = tiny_synth_data(liftkit, cls.path("synth.h5"))
+        cls.checkpoint = tiny_run(liftkit, cls.data, cls.path("run"))
         with h5py.File(cls.data, "r") as f:
             actions = f["subjects/S9/actions"]
             cls.action = sorted(actions.keys())[0]

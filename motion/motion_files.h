@@ -6,9 +6,9 @@
 #include <string>
 
 #include "data/array.h"
-#include "export/bvh_solve.h"
+#include "motion/bvh_solve.h"
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 
 struct PositionsSource {
   data::FloatArray positions;  // [T, 17, 3] metres
@@ -23,4 +23,4 @@ struct PositionsSource {
 PositionsSource load_positions(const std::string& path, const std::string& subject, const std::string& action,
                                const std::string& camera);
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion

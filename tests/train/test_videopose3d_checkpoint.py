@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""export/videopose3d_checkpoint.py and `liftkit import videopose3d`, on checkpoints in
+"""train/videopose3d_checkpoint.py and `liftkit import videopose3d`, on checkpoints in
 VideoPose3D's run.py layout written here by an independent model (vp3d_reference.py).
 
 Usage: test_videopose3d_checkpoint.py SCRIPT [LIFTKIT]

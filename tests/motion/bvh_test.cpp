@@ -1,7 +1,7 @@
 // BVH tests: forward kinematics against explicitly multiplied rotations (known answers), the
 // writer's exact text, write -> read round trips of random hierarchies, CRLF/tab/wrapping
 // variants, a CMU-style 31-joint file, and every malformed input refused at the right line.
-#include "export/bvh.h"
+#include "motion/bvh.h"
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -20,17 +20,18 @@
 #include <string>
 #include <vector>
 
+#include "core/numbers.h"
 #include "core/error.h"
 #include "tests/common/test_support.h"
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 namespace {
 
 namespace fs = std::filesystem;
 using C = BvhChannel;
 using Eigen::Vector3d;
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kDeg = kDegToRad;
 
 Eigen::Matrix3d rot(double degrees, const Vector3d& axis) {
   return Eigen::AngleAxisd(degrees * kDeg, axis).toRotationMatrix();
@@ -704,4 +705,4 @@ TEST(BvhReader, EveryTruncationFailsCleanly) {
 }
 
 }  // namespace
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion

@@ -1,6 +1,6 @@
 """VideoPose3D's dense temporal model in plain PyTorch, and checkpoints in run.py's layout.
 
-The test oracle for `liftkit import videopose3d` (tests/export/test_videopose3d_checkpoint.py):
+The test oracle for `liftkit import videopose3d` (tests/train/test_videopose3d_checkpoint.py):
 written from the paper (Pavllo et al., CVPR 2019, Fig. 2) and VideoPose3D's state-dict names,
 kept independent of liftkit's C++ model. A block i >= 0 of the dense model is
 

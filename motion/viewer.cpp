@@ -1,5 +1,5 @@
 // The BVH viewer page: the embedded template filled with one file's name and text (viewer.h).
-#include "export/viewer.h"
+#include "motion/viewer.h"
 
 #include <cerrno>
 #include <cstring>
@@ -11,10 +11,10 @@
 #include "core/error.h"
 #include "core/paths.h"
 #include "core/markup.h"
-#include "export/bvh.h"
-#include "export/viewer_template.h"  // generated from export/viewer/viewer.html: kViewerTemplate
+#include "motion/bvh.h"
+#include "motion/viewer_template.h"  // generated from motion/viewer/viewer.html: kViewerTemplate
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 namespace {
 
 constexpr const char* kNamePlaceholder = "__LIFTKIT_NAME__";
@@ -60,7 +60,7 @@ std::string fill(const std::string& tmpl, const std::string& name, const std::st
     }
   }
   out.append(tmpl, pos, std::string::npos);
-  LIFTKIT_ASSERT(names >= 1 && bvhs == 1, "export/viewer/viewer.html lost a placeholder");
+  LIFTKIT_ASSERT(names >= 1 && bvhs == 1, "motion/viewer/viewer.html lost a placeholder");
   return out;
 }
 
@@ -89,4 +89,4 @@ void write_viewer(const std::string& bvh_path, const std::string& html_path) {
   core::write_text_atomically(html_path, viewer_html(text, name));
 }
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion

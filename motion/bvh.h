@@ -20,7 +20,7 @@
 #include <string_view>
 #include <vector>
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 
 enum class BvhChannel { Xposition, Yposition, Zposition, Xrotation, Yrotation, Zrotation };
 // "Xposition" ... "Zrotation", as written in CHANNELS lines.
@@ -78,4 +78,4 @@ BvhMotion read_bvh(const std::string& path);
 // as for values.size() != frames x channel_count()). End Sites are not included.
 BvhPose pose_at(const BvhMotion& motion, int64_t frame);
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion

@@ -10,9 +10,9 @@
 #include <vector>
 
 #include "data/array.h"
-#include "export/bvh.h"
+#include "motion/bvh.h"
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 
 // The axes of the input positions.
 enum class PositionFrame {
@@ -52,4 +52,4 @@ Eigen::Matrix3d bvh_axis_map(PositionFrame frame);
 // The names of the 20 BVH joints, in file order.
 const std::vector<std::string>& bvh_joint_names();
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion

@@ -8,9 +8,9 @@
 #include <ostream>
 #include <string>
 
-#include "export/bvh_solve.h"
+#include "motion/bvh_solve.h"
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 
 struct InferOptions {
   std::string checkpoint, keypoints, out;  // out: the .bvh to write
@@ -40,4 +40,4 @@ struct InferReport {
 // liftkit::Error for bad files; nothing half-written is left behind.
 InferReport infer(const InferOptions& options, std::ostream& log);
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion

@@ -1,7 +1,7 @@
 // `liftkit import videopose3d`: a checkpoint written by VideoPose3D's run.py (a torch.save
 // dict whose 'model_pos' is the TemporalModel state dict; legacy or zip serialisation) to a
 // liftkit checkpoint that eval, export and infer use like any other. Debian's python3-torch
-// reads the pickle (export/videopose3d_checkpoint.py, embedded in the binary); C++ checks
+// reads the pickle (train/videopose3d_checkpoint.py, embedded in the binary); C++ checks
 // the tensors against the architecture their shapes imply and writes the checkpoint.
 #pragma once
 
@@ -9,7 +9,7 @@
 
 #include "models/options.h"
 
-namespace liftkit::exporting {
+namespace liftkit::train {
 
 // Returns the imported model's config (videopose3d, widths/channels/joints from the
 // shapes, `causal` as given: the weights do not record it, Human3.6M's 17-joint layout).
@@ -17,4 +17,4 @@ namespace liftkit::exporting {
 // `out_path` atomically.
 models::ModelConfig import_videopose3d(const std::string& bin_path, const std::string& out_path, bool causal);
 
-}  // namespace liftkit::exporting
+}  // namespace liftkit::train

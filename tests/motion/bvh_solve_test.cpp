@@ -21,12 +21,13 @@
 #include <utility>
 #include <vector>
 
+#include "core/numbers.h"
 #include "core/error.h"
-#include "export/bvh.h"
-#include "export/bvh_solve.h"
+#include "motion/bvh.h"
+#include "motion/bvh_solve.h"
 #include "tests/common/test_support.h"
 
-namespace liftkit::exporting {
+namespace liftkit::motion {
 namespace {
 
 using Eigen::AngleAxisd;
@@ -34,7 +35,6 @@ using Eigen::Matrix3d;
 using Eigen::Vector3d;
 
 constexpr int kJ = 17;
-constexpr double kPi = 3.14159265358979323846;
 const std::array<int, kJ> kParent = {-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15};
 // The BVH joint at each Human3.6M joint (docs/bvh.md).
 const std::array<int, kJ> kBvhOf = {0, 1, 2, 3, 4, 5, 6, 7, 9, 10, 11, 12, 14, 15, 16, 18, 19};
@@ -634,4 +634,4 @@ TEST(BvhSolve, WriteParseRoundTrip) {
 }
 
 }  // namespace
-}  // namespace liftkit::exporting
+}  // namespace liftkit::motion
