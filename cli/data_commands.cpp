@@ -19,6 +19,7 @@
 #include "data/bench_data.h"
 #include "data/dataset.h"
 #include "core/error.h"
+#include "core/paths.h"
 #include "data/h36m.h"
 #include "data/reports.h"
 #include "data/synth.h"
@@ -27,16 +28,6 @@ namespace liftkit::cli {
 namespace {
 
 namespace fs = std::filesystem;
-
-// write_dataset cleans up after itself, but a missing directory deserves a plain message.
-void require_output_directory(const std::string& path) {
-  const fs::path parent = fs::path(path).parent_path();
-  if (parent.empty()) return;  // the current directory
-  std::error_code ec;
-  if (!fs::is_directory(parent, ec))
-    throw Error(fmt::format("{}: cannot write: directory {} does not exist", path,
-                            parent.string()));
-}
 
 // "1.2 MB": decimal megabytes, as file managers show them.
 std::string file_size_string(const std::string& path) {
@@ -131,7 +122,9 @@ void register_data_commands(CLI::App& root, CLI::App& bench, std::vector<Command
         ->check(number_above(0, /*strict=*/true))
         ->capture_default_str();
     out.push_back({app, [opt] {
-                     require_output_directory(opt->out);
+                     // write_dataset cleans up after itself, but a missing directory deserves a plain message.
+                     if (const auto dir = core::missing_parent_directory(opt->out))
+                       throw Error(fmt::format("{}: cannot write: directory {} does not exist", opt->out, *dir));
                      const data::Dataset dataset = data::synthesize(opt->synth);
                      data::write_dataset(dataset, opt->out);
                      std::cout << fmt::format("wrote {}: {}, {} fps, {}\n", opt->out,

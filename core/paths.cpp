@@ -37,6 +37,13 @@ void require_regular_file(const std::string& path, const std::string& expected) 
     throw Error(path + ": is " + describe_file_type(st) + ", not a regular file; expected " + expected);
 }
 
+std::optional<std::string> missing_parent_directory(const std::string& path) {
+  const fs::path parent = fs::path(path).parent_path();
+  std::error_code ec;
+  if (parent.empty() || fs::is_directory(parent, ec)) return std::nullopt;
+  return parent.string();
+}
+
 namespace {
 
 struct Identity {

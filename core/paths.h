@@ -5,6 +5,7 @@
 #pragma once
 
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -19,6 +20,11 @@ std::string describe_file_type(const std::filesystem::file_status& st);
 // followed). Every reader checks this before opening: a FIFO with no writer blocks an open
 // forever, and a device may never end.
 void require_regular_file(const std::string& path, const std::string& expected);
+
+// The directory an output file `path` would go into, when it is not an existing directory
+// (for a refusal naming it before any work is done); nullopt when it exists or when `path`
+// has no directory part (the current directory).
+std::optional<std::string> missing_parent_directory(const std::string& path);
 
 enum class PathRole {
   InputFile,   // read: must be an existing regular file

@@ -7,7 +7,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <filesystem>
 #include <functional>
 #include <memory>
 #include <sstream>
@@ -18,6 +17,7 @@
 #include "core/atomic_file.h"
 #include "core/bench_stats.h"
 #include "core/error.h"
+#include "core/paths.h"
 #include "data/sampler.h"
 #include "eval/evaluate.h"
 #include "eval/predict.h"
@@ -68,12 +68,8 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
         "bench eval: expected frames >= 1, repeats >= 1, window_frames >= 1 and "
         "long_frames >= 0, got {}, {}, {}, {}",
         options.frames, options.repeats, options.window_frames, options.long_frames));
-  if (!options.profile.empty()) {  // refused before the runs, not after
-    const std::filesystem::path dir = std::filesystem::path(options.profile).parent_path();
-    if (!dir.empty() && !std::filesystem::is_directory(dir))
-      throw UsageError("bench eval: --profile " + options.profile + ": the directory " + dir.string() +
-                       " does not exist");
-  }
+  if (const auto dir = core::missing_parent_directory(options.profile))  // refused before the runs
+    throw UsageError("bench eval: --profile " + options.profile + ": the directory " + *dir + " does not exist");
 
   torch::manual_seed(options.seed);
   auto model = models::make_model(cfg, models::Variant::Dense);

@@ -266,16 +266,10 @@ std::optional<torch::ScalarType> kernel_type(const std::vector<torch::Tensor>& o
 torch::Tensor kernel_operand(const torch::Tensor& t, const torch::Tensor& x, torch::ScalarType type) {
   return t.defined() ? t.to(type).contiguous() : torch::empty({0}, x.options().dtype(type));
 }
-}  // namespace
 
-torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x) {
-  check_mix_args("mix_nodes", m, x, {}, {});
-  return mix_nodes_scaled(m, x, {}, {});  // the same kernel, no scale and no self term
-}
-
-torch::Tensor mix_nodes_scaled(const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
-                               const torch::Tensor& self_weight) {
-  check_mix_args("mix_nodes_scaled", m, x, node_scale, self_weight);
+// mix_nodes_scaled on checked arguments: the kernel, or the same arithmetic in ATen ops.
+torch::Tensor mix_checked(const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
+                          const torch::Tensor& self_weight) {
   if (const auto type = kernel_type({m, x, node_scale, self_weight})) {
     auto as = [&](const torch::Tensor& t) { return kernel_operand(t, x, *type); };
     return MixNodesScaledFn::apply(as(m), as(x), as(node_scale), as(self_weight));
@@ -283,6 +277,18 @@ torch::Tensor mix_nodes_scaled(const torch::Tensor& m, const torch::Tensor& x, c
   // CUDA and other type mixes: the same arithmetic in ATen ops (batched matmul).
   torch::Tensor out = torch::matmul(m, node_scale.defined() ? x * node_scale : x);
   return self_weight.defined() ? out + x * self_weight : out;
+}
+}  // namespace
+
+torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x) {
+  check_mix_args("mix_nodes", m, x, {}, {});
+  return mix_checked(m, x, {}, {});  // the same kernel, no scale and no self term
+}
+
+torch::Tensor mix_nodes_scaled(const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
+                               const torch::Tensor& self_weight) {
+  check_mix_args("mix_nodes_scaled", m, x, node_scale, self_weight);
+  return mix_checked(m, x, node_scale, self_weight);
 }
 
 torch::Tensor mix_nodes_scaled_affine_relu(const torch::Tensor& m, const torch::Tensor& x,
@@ -304,7 +310,7 @@ torch::Tensor mix_nodes_scaled_affine_relu(const torch::Tensor& m, const torch::
     auto as = [&](const torch::Tensor& t) { return kernel_operand(t, x, *type); };
     return run_scaled_forward(as(m), as(x), as(node_scale), as(self_weight), as(scale), as(shift));
   }
-  return torch::relu(mix_nodes_scaled(m, x, node_scale, self_weight) * scale + shift);
+  return torch::relu(mix_checked(m, x, node_scale, self_weight) * scale + shift);
 }
 
 }  // namespace liftkit::models

@@ -7,7 +7,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <filesystem>
 #include <memory>
 #include <sstream>
 #include <vector>
@@ -17,6 +16,7 @@
 #include "core/atomic_file.h"
 #include "core/bench_stats.h"
 #include "core/error.h"
+#include "core/paths.h"
 #include "data/sampler.h"
 #include "models/precision.h"
 #include "train/step.h"
@@ -58,12 +58,8 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
                              std::ostream& out) {
   if (options.batches < 1) throw UsageError("bench train: --batches must be >= 1");
   if (options.warmup < 0) throw UsageError("bench train: --warmup must be >= 0");
-  if (!options.profile.empty()) {  // refused before the steps run, not after
-    const std::filesystem::path dir = std::filesystem::path(options.profile).parent_path();
-    if (!dir.empty() && !std::filesystem::is_directory(dir))
-      throw UsageError("bench train: --profile " + options.profile + ": the directory " + dir.string() +
-                       " does not exist");
-  }
+  if (const auto dir = core::missing_parent_directory(options.profile))  // refused before the steps run
+    throw UsageError("bench train: --profile " + options.profile + ": the directory " + *dir + " does not exist");
   const torch::Device device = options.device;
   const data::SequenceSet set = data::prepare_sequences(dataset, split_options(config, false), source);
   const models::Precision precision = models::parse_precision(config.train.precision);

@@ -144,8 +144,6 @@ std::string subjects_problem(const std::vector<std::string>& subjects, bool allo
 }  // namespace
 
 namespace checks {
-std::string any_string(const std::string&) { return ""; }
-std::string any_bool(const bool&) { return ""; }
 std::string subject_list(const std::vector<std::string>& v) { return subjects_problem(v, false); }
 std::string optional_subject_list(const std::vector<std::string>& v) { return subjects_problem(v, true); }
 std::string synth_subjects(const std::vector<std::string>& v) {
@@ -157,14 +155,11 @@ std::string synth_subjects(const std::vector<std::string>& v) {
                          data::escaped(subject), fmt::join(known, ", "));
   return "";
 }
-std::string action_prefixes(const std::vector<std::string>&) { return ""; }
 std::string at_least_one(const int& v) { return v >= 1 ? "" : "must be >= 1, got " + std::to_string(v); }
-std::string at_least_one_i64(const int64_t& v) { return v >= 1 ? "" : "must be >= 1, got " + std::to_string(v); }
 std::string unit_fraction(const double& v) { return v > 0.0 && v <= 1.0 ? "" : "must be in (0, 1]"; }
 std::string positive_float(const double& v) { return v > 0.0 ? "" : "must be > 0"; }
 std::string non_negative_float(const double& v) { return v >= 0.0 ? "" : "must be >= 0"; }
 std::string non_negative_i64(const int64_t& v) { return v >= 0 ? "" : "must be >= 0 (0 = never)"; }
-std::string any_seed(const uint64_t&) { return ""; }
 std::string precision_name(const std::string& v) {
   return v == "fp32" || v == "bf16" ? "" : "must be \"fp32\" or \"bf16\", got \"" + data::escaped(v) + "\"";
 }

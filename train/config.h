@@ -57,28 +57,28 @@ struct RunConfig {
 // across fields (subjects_test against subjects_train) run after the table is read.
 // Field types: std::string, bool, int, int64_t, uint64_t, double, std::vector<std::string>.
 namespace checks {
-std::string any_string(const std::string& v);
-std::string any_bool(const bool& v);
+// No check of its own (the TOML type is checked by the reader).
+template <class T>
+std::string anything(const T&) {
+  return "";
+}
 std::string subject_list(const std::vector<std::string>& v);           // >= 1, none empty, no repeats
 std::string optional_subject_list(const std::vector<std::string>& v);  // the same, or empty
 std::string synth_subjects(const std::vector<std::string>& v);         // optional, each a Human3.6M subject
-std::string action_prefixes(const std::vector<std::string>& v);        // anything
-std::string at_least_one(const int& v);
-std::string at_least_one_i64(const int64_t& v);
+std::string at_least_one(const int& v);  // the int64 fields: models::checks::positive
 std::string unit_fraction(const double& v);           // in (0, 1]
 std::string positive_float(const double& v);          // > 0
 std::string non_negative_float(const double& v);      // >= 0
 std::string non_negative_i64(const int64_t& v);       // >= 0 (0 = never)
-std::string any_seed(const uint64_t& v);
 std::string precision_name(const std::string& v);     // "fp32" or "bf16"
 }  // namespace checks
 
 template <class Self, class F>
 void visit_data_fields(Self& d, F&& f) {  // [data]
-  f("path", d.path, "\"\" = synthesize from [synth]", &checks::any_string);
+  f("path", d.path, "\"\" = synthesize from [synth]", &checks::anything<std::string>);
   f("subjects_train", d.subjects_train, "", &checks::subject_list);
   f("subjects_test", d.subjects_test, "", &checks::subject_list);
-  f("actions", d.actions, "prefixes; [] = all", &checks::action_prefixes);
+  f("actions", d.actions, "prefixes; [] = all", &checks::anything<std::vector<std::string>>);
   f("downsample", d.downsample, "", &checks::at_least_one);
   f("subset", d.subset, "", &checks::unit_fraction);
 }
@@ -86,25 +86,25 @@ void visit_data_fields(Self& d, F&& f) {  // [data]
 template <class Self, class F>
 void visit_synth_fields(Self& s, F&& f) {  // [synth]: data::SynthOptions
   f("subjects", s.subjects, "[] = all 7", &checks::synth_subjects);
-  f("frames", s.frames, "per action", &checks::at_least_one_i64);
-  f("seed", s.seed, "", &checks::any_seed);
+  f("frames", s.frames, "per action", &models::checks::positive);
+  f("seed", s.seed, "", &checks::anything<uint64_t>);
   f("noise_px", s.noise_px, "", &checks::non_negative_float);
   f("fps", s.fps, "", &checks::positive_float);
 }
 
 template <class Self, class F>
 void visit_train_fields(Self& t, F&& f) {  // [train]
-  f("epochs", t.epochs, "", &checks::at_least_one_i64);
-  f("batch_size", t.batch_size, "output frames per step", &checks::at_least_one_i64);
+  f("epochs", t.epochs, "", &models::checks::positive);
+  f("batch_size", t.batch_size, "output frames per step", &models::checks::positive);
   f("lr", t.lr, "", &checks::positive_float);
   f("lr_decay", t.lr_decay, "per epoch", &checks::unit_fraction);
-  f("amsgrad", t.amsgrad, "", &checks::any_bool);
+  f("amsgrad", t.amsgrad, "", &checks::anything<bool>);
   f("bn_momentum_start", t.bn_momentum_start, "", &checks::unit_fraction);
   f("bn_momentum_end", t.bn_momentum_end, "", &checks::unit_fraction);
-  f("augment_flip", t.augment_flip, "", &checks::any_bool);
-  f("seed", t.seed, "", &checks::any_seed);
+  f("augment_flip", t.augment_flip, "", &checks::anything<bool>);
+  f("seed", t.seed, "", &checks::anything<uint64_t>);
   f("checkpoint_every", t.checkpoint_every, "0 = never", &checks::non_negative_i64);
-  f("sync_bn", t.sync_bn, "data-parallel runs: BatchNorm statistics over the global batch", &checks::any_bool);
+  f("sync_bn", t.sync_bn, "data-parallel runs: BatchNorm statistics over the global batch", &checks::anything<bool>);
   f("precision", t.precision, "fp32 or bf16 (matmuls and convolutions)", &checks::precision_name);
 }
 

@@ -238,11 +238,7 @@ uint64_t rank_seed(uint64_t seed, int rank) {
 // What the epoch loop reads besides the objects it trains.
 struct EpochLoop {
   const TrainConfig& tc;
-  const TrainOptions& options;
-  const std::string& dir;
-  const std::string& last_path;
-  int rank;
-  bool writer;  // rank 0: writes last.pt, best.pt, epoch_NNN.pt and the run files
+  const TrainOptions& options;  // its run_dir, device and process group
   const data::SequenceSet& test_set;
 };
 
@@ -255,11 +251,11 @@ TrainResult run_epochs(const EpochLoop& job, models::LiftingModel& model, models
                        StepContext& parallel, std::ostream& out) {
   const TrainConfig& tc = job.tc;
   const TrainOptions& options = job.options;
-  const std::string& dir = job.dir;
-  const std::string& last_path = job.last_path;
+  const std::string& dir = options.run_dir;
+  const std::string last_path = dir + "/last.pt";
   const data::SequenceSet& test_set = job.test_set;
-  const bool writer = job.writer;
-  const int rank = job.rank;
+  const int rank = parallel.rank();
+  const bool writer = rank == 0;  // rank 0 alone writes last.pt, best.pt, epoch_NNN.pt and the run files
   const torch::Device device = options.device;
   ProcessGroup* const group = options.group;
   double best_val = std::numeric_limits<double>::infinity();
@@ -460,7 +456,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
                        state.epochs_done, tc.epochs);
   out.flush();
 
-  const EpochLoop job{config.train, options, dir, last_path, rank, writer, test_set};
+  const EpochLoop job{config.train, options, test_set};
   return run_epochs(job, model, dense, optimizer, sampler, state, parallel, out);
 }
 
