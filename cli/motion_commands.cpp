@@ -10,6 +10,7 @@
 #include "cli/commands.h"
 #include "motion/bvh.h"
 #include "motion/bvh_solve.h"
+#include "motion/ground.h"
 #include "motion/infer.h"
 #include "motion/motion_files.h"
 #include "motion/viewer.h"
@@ -28,6 +29,15 @@ void add_motion_options(CLI::App* app, double& smooth, int64_t& interp, std::str
   app->add_option("--units", units, "BVH units")->capture_default_str()->check(CLI::IsMember({"cm", "m"}));
 }
 
+// --ground on|off: level a motion with a trajectory on the floor its feet touch (motion/ground.h).
+void add_ground_option(CLI::App* app, bool& ground) {
+  app->add_option_function<std::string>(
+         "--ground", [&ground](const std::string& v) { ground = v == "on"; },
+         "With a trajectory: on (default) levels the motion on the plane its feet touch, so a walk crosses a level "
+         "floor whatever the camera's tilt; off keeps the camera's frame")
+      ->check(CLI::IsMember({"on", "off"}));
+}
+
 }  // namespace
 
 void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<Command>& out) {
@@ -35,6 +45,7 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
   struct BvhArgs {
     std::string positions, subject, action, camera, out;
     motion::BvhSolveOptions options;
+    bool ground = true;
   };
   auto ba = std::make_shared<BvhArgs>();
   CLI::App* bvh = root.add_subcommand("bvh", "3D joint positions (liftkit-pose or predictions file) to a BVH animation");
@@ -47,8 +58,14 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
   bvh->add_option("--camera", ba->camera, "Camera of a predictions file (default: the only one)");
   output_file(bvh->add_option("--out", ba->out, "BVH file to write")->required());
   add_motion_options(bvh, ba->options.smooth, ba->options.interp, ba->options.units);
+  add_ground_option(bvh, ba->ground);
   out.push_back({bvh, [ba] {
-                   const auto src = motion::load_positions(ba->positions, ba->subject, ba->action, ba->camera);
+                   auto src = motion::load_positions(ba->positions, ba->subject, ba->action, ba->camera);
+                   if (src.has_trajectory) {
+                     std::cout << motion::describe_ground(
+                         ba->ground ? motion::level_on_ground(src.positions) : motion::GroundReport{}, ba->ground)
+                               << "\n";
+                   }
                    motion::BvhSolveOptions options = ba->options;
                    options.fps = src.fps;
                    motion::BvhSolveReport report;
@@ -88,6 +105,7 @@ void register_motion_commands(CLI::App& root, CLI::App& /*bench*/, std::vector<C
       ->capture_default_str();
   infer->add_flag("--no-tta", [ia](int64_t) { ia->tta = false; }, "Disable test-time flip augmentation");
   add_motion_options(infer, ia->smooth, ia->interp, ia->units);
+  add_ground_option(infer, ia->ground);
   out.push_back({infer, [ia] { motion::infer(*ia, std::cout); }});
 
   // ---- liftkit view ----

@@ -29,10 +29,10 @@ namespace liftkit::cli {
 namespace {
 
 
-// --subjects-train, --subjects-test, --actions, --downsample, --subset: shorthands for the
+// --subjects-train, --subjects-test, --subjects-unlabeled, --actions, --downsample, --subset: shorthands for the
 // matching data.* --set overrides, so the split can be chosen without editing a config.
 struct SplitShorthands {
-  std::vector<std::string> subjects_train, subjects_test, actions;
+  std::vector<std::string> subjects_train, subjects_test, subjects_unlabeled, actions;
   int downsample = 0;   // 0: not given
   double subset = 0.0;  // 0: not given
 
@@ -40,6 +40,9 @@ struct SplitShorthands {
     app->add_option("--subjects-train", subjects_train, "Training subjects, e.g. S1,S5,S6,S7,S8")
         ->delimiter(',');
     app->add_option("--subjects-test", subjects_test, "Validation subjects, e.g. S9,S11")->delimiter(',');
+    app->add_option("--subjects-unlabeled", subjects_unlabeled,
+                    "Subjects whose 2D alone is trained on (semi-supervised, with a trajectory model), e.g. S5,S6,S7,S8")
+        ->delimiter(',');
     app->add_option("--actions", actions, "Action-name prefixes to keep, e.g. Walk,Sit")->delimiter(',');
     app->add_option("--downsample", downsample, "Keep every k-th frame (1 = all)")
         ->check(CLI::Validator(
@@ -86,6 +89,7 @@ struct SplitShorthands {
     };
     if (!subjects_train.empty()) sets.push_back("data.subjects_train=" + list(subjects_train));
     if (!subjects_test.empty()) sets.push_back("data.subjects_test=" + list(subjects_test));
+    if (!subjects_unlabeled.empty()) sets.push_back("data.subjects_unlabeled=" + list(subjects_unlabeled));
     if (!actions.empty()) sets.push_back("data.actions=" + list(actions));
     if (downsample > 0) sets.push_back("data.downsample=" + std::to_string(downsample));
     if (subset > 0) sets.push_back(fmt::format("data.subset={}", subset));

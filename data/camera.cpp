@@ -55,6 +55,16 @@ void camera_to_world(const Camera& cam, const float* camera, float* world, size_
   }
 }
 
+std::array<float, 9> normalized_intrinsics(const Camera& cam) {
+  LIFTKIT_ASSERT(cam.res_w > 0 && cam.res_h > 0, "camera " + cam.id + " has no image size");
+  const float w = static_cast<float>(cam.res_w);
+  float c[2] = {cam.center[0], cam.center[1]};
+  normalize_screen_coordinates(c, 1, cam.res_w, cam.res_h);
+  return {cam.focal_length[0] / w * 2.0f, cam.focal_length[1] / w * 2.0f, c[0], c[1],
+          cam.radial_distortion[0], cam.radial_distortion[1], cam.radial_distortion[2],
+          cam.tangential_distortion[0], cam.tangential_distortion[1]};
+}
+
 void project_to_pixels(const Camera& cam, const float* camera, float* pixels, size_t n) {
   const double k1 = cam.radial_distortion[0], k2 = cam.radial_distortion[1],
                k3 = cam.radial_distortion[2];

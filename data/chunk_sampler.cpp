@@ -152,7 +152,7 @@ bool ChunkSampler::next(Batch& batch) {
   const int64_t L = options_.chunk_length, W = L + 2 * options_.pad;
   const int64_t global = std::min(options_.batch_size, remaining);
   const int64_t first = global * rank_ / world_, B = global * (rank_ + 1) / world_ - first;
-  const bool with_3d = set_.has_3d();
+  const bool with_3d = set_.has_3d() && options_.with_3d;
   batch.size = B;
   batch.global_size = global;
   batch.input_frames = W;
@@ -160,6 +160,9 @@ bool ChunkSampler::next(Batch& batch) {
   batch.num_joints = J;
   batch.inputs.resize(static_cast<size_t>(B * W * J * 2));  // shrinking keeps the capacity
   batch.targets.resize(with_3d ? static_cast<size_t>(B * L * J * 3) : 0);
+  const bool with_roots = with_3d && !set_.root_3d.empty();
+  batch.roots.resize(with_roots ? static_cast<size_t>(B * L * 3) : 0);
+  batch.cameras.resize(static_cast<size_t>(B * 9));
 
   const std::vector<int> mirror = mirror_permutation(J, set_.joints_left, set_.joints_right);
   for (int64_t b = 0; b < B; ++b) {
@@ -169,12 +172,92 @@ bool ChunkSampler::next(Batch& batch) {
     // Input window of output frames [s, s + L): [s - pad - shift, s + L + pad - shift).
     fill_window(batch.inputs.data() + b * W * J * 2, set_.inputs_2d.data() + seq.offset * J * 2,
                 seq.frames, chunk.start - options_.pad - options_.causal_shift, W, J, 2, flip);
-    if (with_3d)
+    if (with_3d) {
       fill_window(batch.targets.data() + b * L * J * 3, set_.targets_3d.data() + seq.offset * J * 3,
                   seq.frames, chunk.start, L, J, 3, flip);
+    }
+    if (with_roots) {
+      float* root = batch.roots.data() + b * L * 3;
+      fill_window(root, set_.root_3d.data() + seq.offset * 3, seq.frames, chunk.start, L, 1, 3, nullptr);
+      if (flip != nullptr)
+        for (int64_t t = 0; t < L; ++t) root[t * 3] = -root[t * 3];
+    }
+    float* camera = batch.cameras.data() + b * 9;
+    std::copy(seq.intrinsics.begin(), seq.intrinsics.end(), camera);
+    if (flip != nullptr) {  // x -> -x: the principal point's x and p1 change sign
+      camera[2] = -camera[2];
+      camera[7] = -camera[7];
+    }
   }
   cursor_ += global;
   return true;
+}
+
+bool ChunkSampler::skip() {
+  LIFTKIT_ASSERT(order_.size() == chunks_.size(), "ChunkSampler::skip() before start_epoch()");
+  const int64_t remaining = num_chunks() - cursor_;
+  if (remaining <= 0) return false;
+  cursor_ += std::min(options_.batch_size, remaining);
+  return true;
+}
+
+EndlessChunkStream::EndlessChunkStream(const SequenceSet& set, const ChunkOptions& options)
+    : sampler_(set, options) {}
+
+void EndlessChunkStream::start_pass() {
+  pass_rng_ = sampler_.rng_state();
+  sampler_.start_epoch();
+  drawn_ = 0;
+  started_ = true;
+}
+
+void EndlessChunkStream::next(Batch& batch) {
+  LIFTKIT_ASSERT(sampler_.num_chunks() > 0, "an endless stream over no chunks");
+  if (!started_) start_pass();
+  if (!sampler_.next(batch)) {
+    start_pass();
+    sampler_.next(batch);
+  }
+  ++drawn_;
+}
+
+void EndlessChunkStream::skip() {
+  LIFTKIT_ASSERT(sampler_.num_chunks() > 0, "an endless stream over no chunks");
+  if (!started_) start_pass();
+  if (!sampler_.skip()) {
+    start_pass();
+    sampler_.skip();
+  }
+  ++drawn_;
+}
+
+std::string EndlessChunkStream::state() const {
+  if (!started_) return "fresh\n" + sampler_.rng_state();
+  return "pass " + std::to_string(drawn_) + "\n" + pass_rng_;
+}
+
+void EndlessChunkStream::set_state(const std::string& state) {
+  const size_t newline = state.find('\n');
+  const std::string head = state.substr(0, newline);
+  const auto bad = [&] {
+    return Error("unlabelled sampler: invalid state (expected \"fresh\" or \"pass N\" and an RNG state, as "
+                 "written by state())");
+  };
+  if (newline == std::string::npos) throw bad();
+  sampler_.set_rng_state(state.substr(newline + 1));
+  if (head == "fresh") {
+    started_ = false;
+    drawn_ = 0;
+    return;
+  }
+  if (head.rfind("pass ", 0) != 0 || head.size() > 24 ||
+      head.find_first_not_of("0123456789", 5) != std::string::npos || head.size() == 5)
+    throw bad();
+  const int64_t drawn = std::stoll(head.substr(5));
+  start_pass();
+  for (int64_t i = 0; i < drawn; ++i)
+    if (!sampler_.skip()) throw bad();
+  drawn_ = drawn;
 }
 
 void ChunkSampler::set_shard(int rank, int world) {

@@ -36,6 +36,18 @@ void check_record(const PredictionRecord& r, int64_t J, const h5::Where& at) {
     h5::fail(at, "predictions_3d has shape " + shape_string(r.predictions_3d.shape) +
                      " but targets_3d has " + shape_string(r.targets_3d.shape) +
                      "; expected the same shape");
+  const int64_t T = r.predictions_3d.rank() == 4 ? r.predictions_3d.dim(1) : 0;
+  for (const auto& [name, a] :
+       {std::pair{"root_3d", &r.root_3d}, std::pair{"target_root_3d", &r.target_root_3d}}) {
+    if (a->empty()) continue;
+    const h5::Where here = at.child(name);
+    if (a->numel() != static_cast<int64_t>(a->values.size()) || a->rank() != 4 || a->dim(0) != C ||
+        a->dim(1) != T || a->dim(2) != 1 || a->dim(3) != 3)
+      h5::fail(here, "expected shape [C=" + std::to_string(C) + ", T=" + std::to_string(T) + ", 1, 3], found " +
+                         shape_string(a->shape));
+  }
+  if (!r.target_root_3d.empty() && r.root_3d.empty())
+    h5::fail(at.child("target_root_3d"), "is present without root_3d; expected both or neither");
 }
 
 }  // namespace
@@ -82,6 +94,9 @@ void write_predictions(const std::string& path, const Skeleton& skeleton, double
                               r.predictions_3d.dim(1), at);
       if (!r.targets_3d.empty())
         h5::write_float_dataset(g.get(), "targets_3d", r.targets_3d, 1, r.targets_3d.dim(1), at);
+      if (!r.root_3d.empty()) h5::write_float_dataset(g.get(), "root_3d", r.root_3d, 1, r.root_3d.dim(1), at);
+      if (!r.target_root_3d.empty())
+        h5::write_float_dataset(g.get(), "target_root_3d", r.target_root_3d, 1, r.target_root_3d.dim(1), at);
     }
   });
 }
@@ -130,9 +145,14 @@ Predictions read_predictions(const std::string& path) {
       r.cameras = h5::read_strings(g.get(), "cameras", at);
       r.predictions_3d = h5::read_float_dataset(g.get(), "predictions_3d", at);
       if (h5::has_link(g.get(), "targets_3d")) r.targets_3d = h5::read_float_dataset(g.get(), "targets_3d", at);
+      if (h5::has_link(g.get(), "root_3d")) r.root_3d = h5::read_float_dataset(g.get(), "root_3d", at);
+      if (h5::has_link(g.get(), "target_root_3d"))
+        r.target_root_3d = h5::read_float_dataset(g.get(), "target_root_3d", at);
       check_record(r, out.skeleton.num_joints(), at);
       for (float v : r.predictions_3d.values)
         if (!std::isfinite(v)) h5::fail(at.child("predictions_3d"), "holds NaN or infinity; expected finite metres");
+      for (float v : r.root_3d.values)
+        if (!std::isfinite(v)) h5::fail(at.child("root_3d"), "holds NaN or infinity; expected finite metres");
       out.records.push_back(std::move(r));
     }
   }

@@ -15,7 +15,12 @@ struct PredictionRecord {
   std::vector<std::string> cameras;  // order of the first axis below
   FloatArray predictions_3d;         // [C, T, J, 3] camera frame, root-relative, metres
   FloatArray targets_3d;             // [C, T, J, 3] same frame and units; empty when unknown
-};                                   // (liftkit infer: no ground truth)
+                                     // (liftkit infer: no ground truth)
+  // With a trajectory model: the predicted root position [C, T, 1, 3] (camera frame,
+  // metres; add it to predictions_3d for absolute positions) and the true one (empty when unknown).
+  FloatArray root_3d;
+  FloatArray target_root_3d;
+};
 
 struct Predictions {
   double fps = 50.0;
@@ -25,7 +30,7 @@ struct Predictions {
 
 // Root attributes as liftkit-pose (format = "liftkit-pose-predictions", version, layout,
 // fps), /skeleton as in the dataset, then /subjects/<s>/actions/<a>/{predictions_3d,
-// targets_3d} with a `cameras` attribute. Written to a temp file, then renamed.
+// targets_3d, root_3d, target_root_3d (the last three when known)} with a `cameras` attribute. Written to a temp file, then renamed.
 void write_predictions(const std::string& path, const Skeleton& skeleton, double fps,
                        const std::vector<PredictionRecord>& records);
 

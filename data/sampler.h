@@ -2,6 +2,7 @@
 // are prepared once (inputs normalised, targets in camera frame) and never copied per epoch.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <random>
 #include <string>
@@ -27,6 +28,9 @@ struct Sequence {
   std::string subject, action, camera;
   int64_t offset = 0;  // first frame in SequenceSet's packed arrays
   int64_t frames = 0;  // T
+  // The camera's intrinsics in normalised screen units (data::normalized_intrinsics):
+  // [fx, fy, cx, cy, k1, k2, k3, p1, p2], for projecting predictions back to the 2D input.
+  std::array<float, 9> intrinsics{};
 };
 
 // Every selected camera of every selected action, packed frame after frame.
@@ -79,6 +83,9 @@ struct ChunkOptions {
   bool augment_flip = true;    // every chunk appears once as is and once mirrored
   bool shuffle = true;
   uint64_t seed = 1234;
+  // false: batches carry inputs and cameras only (unlabelled 2D for semi-supervision),
+  // even when the set has 3D.
+  bool with_3d = true;
 };
 
 struct Batch {
@@ -89,6 +96,11 @@ struct Batch {
   int num_joints = 0;
   std::vector<float> inputs;   // [size, input_frames, J, 2], edge-replicated at sequence ends
   std::vector<float> targets;  // [size, output_frames, J, 3] (empty without 3D)
+  std::vector<float> roots;    // [size, output_frames, 3] camera-frame root, metres (empty without root_3d)
+  // [size, 9] each chunk's camera intrinsics (Sequence::intrinsics); a mirrored chunk's
+  // camera is mirrored too (cx and p1 negated), so projecting its mirrored 3D gives its
+  // mirrored 2D.
+  std::vector<float> cameras;
 };
 
 // Input window of a chunk covering output frames [s, s + L): frames
@@ -101,6 +113,7 @@ class ChunkSampler {
   int64_t num_batches() const;
   void start_epoch();           // reshuffles (when shuffle) and rewinds
   bool next(Batch& batch);      // false at the end of the epoch; reuses batch's buffers
+  bool skip();                  // as next() without filling a batch (replaying to a step)
 
   // Data-parallel training: every rank draws the same shuffled batches (same seed), and
   // next() fills only this rank's contiguous share of each, chunks
@@ -124,6 +137,29 @@ class ChunkSampler {
   int64_t cursor_ = 0;
   int rank_ = 0, world_ = 1;
   std::mt19937_64 rng_;
+};
+
+// An endless stream of batches (semi-supervision's unlabelled half, as VideoPose3D's
+// endless generator): a new shuffled pass starts whenever one ends. Its state is the
+// sampler's RNG before the current pass was shuffled and the batches drawn from it, so a
+// checkpoint restores the stream exactly.
+class EndlessChunkStream {
+ public:
+  EndlessChunkStream(const SequenceSet& set, const ChunkOptions& options);
+  void set_shard(int rank, int world) { sampler_.set_shard(rank, world); }
+  int64_t num_chunks() const { return sampler_.num_chunks(); }
+  void next(Batch& batch);  // never ends (the set must have chunks)
+  void skip();              // as next() without filling a batch
+  std::string state() const;
+  // Throws liftkit::Error for text that state() did not write.
+  void set_state(const std::string& state);
+
+ private:
+  void start_pass();
+  ChunkSampler sampler_;
+  std::string pass_rng_;   // the RNG state the current pass was shuffled from
+  int64_t drawn_ = 0;      // batches drawn from the current pass
+  bool started_ = false;
 };
 
 // Whole sequences for evaluation, one camera of one action at a time.

@@ -171,7 +171,8 @@ SequenceSet prepare_sequences(const Dataset& dataset, const SplitOptions& split,
     const int64_t T = p.range.count, k = split.downsample;
     LIFTKIT_ASSERT(p.range.first + (T - 1) * k < p.data->num_frames(), "frame range past the end");
     LIFTKIT_ASSERT(offset + T <= std::numeric_limits<int32_t>::max(), "too many frames for a chunk index");
-    set.sequences.push_back({*p.subject, *p.action, p.data->cameras[p.camera_index], offset, T});
+    set.sequences.push_back(
+        {*p.subject, *p.action, p.data->cameras[p.camera_index], offset, T, normalized_intrinsics(*p.camera)});
 
     // keypoints_2d: [C, T, J, 2] pixels -> [T, J, 2] normalised.
     const int64_t all_frames = p.data->num_frames();

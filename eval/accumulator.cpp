@@ -57,4 +57,27 @@ void MetricAccumulator::add(const torch::Tensor& pred_m, const torch::Tensor& ta
   }
 }
 
+void MetricAccumulator::add_trajectory(const torch::Tensor& pred_pose_m, const torch::Tensor& target_pose_m,
+                                       const torch::Tensor& pred_root_m, const torch::Tensor& target_root_m) {
+  LIFTKIT_ASSERT(current_ != nullptr, "MetricAccumulator::add_trajectory before begin_sequence");
+  TORCH_CHECK(pred_root_m.dim() == 3 && pred_root_m.size(1) == 1 && pred_root_m.size(2) == 3 &&
+                  pred_root_m.sizes() == target_root_m.sizes() && pred_pose_m.size(0) == pred_root_m.size(0) &&
+                  pred_pose_m.sizes() == target_pose_m.sizes(),
+              "MetricAccumulator::add_trajectory: expected poses [W, J, 3] and roots [W, 1, 3], got ",
+              pred_pose_m.sizes(), ", ", target_pose_m.sizes(), ", ", pred_root_m.sizes(), ", ", target_root_m.sizes());
+  const auto dev = pred_pose_m.device();
+  const auto tr = target_root_m.to(dev, pred_root_m.scalar_type());
+  const auto root = (pred_root_m - tr).norm(2, {-1}).to(torch::kFloat64).sum() * 1000.0;
+  const auto absolute =
+      mpjpe_per_frame((pred_pose_m + pred_root_m) * 1000.0,
+                      (target_pose_m.to(dev, pred_pose_m.scalar_type()) + tr) * 1000.0)
+          .to(torch::kFloat64)
+          .sum();
+  const auto host = torch::stack({root, absolute}).cpu();
+  const auto v = host.accessor<double, 1>();
+  current_->root_frames += pred_root_m.size(0);
+  current_->root_mm += v[0];
+  current_->absolute_mm += v[1];
+}
+
 }  // namespace liftkit::eval

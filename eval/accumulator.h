@@ -26,6 +26,12 @@ class MetricAccumulator {
   // pred_m, target_m: [W, J, 3]
   void add(const torch::Tensor& pred_m, const torch::Tensor& target_m);
 
+  // The same window's trajectory: the root error and the absolute (camera-frame) MPJPE of
+  // pose + root against target + true root, metres in, mm summed.
+  // pred_pose_m, target_pose_m: [W, J, 3]; pred_root_m, target_root_m: [W, 1, 3]
+  void add_trajectory(const torch::Tensor& pred_pose_m, const torch::Tensor& target_pose_m,
+                      const torch::Tensor& pred_root_m, const torch::Tensor& target_root_m);
+
   bool full_metrics() const { return full_metrics_; }
   const std::map<std::string, GroupSums>& groups() const { return groups_; }
 

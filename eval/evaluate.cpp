@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <iterator>
 #include <map>
+#include <optional>
 #include <utility>
 
 #include "core/error.h"
@@ -46,12 +47,14 @@ struct PendingRecord {
   std::vector<std::string> cameras;
   int64_t frames = -1;
   std::vector<float> predictions, targets;  // [C * T * J * 3]
+  std::vector<float> roots, target_roots;   // [C * T * 3], with a trajectory model
 };
 
 }  // namespace
 
 EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
-                    const EvalOptions& options, std::vector<data::PredictionRecord>* predictions) {
+                    const EvalOptions& options, std::vector<data::PredictionRecord>* predictions,
+                    models::LiftingModel* trajectory) {
   const auto& cfg = model->config();
   const int64_t R = model->receptive_field();
   const int J = set.num_joints;
@@ -64,6 +67,16 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
                             model_name(cfg.family(), R), cfg.joints.num_joints_in,
                             cfg.joints.num_joints_out, J));
   LIFTKIT_ASSERT(R % 2 == 1, "receptive field must be odd, got " + std::to_string(R));
+  if (trajectory != nullptr) {
+    const auto& t = (*trajectory)->config().joints;
+    if (t.num_joints_in != J || t.num_joints_out != 1)
+      throw Error(fmt::format("the trajectory model maps {} to {} joints; expected {} to 1", t.num_joints_in,
+                              t.num_joints_out, J));
+    const auto outer = model->geometry(), inner = (*trajectory)->geometry();
+    if (inner.past > outer.past || inner.future > outer.future)
+      throw Error("the trajectory model sees more past or future frames than the pose model");
+    if (set.root_3d.empty()) throw Error("trajectory evaluation needs root positions, but the sequences have none");
+  }
 
   EvalReport report;
   report.model_name = model_name(cfg.family(), R);
@@ -71,12 +84,16 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
   report.receptive_field = R;
   report.tta = options.tta;
   report.full_metrics = options.full_metrics;
+  report.trajectory = trajectory != nullptr;
 
   const torch::Device device = model_device(model);
   const auto perm = options.tta
                         ? mirror_permutation(J, set.joints_left, set.joints_right, device)
                         : torch::Tensor();
+  const auto root_perm = options.tta ? torch::zeros({1}, torch::dtype(torch::kInt64).device(device)) : torch::Tensor();
   EvalModeGuard mode(model);
+  std::optional<EvalModeGuard> trajectory_mode;
+  if (trajectory != nullptr) trajectory_mode.emplace(*trajectory);
   c10::InferenceMode no_autograd;
 
   MetricAccumulator accumulator(options.full_metrics);
@@ -108,7 +125,16 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
       record->frames = T;
       record->cameras.push_back(seq.sequence->camera);
       record->targets.insert(record->targets.end(), seq.targets, seq.targets + T * J * 3);
+      if (trajectory != nullptr) {
+        const float* root = set.root_3d.data() + seq.sequence->offset * 3;
+        record->target_roots.insert(record->target_roots.end(), root, root + T * 3);
+      }
     }
+    const auto target_roots =
+        trajectory != nullptr
+            ? torch::from_blob(const_cast<float*>(set.root_3d.data()) + seq.sequence->offset * 3, {T, 1, 3},
+                               torch::kFloat32)
+            : torch::Tensor();
 
     for (int64_t start = 0; start < T; start += options.window_frames) {
       const int64_t w = std::min(options.window_frames, T - start);
@@ -123,6 +149,19 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
         const auto host = pred.to(torch::kCPU, torch::kFloat32).contiguous();
         record->predictions.insert(record->predictions.end(), host.data_ptr<float>(),
                                    host.data_ptr<float>() + host.numel());
+      }
+      if (trajectory != nullptr) {
+        torch::Tensor root;  // [w, 1, 3]
+        {
+          models::ScopedPrecision guard(options.precision, device);
+          root = predict_window(*trajectory, models::crop_window(x, model->geometry(), (*trajectory)->geometry(), 0),
+                                perm, root_perm);
+        }
+        accumulator.add_trajectory(pred, targets.narrow(0, start, w), root, target_roots.narrow(0, start, w));
+        if (record != nullptr) {
+          const auto host = root.to(torch::kCPU, torch::kFloat32).contiguous();
+          record->roots.insert(record->roots.end(), host.data_ptr<float>(), host.data_ptr<float>() + host.numel());
+        }
       }
     }
   }
@@ -140,6 +179,12 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
       r.predictions_3d.values = std::move(p.predictions);
       r.targets_3d.shape = shape;
       r.targets_3d.values = std::move(p.targets);
+      if (trajectory != nullptr) {
+        const std::vector<int64_t> root_shape{static_cast<int64_t>(p.cameras.size()), p.frames, 1, 3};
+        r.root_3d.shape = r.target_root_3d.shape = root_shape;
+        r.root_3d.values = std::move(p.roots);
+        r.target_root_3d.values = std::move(p.target_roots);
+      }
       LIFTKIT_ASSERT(r.predictions_3d.numel() ==
                          static_cast<int64_t>(r.predictions_3d.values.size()),
                      "prediction buffer does not match its shape");
@@ -151,7 +196,7 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
 
 EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
                     const EvalOptions& options, const std::string& source,
-                    std::vector<data::PredictionRecord>* predictions) {
+                    std::vector<data::PredictionRecord>* predictions, models::LiftingModel* trajectory) {
   data::check_split_subjects(dataset, options.subjects, source);
   // Before any sequence is prepared, and naming the file: the per-set check below knows
   // neither the file nor that the skeleton, not one sequence, is what differs.
@@ -181,7 +226,7 @@ EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
       split.require_3d = true;
       const auto set = data::prepare_sequences(dataset, split, source);
       data::check_sequence_values(set, source, "test");
-      const auto part = evaluate(model, set, options, save ? &records : nullptr);
+      const auto part = evaluate(model, set, options, save ? &records : nullptr, trajectory);
       if (!any) {
         total = part;
         any = true;
@@ -226,6 +271,10 @@ std::string explain_archive_error(std::string what) {
 }  // namespace
 
 models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch::Device device) {
+  return load_dense_models(checkpoint_path, device).pose;
+}
+
+DenseModels load_dense_models(const std::string& checkpoint_path, torch::Device device) {
   core::require_regular_file(checkpoint_path, "a liftkit checkpoint (.pt)");  // a FIFO would block
   core::verify_zip_archive(checkpoint_path, "a liftkit checkpoint (.pt)");    // every record
   torch::serialize::InputArchive archive;
@@ -237,12 +286,27 @@ models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch:
                 explain_archive_error(e.what_without_backtrace()));
   }
   try {
-    const auto cfg = models::read_model_config(archive);
-    auto model = models::make_model(cfg, models::Variant::Dense);
-    models::read_model_weights(archive, model);
-    model->to(device);
-    model->eval();
-    return model;
+    auto load = [&](torch::serialize::InputArchive& a) {
+      const auto cfg = models::read_model_config(a);
+      auto model = models::make_model(cfg, models::Variant::Dense);
+      models::read_model_weights(a, model);
+      model->to(device);
+      model->eval();
+      return model;
+    };
+    DenseModels out;
+    out.pose = load(archive);
+    torch::serialize::InputArchive nested;  // train/checkpoint.h: the trajectory model's keys
+    if (archive.try_read("trajectory", nested)) {
+      try {
+        out.trajectory = load(nested);
+      } catch (const Error& e) {
+        std::string what = e.what();
+        if (what.rfind("checkpoint: ", 0) == 0) what = what.substr(12);
+        throw Error("trajectory model: " + what);
+      }
+    }
+    return out;
   } catch (const c10::Error& e) {
     throw Error(checkpoint_path + ": checkpoint has no usable model: " +
                 e.what_without_backtrace());
@@ -258,14 +322,15 @@ models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch:
 EvalReport evaluate_checkpoint(const std::string& checkpoint_path, const data::Dataset& dataset,
                                const EvalOptions& options, const std::string& source,
                                std::vector<data::PredictionRecord>* predictions) {
-  auto model = load_dense_model(checkpoint_path, models::parse_device(options.device));
+  DenseModels models = load_dense_models(checkpoint_path, models::parse_device(options.device));
+  auto& model = models.pose;
   const auto& joints = model->config().joints;
   const int J = dataset.skeleton.num_joints();
   if (joints.num_joints_in != J || joints.num_joints_out != J)
     throw Error(fmt::format("{}: the model maps {} to {} joints, but {} has {} joints (/skeleton); expected "
                             "data with the joint layout the model was trained on",
                             checkpoint_path, joints.num_joints_in, joints.num_joints_out, source, J));
-  return evaluate(model, dataset, options, source, predictions);
+  return evaluate(model, dataset, options, source, predictions, models.trajectory ? &models.trajectory : nullptr);
 }
 
 }  // namespace liftkit::eval

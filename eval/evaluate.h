@@ -40,9 +40,13 @@ struct EvalOptions {
 // targets [C, T, J, 3] (camera frame, metres). Predictions are scored as the model
 // outputs them (no re-centring), against root-relative targets, as VideoPose3D does.
 // Throws liftkit::Error when the set has no 3D or its joint count is not the model's.
+// With `trajectory` (a Dense trajectory model beside `model`, its window cropped from the
+// pose model's), the report also has each group's root error and absolute MPJPE
+// (EvalReport::trajectory), and the records hold root_3d and target_root_3d.
 EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
                     const EvalOptions& options,
-                    std::vector<data::PredictionRecord>* predictions = nullptr);
+                    std::vector<data::PredictionRecord>* predictions = nullptr,
+                    models::LiftingModel* trajectory = nullptr);
 
 // Evaluates options.subjects / action_prefixes of `dataset` (`source` names its file in
 // errors), preparing one action at a time so that memory beyond `dataset` stays that of
@@ -51,10 +55,12 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
 // once it knows the results are worth keeping).
 EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
                     const EvalOptions& options, const std::string& source,
-                    std::vector<data::PredictionRecord>* predictions = nullptr);
+                    std::vector<data::PredictionRecord>* predictions = nullptr,
+                    models::LiftingModel* trajectory = nullptr);
 
-// Rebuilds the Dense model from a checkpoint (a torch archive holding models::write_model's
-// keys; other keys are ignored), moves it to options.device and evaluates it. Throws
+// Rebuilds the Dense model (and a trajectory model, when the checkpoint has one) from a
+// checkpoint (a torch archive holding models::write_model's keys; other keys are ignored),
+// moves it to options.device and evaluates it. Throws
 // liftkit::Error naming the checkpoint when it cannot be read.
 // `predictions` as for evaluate().
 EvalReport evaluate_checkpoint(const std::string& checkpoint_path, const data::Dataset& dataset,
@@ -63,6 +69,14 @@ EvalReport evaluate_checkpoint(const std::string& checkpoint_path, const data::D
 
 // Loads just the Dense model of a checkpoint onto `device`, in eval mode.
 models::LiftingModel load_dense_model(const std::string& checkpoint_path, torch::Device device);
+
+// The Dense pose model and, when the checkpoint has one, the Dense trajectory model
+// (its "trajectory/" keys; null otherwise), on `device`, in eval mode.
+struct DenseModels {
+  models::LiftingModel pose{nullptr};
+  models::LiftingModel trajectory{nullptr};
+};
+DenseModels load_dense_models(const std::string& checkpoint_path, torch::Device device);
 
 
 }  // namespace liftkit::eval

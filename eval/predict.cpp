@@ -37,6 +37,11 @@ torch::Tensor mirror_poses(const torch::Tensor& poses, const torch::Tensor& perm
 
 torch::Tensor predict_window(models::LiftingModel& model, const torch::Tensor& inputs,
                              const torch::Tensor& perm) {
+  return predict_window(model, inputs, perm, perm);
+}
+
+torch::Tensor predict_window(models::LiftingModel& model, const torch::Tensor& inputs,
+                             const torch::Tensor& perm, const torch::Tensor& out_perm) {
   const int64_t R = model->receptive_field();
   TORCH_CHECK(inputs.dim() == 3 && inputs.size(2) == 2 && inputs.size(0) >= R,
               "predict_window: expected inputs [T_in >= R = ", R, ", J, 2], got ", inputs.sizes());
@@ -55,7 +60,7 @@ torch::Tensor predict_window(models::LiftingModel& model, const torch::Tensor& i
                      ", expected [" + std::to_string(x.size(0)) + ", " +
                      std::to_string(T_out) + ", " + std::to_string(J_out) + ", 3]");
   if (!tta) return y[0];
-  return (y[0] + mirror_poses(y[1], perm)) * 0.5;
+  return (y[0] + mirror_poses(y[1], out_perm)) * 0.5;
 }
 
 torch::Tensor predict_sequence(models::LiftingModel& model, const torch::Tensor& keypoints, bool tta,
@@ -74,6 +79,11 @@ torch::Tensor predict_sequence(models::LiftingModel& model, const torch::Tensor&
   const auto perm = tta ? mirror_permutation(static_cast<int>(joints.num_joints_in), joints.joints_left,
                                              joints.joints_right, device)
                         : torch::Tensor();
+  // A model with other output joints than input joints (a trajectory model's single root)
+  // mirrors its outputs by negating x only.
+  const auto out_perm = !perm.defined() || joints.num_joints_out == joints.num_joints_in
+                            ? perm
+                            : torch::arange(joints.num_joints_out, torch::dtype(torch::kInt64).device(device));
   const bool was_training = model->is_training();
   model->eval();
   std::vector<torch::Tensor> parts;
@@ -81,7 +91,7 @@ torch::Tensor predict_sequence(models::LiftingModel& model, const torch::Tensor&
     c10::InferenceMode no_autograd;
     for (int64_t start = 0; start < T; start += window_frames) {
       const int64_t w = std::min(window_frames, T - start);
-      parts.push_back(predict_window(model, padded.narrow(0, start, w + R - 1), perm).to(torch::kCPU));
+      parts.push_back(predict_window(model, padded.narrow(0, start, w + R - 1), perm, out_perm).to(torch::kCPU));
     }
   }
   model->train(was_training);

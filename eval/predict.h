@@ -27,6 +27,10 @@ torch::Tensor mirror_poses(const torch::Tensor& poses, const torch::Tensor& perm
 // when the forward runs in bf16 under models::ScopedPrecision)
 torch::Tensor predict_window(models::LiftingModel& model, const torch::Tensor& inputs,
                              const torch::Tensor& perm);
+// The same with the output's own mirror permutation `out_perm` (a trajectory model's single
+// output joint: [0], so its mirror only negates x).
+torch::Tensor predict_window(models::LiftingModel& model, const torch::Tensor& inputs,
+                             const torch::Tensor& perm, const torch::Tensor& out_perm);
 
 // A whole sequence, as evaluation runs it: edge padded (pad + causal_shift frames repeated
 // before, pad - causal_shift after), in windows of `window_frames` output frames, in eval mode

@@ -28,6 +28,9 @@ Errors means(const GroupSums& g, bool full_metrics) {
   e.mpjve_mm = full_metrics && g.velocity_frames > 0
                    ? g.mpjve_mm / static_cast<double>(g.velocity_frames)
                    : kNaN;
+  const double roots = static_cast<double>(g.root_frames);
+  e.root_mm = g.root_frames > 0 ? g.root_mm / roots : kNaN;
+  e.absolute_mm = g.root_frames > 0 ? g.absolute_mm / roots : kNaN;
   return e;
 }
 
@@ -36,6 +39,7 @@ Errors means(const GroupSums& g, bool full_metrics) {
 bool computed(const GroupSums& g, bool full_metrics, double Errors::*field) {
   if (g.frames <= 0) return false;
   if (field == &Errors::mpjpe_mm) return true;
+  if (field == &Errors::root_mm || field == &Errors::absolute_mm) return g.root_frames > 0;
   if (!full_metrics) return false;
   return field != &Errors::mpjve_mm || g.velocity_frames > 0;
 }
@@ -53,12 +57,16 @@ struct Protocol {
   double Errors::*field;
 };
 
-std::vector<Protocol> protocols(bool full_metrics) {
+std::vector<Protocol> protocols(bool full_metrics, bool trajectory) {
   std::vector<Protocol> rows{{"MPJPE", &Errors::mpjpe_mm}};
   if (full_metrics) {
     rows.push_back({"P-MPJPE", &Errors::p_mpjpe_mm});
     rows.push_back({"N-MPJPE", &Errors::n_mpjpe_mm});
     rows.push_back({"MPJVE", &Errors::mpjve_mm});
+  }
+  if (trajectory) {
+    rows.push_back({"Root", &Errors::root_mm});
+    rows.push_back({"Abs-MPJPE", &Errors::absolute_mm});
   }
   return rows;
 }
@@ -96,11 +104,15 @@ using Json = nlohmann::ordered_json;
 Json number_or_null(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
 
 // `out` with the four protocols added.
-Json with_errors(Json out, const Errors& e) {
+Json with_errors(Json out, const Errors& e, bool trajectory) {
   out["mpjpe"] = number_or_null(e.mpjpe_mm);
   out["p_mpjpe"] = number_or_null(e.p_mpjpe_mm);
   out["n_mpjpe"] = number_or_null(e.n_mpjpe_mm);
   out["mpjve"] = number_or_null(e.mpjve_mm);
+  if (trajectory) {
+    out["root"] = number_or_null(e.root_mm);
+    out["abs_mpjpe"] = number_or_null(e.absolute_mm);
+  }
   return out;
 }
 
@@ -137,9 +149,12 @@ Errors EvalReport::average() const {
     sum.p_mpjpe_mm += e.p_mpjpe_mm;
     sum.n_mpjpe_mm += e.n_mpjpe_mm;
     sum.mpjve_mm += e.mpjve_mm;  // NaN if any group has no velocities: no silent bias
+    sum.root_mm += e.root_mm;
+    sum.absolute_mm += e.absolute_mm;
   }
   const double n = static_cast<double>(groups.size());
-  return {sum.mpjpe_mm / n, sum.p_mpjpe_mm / n, sum.n_mpjpe_mm / n, sum.mpjve_mm / n};
+  return {sum.mpjpe_mm / n, sum.p_mpjpe_mm / n, sum.n_mpjpe_mm / n, sum.mpjve_mm / n, sum.root_mm / n,
+          sum.absolute_mm / n};
 }
 
 Errors EvalReport::frame_weighted() const {
@@ -180,7 +195,7 @@ std::string format_table(const EvalReport& report) {
       report.model_name, thousands(report.parameters), report.receptive_field,
       report.tta ? "on" : "off", thousands(report.total_frames()), order.size());
 
-  constexpr int kLabelWidth = 8;  // "P-MPJPE" + 1
+  const int kLabelWidth = report.trajectory ? 10 : 8;  // "Abs-MPJPE" or "P-MPJPE", + 1
   std::vector<size_t> widths;
   out += fmt::format("{:<{}}", "", kLabelWidth);
   for (const auto& h : headers) {
@@ -189,7 +204,7 @@ std::string format_table(const EvalReport& report) {
   }
   out += "\n";
 
-  for (const auto& row : protocols(report.full_metrics)) {
+  for (const auto& row : protocols(report.full_metrics, report.trajectory)) {
     out += fmt::format("{:<{}}", row.label, kLabelWidth);
     for (size_t i = 0; i < columns.size(); ++i) {
       const bool is_avg = i + 1 == columns.size();
@@ -205,7 +220,7 @@ std::string format_table(const EvalReport& report) {
 
 std::vector<std::string> non_finite_metrics(const EvalReport& report) {
   std::vector<std::string> out;
-  for (const auto& row : protocols(report.full_metrics)) {
+  for (const auto& row : protocols(report.full_metrics, report.trajectory)) {
     for (const auto& group : report.group_order()) {
       const double v = report.group_errors(group).*row.field;
       if (!std::isfinite(v) && computed(report.groups.at(group), report.full_metrics, row.field))
@@ -224,7 +239,7 @@ std::string to_json(const EvalReport& report) {
   Json actions = Json::object();
   for (const auto& group : report.group_order()) {
     actions[data::valid_utf8(group)] = with_errors(Json{{"frames", report.groups.at(group).frames}},
-                                 report.group_errors(group));
+                                 report.group_errors(group), report.trajectory);
   }
   Json j;
   j["model"] = data::valid_utf8(report.model_name);
@@ -232,7 +247,7 @@ std::string to_json(const EvalReport& report) {
   j["receptive_field"] = report.receptive_field;
   j["tta"] = report.tta;
   j["actions"] = std::move(actions);
-  j["average"] = with_errors(Json::object(), report.average());
+  j["average"] = with_errors(Json::object(), report.average(), report.trajectory);
   return dump(j, 2) + "\n";
 }
 

@@ -18,6 +18,11 @@ struct GroupSums {
   double p_mpjpe_mm = 0.0;
   double n_mpjpe_mm = 0.0;
   double mpjve_mm = 0.0;        // sum over velocity_frames
+  // With a trajectory model: frames scored, the root position error's sum, and the sum of
+  // the absolute (camera-frame) MPJPE of pose + trajectory against the true positions.
+  int64_t root_frames = 0;
+  double root_mm = 0.0;
+  double absolute_mm = 0.0;
 
   GroupSums& operator+=(const GroupSums& o) {
     frames += o.frames;
@@ -26,6 +31,9 @@ struct GroupSums {
     p_mpjpe_mm += o.p_mpjpe_mm;
     n_mpjpe_mm += o.n_mpjpe_mm;
     mpjve_mm += o.mpjve_mm;
+    root_frames += o.root_frames;
+    root_mm += o.root_mm;
+    absolute_mm += o.absolute_mm;
     return *this;
   }
 };
@@ -36,6 +44,8 @@ struct Errors {
   double p_mpjpe_mm = 0.0;
   double n_mpjpe_mm = 0.0;
   double mpjve_mm = 0.0;
+  double root_mm = 0.0;      // mean root position error (trajectory); NaN without a trajectory model
+  double absolute_mm = 0.0;  // absolute MPJPE of pose + trajectory in the camera frame; NaN without
 };
 
 struct EvalReport {
@@ -44,6 +54,7 @@ struct EvalReport {
   int64_t receptive_field = 0;   // frames
   bool tta = true;               // test-time flip augmentation
   bool full_metrics = true;      // false: only MPJPE was computed
+  bool trajectory = false;       // a trajectory model was evaluated too (root and absolute errors)
   std::map<std::string, GroupSums> groups;  // by action group
 
   // Human3.6M's 15 groups in the order papers tabulate them (those present), then any
@@ -64,7 +75,8 @@ std::string model_name(const std::string& family, int64_t receptive_field);
 // The table researchers publish: a header line (model, parameters, receptive field, TTA,
 // frames), then one column per group with its short name ("Dir.", ..., "WalkT.", other
 // groups by name, "Avg") and one row per protocol (MPJPE, P-MPJPE, N-MPJPE, MPJVE; only
-// MPJPE when full_metrics is off), errors in mm to one decimal; columns aligned by display
+// MPJPE when full_metrics is off; with a trajectory model also "Root", the mean root
+// position error, and "Abs-MPJPE", pose + trajectory against the camera-frame joints), errors in mm to one decimal; columns aligned by display
 // width, so multi-byte names line up.
 std::string format_table(const EvalReport& report);
 
@@ -76,7 +88,8 @@ std::vector<std::string> non_finite_metrics(const EvalReport& report);
 
 // {"model": ..., "parameters": N, "receptive_field": R, "tta": bool,
 //  "actions": {"<group>": {"frames": n, "mpjpe": mm, "p_mpjpe": mm, "n_mpjpe": mm,
-//  "mpjve": mm}}, "average": {"mpjpe": ..., "p_mpjpe": ..., "n_mpjpe": ..., "mpjve": ...}}
+//  "mpjve": mm}}, "average": {"mpjpe": ..., "p_mpjpe": ..., "n_mpjpe": ..., "mpjve": ...}};
+// with a trajectory model each also has "root" and "abs_mpjpe" (mm) after "mpjve".
 // Groups in group_order(); values not computed are null; keys in the order shown, indented
 // by two spaces per level. Ends with a newline.
 std::string to_json(const EvalReport& report);

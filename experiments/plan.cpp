@@ -115,8 +115,10 @@ std::string resolve_config(const TomlEntry& entry, const std::string& plan_dir,
 }
 
 // Keys every run of a plan must agree on: one table compares like with like. synth.* only
-// matters without a data file.
+// matters without a data file. data.subjects_unlabeled may differ: which 2D-only subjects a
+// run adds is what a semi-supervised plan compares (the labelled and test data stay shared).
 bool is_shared_key(const std::string& key, bool synthetic) {
+  if (key == "data.subjects_unlabeled") return false;
   return key.rfind("data.", 0) == 0 || (synthetic && key.rfind("synth.", 0) == 0) || key == "train.seed" ||
          key == "train.epochs";
 }
@@ -131,7 +133,7 @@ void check_runs_agree(const Plan& plan) {
     for (const auto& [key, value] : flatten_config(run.config)) {
       if (!is_shared_key(key, first.config.data.path.empty()) || reference[key] == value) continue;
       fail(run.origin, fmt::format("run '{}' has {} = {} but run '{}' ({}) has {}; the runs of a plan "
-                                   "share data.*, synth.*, train.seed and train.epochs (set them in "
+                                   "share data.* (data.subjects_unlabeled aside), synth.*, train.seed and train.epochs (set them in "
                                    "[shared] or with --set)",
                                    run.name, key, value, first.name, first.origin, reference[key]));
     }

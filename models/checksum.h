@@ -36,6 +36,7 @@ class Checksum {
   void add(bool v) { add(int64_t{v}); }
   void add(const std::vector<int64_t>& v) { add_bytes(v.data(), v.size() * sizeof(int64_t)); }
   void add(const std::vector<int>& v) { add(std::vector<int64_t>(v.begin(), v.end())); }
+  void add(const std::vector<double>& v) { add_bytes(v.data(), v.size() * sizeof(double)); }
   // Dtype, shape and bytes of a tensor (copied to a contiguous CPU tensor if need be);
   // "undefined" for an undefined one.
   void add(const torch::Tensor& t) {

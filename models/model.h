@@ -50,6 +50,12 @@ class LiftingModelImpl : public torch::nn::Module {
 };
 TORCH_MODULE(LiftingModel);
 
+// The part of a window of `outer`'s geometry that a model of `inner`'s geometry needs
+// (inner sees no more past or future than outer): x [B, T, ...] -> [B, T - dropped, ...],
+// a view along dimension `dim`.
+torch::Tensor crop_window(const torch::Tensor& x, const models::TemporalGeometry& outer,
+                          const models::TemporalGeometry& inner, int64_t dim = 1);
+
 // Builds a model of cfg's family; throws liftkit::UsageError for find_config_problem's answer.
 LiftingModel make_model(const ModelConfig& cfg, Variant variant);
 

@@ -4,6 +4,7 @@
 add_library(liftkit_motion
   bvh.cpp
   bvh_solve.cpp
+  ground.cpp
   motion_files.cpp
   viewer.cpp
 )

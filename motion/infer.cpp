@@ -98,7 +98,8 @@ InferReport infer(const InferOptions& o, std::ostream& log) {
   // The model first: a bad checkpoint fails before anything is written.
   const models::Precision precision = models::parse_precision(o.precision);
   const torch::Device device = models::parse_device(o.device);
-  auto model = eval::load_dense_model(o.checkpoint, device);
+  eval::DenseModels models = eval::load_dense_models(o.checkpoint, device);
+  auto& model = models.pose;
   if (model->config().joints.num_joints_in != 17 || model->config().joints.num_joints_out != 17)
     throw Error(fmt::format("{}: the model maps {} joints to {}; liftkit infer needs Human3.6M's 17", o.checkpoint,
                             model->config().joints.num_joints_in, model->config().joints.num_joints_out));
@@ -110,19 +111,33 @@ InferReport infer(const InferOptions& o, std::ostream& log) {
     models::ScopedPrecision guard(precision, device);  // the forward only, as eval --precision
     pred = eval::predict_sequence(model, input, o.tta).contiguous();
   }
+  torch::Tensor root;  // [T, 1, 3] camera frame, or undefined
+  if (models.trajectory) {
+    models::ScopedPrecision guard(precision, device);
+    root = eval::predict_sequence(models.trajectory, input, o.tta).contiguous();
+  }
 
   data::FloatArray positions({T, 17, 3});
   std::copy_n(pred.data_ptr<float>(), T * 17 * 3, positions.values.begin());
+  data::FloatArray absolute = positions;  // pose + trajectory (the BVH's input)
+  InferReport report;
+  report.trajectory = root.defined();
+  if (report.trajectory) {
+    const float* r = root.data_ptr<float>();
+    for (int64_t t = 0; t < T; ++t)
+      for (int64_t j = 0; j < 17; ++j)
+        for (int d = 0; d < 3; ++d) absolute.values[static_cast<size_t>((t * 17 + j) * 3 + d)] += r[t * 3 + d];
+    if (o.ground) report.ground = level_on_ground(absolute);
+  }
   BvhSolveOptions bvh;
   bvh.fps = v.fps;
   bvh.smooth = o.smooth;
   bvh.interp = o.interp;
   bvh.units = o.units;
-  InferReport report;
   report.frames = T;
   report.frames_missing = v.frames_missing;
   report.joints_filled = v.joints_filled;
-  const BvhMotion motion = positions_to_bvh(positions, PositionFrame::CameraYDown, bvh, &report.solve);
+  const BvhMotion motion = positions_to_bvh(absolute, PositionFrame::CameraYDown, bvh, &report.solve);
 
   if (!o.save_3d.empty()) {
     data::PredictionRecord r;
@@ -131,6 +146,10 @@ InferReport infer(const InferOptions& o, std::ostream& log) {
     r.cameras = {v.camera};
     r.predictions_3d = data::FloatArray({1, T, 17, 3});
     r.predictions_3d.values = positions.values;
+    if (report.trajectory) {
+      r.root_3d = data::FloatArray({1, T, 1, 3});
+      std::copy_n(root.data_ptr<float>(), T * 3, r.root_3d.values.begin());
+    }
     data::write_predictions(o.save_3d, data::h36m17_skeleton(), v.fps, {r});
   }
   write_bvh(motion, o.out);
@@ -138,6 +157,11 @@ InferReport infer(const InferOptions& o, std::ostream& log) {
 
   log << fmt::format("{} frames at {:g} fps ({} x {} pixels), {} with flip TTA\n", T, v.fps, v.width, v.height,
                      models::describe(model->config()));
+  log << (report.trajectory ? "trajectory: " + models::describe(models.trajectory->config()) +
+                                  ": the root follows its camera-frame path\n" + describe_ground(report.ground, o.ground)
+                            : std::string("no trajectory model in the checkpoint: the root stays in place (root-relative "
+                                          "poses; train with train.trajectory = true for a moving root)"))
+      << "\n";
   log << fmt::format("filled by interpolation: {} frames without a detection, {} joint values in all\n",
                      report.frames_missing, report.joints_filled);
   log << fmt::format("BVH: {} frames; one-rotation fit residual: Hip median {:.2f} max {:.2f} deg, Thorax median "

@@ -1,7 +1,10 @@
 // `liftkit infer`: the 2D keypoints of one video to an animation. AlphaPose's results JSON
 // (or a 2D-only liftkit-pose file) -> Human3.6M joints, normalised by the image size as in
 // training -> the Dense model over the whole sequence (edge padded, flip TTA) -> BVH, and
-// optionally the 3D predictions (HDF5) and an HTML viewer.
+// optionally the 3D predictions (HDF5) and an HTML viewer. A checkpoint with a trajectory
+// model gives the BVH root its camera-frame path (pose + trajectory), levelled on the floor
+// the feet touch unless ground is off; without one the root stays in place (root-relative
+// poses), and the report says so.
 #pragma once
 
 #include <cstdint>
@@ -9,6 +12,7 @@
 #include <string>
 
 #include "motion/bvh_solve.h"
+#include "motion/ground.h"
 
 namespace liftkit::motion {
 
@@ -26,6 +30,9 @@ struct InferOptions {
   std::string device = "cpu";
   std::string precision = "fp32";          // or "bf16": the forward in bfloat16 (models/precision.h)
   bool tta = true;
+  // With a trajectory model in the checkpoint: level the motion on the floor its feet touch
+  // (motion/ground.h); false keeps the camera's frame.
+  bool ground = true;
 };
 
 struct InferReport {
@@ -33,6 +40,8 @@ struct InferReport {
   int64_t frames_missing = 0;  // frames without a detection, filled
   int64_t joints_filled = 0;   // joint values filled (low confidence or missing frames)
   BvhSolveReport solve;
+  bool trajectory = false;  // the checkpoint had a trajectory model: the root moves
+  GroundReport ground;
 };
 
 // Writes options.out (and save_3d / view when set), printing a short report to `log`.

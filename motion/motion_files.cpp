@@ -70,6 +70,13 @@ PositionsSource load_positions(const std::string& path, const std::string& subje
     const int64_t T = r.predictions_3d.dim(1), J = r.predictions_3d.dim(2);
     out.positions = data::FloatArray({T, J, 3});
     std::copy_n(r.predictions_3d.values.begin() + ci * T * J * 3, T * J * 3, out.positions.values.begin());
+    if (!r.root_3d.empty()) {  // [C, T, 1, 3]: absolute positions
+      const float* root = r.root_3d.values.data() + ci * T * 3;
+      for (int64_t t = 0; t < T; ++t)
+        for (int64_t j = 0; j < J; ++j)
+          for (int d = 0; d < 3; ++d) out.positions.values[static_cast<size_t>((t * J + j) * 3 + d)] += root[t * 3 + d];
+      out.has_trajectory = true;
+    }
     out.frame = PositionFrame::CameraYDown;
     out.fps = p.fps;
     out.description = fmt::format("{} / {} / camera {} (camera frame)", s, a, c);

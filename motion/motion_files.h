@@ -15,6 +15,9 @@ struct PositionsSource {
   PositionFrame frame = PositionFrame::WorldZUp;
   double fps = 50.0;
   std::string description;     // "S9 / Walking 1 / camera 54138969"
+  // A predictions file with root_3d (a trajectory model's): positions are absolute, pose +
+  // root, in the camera frame; false: root-relative.
+  bool has_trajectory = false;
 };
 
 // subject/action may be empty when the file holds exactly one; camera (predictions only) may

@@ -12,6 +12,7 @@ add_library(liftkit_train
   adam_step.cpp
   adam_kernel.cpp
   step.cpp
+  semi_supervised.cpp
   distributed.cpp
   launcher.cpp
   checkpoint.cpp

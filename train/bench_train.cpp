@@ -19,6 +19,7 @@
 #include "core/paths.h"
 #include "data/sampler.h"
 #include "models/precision.h"
+#include "train/semi_supervised.h"
 #include "train/step.h"
 #include "train/trainer.h"
 
@@ -28,11 +29,13 @@ namespace {
 
 // One precision's model, optimizer and per-step readings.
 struct Lane {
-  explicit Lane(models::Precision p) : precision(p) {}
+  explicit Lane(models::Precision p, std::string name = "") : precision(p), label(std::move(name)) {}
   models::Precision precision;
+  std::string label;  // semi-supervised benches: which of the four steps
   models::LiftingModel model{nullptr};
   std::unique_ptr<torch::optim::Adam> optimizer;
-  std::vector<double> step_ms, forward_ms, backward_ms, optimizer_ms, rate;
+  std::unique_ptr<StepExtras> extras;  // semi-supervised lanes
+  std::vector<double> step_ms, forward_ms, backward_ms, optimizer_ms, rate, terms_ms;
 };
 
 BenchTrainResult summarise(const Lane& lane, const std::vector<double>& sampler_ms, int64_t batch_size,
@@ -46,6 +49,7 @@ BenchTrainResult summarise(const Lane& lane, const std::vector<double>& sampler_
   r.forward_ms = core::median(lane.forward_ms);
   r.backward_ms = core::median(lane.backward_ms);
   r.optimizer_ms = core::median(lane.optimizer_ms);
+  if (!lane.terms_ms.empty()) r.unlabeled_terms_ms = core::median(lane.terms_ms);
   r.gflop_per_s = 3.0 * flops * r.samples_per_s * 1e-9;
   r.peak_rss_mib = core::proc_status_mib("VmHWM");
   return r;
@@ -66,22 +70,63 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
 
   const models::ModelConfig model_cfg = model_config_for(config, dataset);
   // bf16 runs an fp32 lane beside it: the same initial weights, the same batches.
+  // A semi-supervised config: the supervised step beside the semi-supervised one (pose +
+  // trajectory on both halves) and that step without its unlabelled terms, at the config's precision.
+  const bool semi = config.semi_supervised();
   std::vector<Lane> lanes;
-  if (precision != models::Precision::kFp32) lanes.emplace_back(models::Precision::kFp32);
-  lanes.emplace_back(precision);
-  for (Lane& lane : lanes) {
+  if (semi) {
+    lanes.emplace_back(precision, "supervised");
+    lanes.emplace_back(precision, "supervised + trajectory");
+    lanes.emplace_back(precision, "semi, no 2D/bone terms");
+    lanes.emplace_back(precision, "semi-supervised");
+  } else {
+    if (precision != models::Precision::kFp32) lanes.emplace_back(models::Precision::kFp32);
+    lanes.emplace_back(precision);
+  }
+  for (size_t k = 0; k < lanes.size(); ++k) {
+    Lane& lane = lanes[k];
     torch::manual_seed(config.train.seed);
     lane.model = models::make_model(model_cfg, models::Variant::Training);
     lane.model->to(device);
     lane.model->train();
     lane.model->set_bn_momentum(config.train.bn_momentum_start);
+    std::vector<torch::Tensor> parameters = lane.model->parameters();
+    if (semi && k > 0) {
+      lane.extras = std::make_unique<StepExtras>();
+      lane.extras->trajectory = models::make_model(trajectory_model_config(config, *lane.model), models::Variant::Training);
+      lane.extras->trajectory->to(device);
+      lane.extras->trajectory->train();
+      lane.extras->trajectory->set_bn_momentum(config.train.bn_momentum_start);
+      lane.extras->unlabeled_losses = k == 3;
+      lane.extras->projection = config.train.projection_loss;
+      lane.extras->bone_length = config.train.bone_length_loss;
+      lane.extras->linear_projection = config.train.linear_projection;
+      lane.extras->parents = dataset.skeleton.parents;
+      for (const auto& p : lane.extras->trajectory->parameters()) parameters.push_back(p);
+    }
     lane.optimizer = std::make_unique<torch::optim::Adam>(
-        lane.model->parameters(), torch::optim::AdamOptions(config.train.lr).amsgrad(config.train.amsgrad));
+        parameters, torch::optim::AdamOptions(config.train.lr).amsgrad(config.train.amsgrad));
   }
   const models::LiftingModel& model = lanes.back().model;
   data::ChunkSampler sampler(set, chunk_options(config, *model));
   if (sampler.num_chunks() == 0) throw Error(source + ": no training frames");
   sampler.start_epoch();
+  // The unlabelled half (semi-supervised configs).
+  data::SequenceSet unlabeled_set;
+  std::unique_ptr<data::EndlessChunkStream> stream;
+  data::Batch unlabeled;
+  if (semi) {
+    data::SplitOptions split = split_options(config, false);
+    split.subjects = config.data.subjects_unlabeled;
+    split.subset = 1.0;
+    split.require_3d = false;
+    unlabeled_set = data::prepare_sequences(dataset, split, source);
+    data::ChunkOptions c = chunk_options(config, *model);
+    c.with_3d = false;
+    stream = std::make_unique<data::EndlessChunkStream>(unlabeled_set, c);
+    if (stream->num_chunks() == 0) throw Error(source + ": no unlabelled frames");
+    lanes[2].extras->unlabeled = lanes[3].extras->unlabeled = &unlabeled;
+  }
 
   using Clock = std::chrono::steady_clock;
   // The trace is collected in memory and written once, atomically, after the last step.
@@ -98,17 +143,22 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
       sampler.next(batch);
     }
     const double sample_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    const auto u0 = Clock::now();
+    if (stream) stream->next(unlabeled);  // charged to the semi-supervised lanes only
+    const double unlabeled_ms = std::chrono::duration<double, std::milli>(Clock::now() - u0).count();
     if (i >= options.warmup) sampler_ms.push_back(sample_ms);
     for (size_t k = 0; k < lanes.size(); ++k) {
       Lane& lane = lanes[(k + static_cast<size_t>(i)) % lanes.size()];  // alternate who goes first
       const auto s0 = Clock::now();
       StepTimes t;
       RECORD_USER_SCOPE(lane.precision == models::Precision::kBf16 ? "bf16 step" : "fp32 step");
-      train_step(lane.model, *lane.optimizer, batch, device, &t, /*gradients=*/nullptr, lane.precision);
+      train_step(lane.model, *lane.optimizer, batch, device, &t, /*gradients=*/nullptr, lane.precision,
+                 lane.extras.get());
       if (i < options.warmup) continue;
+      if (lane.extras && lane.extras->unlabeled_losses) lane.terms_ms.push_back(t.unlabeled_terms_ms);
       // A step's time includes the sampler's, as a training run's does.
-      const double total_ms =
-          sample_ms + std::chrono::duration<double, std::milli>(Clock::now() - s0).count();
+      const double total_ms = sample_ms + (lane.extras && lane.extras->unlabeled ? unlabeled_ms : 0.0) +
+                              std::chrono::duration<double, std::milli>(Clock::now() - s0).count();
       lane.step_ms.push_back(total_ms);
       lane.forward_ms.push_back(t.forward_ms);
       lane.backward_ms.push_back(t.backward_ms);
@@ -125,7 +175,11 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
   const double flops = models::training_flops_per_frame(model_cfg);
   BenchTrainReport report;
   report.result = summarise(lanes.back(), sampler_ms, config.train.batch_size, flops);
-  if (lanes.size() > 1) {
+  if (semi) {
+    report.supervised = summarise(lanes[0], sampler_ms, config.train.batch_size, flops);
+    report.supervised_trajectory = summarise(lanes[1], sampler_ms, config.train.batch_size, flops);
+    report.without_terms = summarise(lanes[2], sampler_ms, config.train.batch_size, flops);
+  } else if (lanes.size() > 1) {
     report.fp32 = summarise(lanes.front(), sampler_ms, config.train.batch_size, flops);
     report.speedup = report.result.samples_per_s / report.fp32->samples_per_s;
   }
@@ -145,7 +199,24 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
     out << fmt::format("{}achieved: {:.1f} GFLOP/s (3 x {:.4f} GFLOP per frame forward)\n", prefix,
                        r.gflop_per_s, flops * 1e-9);
   };
-  if (report.fp32) {
+  if (semi) {
+    out << fmt::format("unlabelled: {} ({} frames, 2D only); {} + {} chunks per semi-supervised step\n",
+                       fmt::join(config.data.subjects_unlabeled, ","), unlabeled_set.total_frames(),
+                       config.train.batch_size, config.train.batch_size);
+    print(*report.supervised, "supervised ");
+    print(*report.supervised_trajectory, "supervised + trajectory ");
+    print(*report.without_terms, "semi, no 2D/bone terms ");
+    print(report.result, "semi-supervised ");
+    out << fmt::format("semi-supervised / supervised step time: {:.2f}x (pose only), {:.2f}x (pose + trajectory, "
+                       "the same two models on half the batch)\n",
+                       report.result.step_ms / report.supervised->step_ms,
+                       report.result.step_ms / report.supervised_trajectory->step_ms);
+    out << fmt::format("projection + bone-length terms: forward {:.2f} ms ({:.1f}% of the step); step with them "
+                       "- without: {:.1f} ms ({:.1f}%)\n",
+                       report.result.unlabeled_terms_ms, 100.0 * report.result.unlabeled_terms_ms / report.result.step_ms,
+                       report.result.step_ms - report.without_terms->step_ms,
+                       100.0 * (report.result.step_ms - report.without_terms->step_ms) / report.result.step_ms);
+  } else if (report.fp32) {
     print(*report.fp32, "fp32 ");
     print(report.result, "bf16 ");
     out << fmt::format("bf16 / fp32 samples/s: {:.2f}x\n", report.speedup);

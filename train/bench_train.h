@@ -32,7 +32,8 @@ struct BenchTrainResult {
   double samples_per_s = 0;         // median over timed steps
   double step_ms = 0;               // median step time
   double sampler_ms = 0, forward_ms = 0, backward_ms = 0, optimizer_ms = 0;  // medians
-  double gflop_per_s = 0;           // 3 x training_flops_per_frame x samples/s
+  double unlabeled_terms_ms = 0;    // semi-supervised: forward of the projection + bone terms (median)
+  double gflop_per_s = 0;           // 3 x training_flops_per_frame x samples/s (pose model)
   double peak_rss_mib = 0;          // VmHWM of this process
 };
 
@@ -43,9 +44,13 @@ struct BenchTrainReport {
   BenchTrainResult result;                // the config's precision
   std::optional<BenchTrainResult> fp32;   // bf16 runs only: the fp32 steps beside it
   double speedup = 1;                     // result.samples_per_s / fp32->samples_per_s
+  // Semi-supervised configs (data.subjects_unlabeled): result is the semi-supervised step;
+  // beside it, interleaved on the same batches, the supervised step (pose only, and pose +
+  // trajectory) and the semi-supervised step without its projection and bone-length terms.
+  std::optional<BenchTrainResult> supervised, supervised_trajectory, without_terms;
 };
 
-// Runs the benchmark and prints a small report to `out`.
+// Semi-supervised configs: see BenchTrainReport::supervised. Runs the benchmark and prints a small report to `out`.
 BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& dataset,
                              const std::string& source, const BenchTrainOptions& options,
                              std::ostream& out);

@@ -9,6 +9,7 @@
 // byte there would resume silently from a wrong state. Checkpoints without them read unchecked.
 #include "train/checkpoint.h"
 
+#include <algorithm>
 #include <cstring>
 
 #include "core/error.h"
@@ -21,8 +22,10 @@ namespace liftkit::train {
 namespace {
 
 constexpr const char* kFormat = "liftkit-checkpoint";
+constexpr const char* kTrajectory = "trajectory";  // the trajectory model's nested archive
 constexpr int64_t kVersion = 1;
 constexpr int64_t kHistoryColumns = 7;
+constexpr int64_t kTrajectoryHistoryColumns = 11;  // + the trajectory and semi-supervised terms
 
 using models::Checksum;  // models/checksum.h
 
@@ -62,7 +65,9 @@ int64_t state_checksum(const TrainingState& s, const torch::Tensor& history, boo
     c.add(s.epoch_loss_sum_m);
     c.add(s.epoch_samples);
     c.add(s.torch_rng);
+    if (!s.epoch_extra_sums.empty()) c.add(s.epoch_extra_sums);
   }
+  if (!s.unlabeled_sampler.empty()) c.add(s.unlabeled_sampler);
   if (facts_as_keys) {
     c.add(s.facts.intra_op_threads);
     c.add(s.facts.processes);
@@ -94,28 +99,39 @@ int64_t optimizer_checksum(const torch::optim::Optimizer& optimizer) {
   return c.value();
 }
 
+// [E, 7], or [E, 11] when a row has trajectory terms.
 torch::Tensor history_tensor(const std::vector<EpochMetrics>& history) {
-  auto t = torch::empty({static_cast<int64_t>(history.size()), kHistoryColumns}, torch::kFloat64);
+  const bool trajectory = std::any_of(history.begin(), history.end(), [](const EpochMetrics& m) { return m.has_trajectory(); });
+  const int64_t columns = trajectory ? kTrajectoryHistoryColumns : kHistoryColumns;
+  auto t = torch::empty({static_cast<int64_t>(history.size()), columns}, torch::kFloat64);
   auto a = t.accessor<double, 2>();
   for (size_t i = 0; i < history.size(); ++i) {
     const EpochMetrics& m = history[i];
-    const double row[kHistoryColumns] = {static_cast<double>(m.epoch), m.train_mpjpe_mm,
-                                         m.val_mpjpe_mm, m.lr, m.bn_momentum, m.seconds,
-                                         m.samples_per_s};
-    for (int64_t j = 0; j < kHistoryColumns; ++j) a[static_cast<int64_t>(i)][j] = row[j];
+    const double row[kTrajectoryHistoryColumns] = {static_cast<double>(m.epoch), m.train_mpjpe_mm,
+                                                   m.val_mpjpe_mm, m.lr, m.bn_momentum, m.seconds,
+                                                   m.samples_per_s, m.train_trajectory, m.val_trajectory_mm,
+                                                   m.train_projection, m.train_bone_m};
+    for (int64_t j = 0; j < columns; ++j) a[static_cast<int64_t>(i)][j] = row[j];
   }
   return t;
 }
 
 std::vector<EpochMetrics> history_rows(const torch::Tensor& t, const std::string& path) {
-  if (t.dim() != 2 || t.size(1) != kHistoryColumns || t.scalar_type() != torch::kFloat64)
-    throw Error(path + ": liftkit/history: expected a [E, 7] float64 tensor");
+  if (t.dim() != 2 || (t.size(1) != kHistoryColumns && t.size(1) != kTrajectoryHistoryColumns) ||
+      t.scalar_type() != torch::kFloat64)
+    throw Error(path + ": liftkit/history: expected a [E, 7] or [E, 11] float64 tensor");
   auto c = t.cpu().contiguous();
   auto a = c.accessor<double, 2>();
   std::vector<EpochMetrics> rows;
   for (int64_t i = 0; i < c.size(0); ++i) {
-    rows.push_back(EpochMetrics{static_cast<int64_t>(a[i][0]), a[i][1], a[i][2], a[i][3], a[i][4],
-                                a[i][5], a[i][6]});
+    EpochMetrics m{static_cast<int64_t>(a[i][0]), a[i][1], a[i][2], a[i][3], a[i][4], a[i][5], a[i][6]};
+    if (c.size(1) == kTrajectoryHistoryColumns) {
+      m.train_trajectory = a[i][7];
+      m.val_trajectory_mm = a[i][8];
+      m.train_projection = a[i][9];
+      m.train_bone_m = a[i][10];
+    }
+    rows.push_back(m);
   }
   return rows;
 }
@@ -140,9 +156,15 @@ auto reading(const std::string& path, const char* part, F&& read) {
 }  // namespace
 
 void write_checkpoint(const std::string& path, models::LiftingModel& model,
-                      const torch::optim::Optimizer& optimizer, const TrainingState& state) {
+                      const torch::optim::Optimizer& optimizer, const TrainingState& state,
+                      models::LiftingModel* trajectory) {
   torch::serialize::OutputArchive archive;
   models::write_model(archive, model);
+  if (trajectory != nullptr) {
+    torch::serialize::OutputArchive nested;
+    models::write_model(nested, *trajectory);
+    archive.write(kTrajectory, nested);
+  }
 
   torch::serialize::OutputArchive optimizer_archive;
   optimizer.save(optimizer_archive);
@@ -169,7 +191,10 @@ void write_checkpoint(const std::string& path, models::LiftingModel& model,
     meta.write("epoch_samples", c10::IValue(state.epoch_samples));
     LIFTKIT_ASSERT(state.torch_rng.defined(), "a mid-epoch checkpoint needs torch's generator state");
     meta.write("torch_rng", state.torch_rng);
+    if (!state.epoch_extra_sums.empty())
+      meta.write("epoch_extra_sums", torch::tensor(state.epoch_extra_sums, torch::kFloat64));
   }
+  if (!state.unlabeled_sampler.empty()) meta.write("unlabeled_sampler", c10::IValue(state.unlabeled_sampler));
   meta.write("state_checksum", c10::IValue(state_checksum(state, history, state.facts.recorded())));
   meta.write("optimizer_checksum", c10::IValue(optimizer_checksum(optimizer)));
   archive.write("liftkit", meta);
@@ -260,6 +285,18 @@ TrainingState CheckpointReader::state() {
     }
     if (!meta.try_read("torch_rng", s.torch_rng) || s.torch_rng.scalar_type() != torch::kUInt8)
       throw Error(path_ + ": liftkit/torch_rng (a uint8 tensor) is missing in a mid-epoch checkpoint");
+    torch::Tensor sums;
+    if (meta.try_read("epoch_extra_sums", sums)) {
+      if (sums.dim() != 1 || sums.size(0) != 4 || sums.scalar_type() != torch::kFloat64)
+        throw Error(path_ + ": liftkit/epoch_extra_sums: expected a [4] float64 tensor");
+      auto c = sums.cpu().contiguous();
+      s.epoch_extra_sums.assign(c.data_ptr<double>(), c.data_ptr<double>() + 4);
+    }
+  }
+  c10::IValue unlabeled;
+  if (meta.try_read("unlabeled_sampler", unlabeled)) {
+    if (!unlabeled.isString()) throw Error(path_ + ": liftkit/unlabeled_sampler must be a string");
+    s.unlabeled_sampler = unlabeled.toStringRef();
   }
   c10::IValue stored;
   if (meta.try_read("state_checksum", stored) && (!stored.isInt() || stored.toInt() != state_checksum(s, history, !threads.isNone())))
@@ -270,6 +307,23 @@ TrainingState CheckpointReader::state() {
 
 void CheckpointReader::load_model(models::LiftingModel& model) {
   reading(path_, "model weights", [&] { models::read_model_weights(archive_, model); });
+}
+
+bool CheckpointReader::has_trajectory() {
+  torch::serialize::InputArchive nested;
+  return archive_.try_read(kTrajectory, nested);
+}
+
+models::ModelConfig CheckpointReader::trajectory_config() {
+  torch::serialize::InputArchive nested;
+  if (!archive_.try_read(kTrajectory, nested)) throw Error(path_ + ": the checkpoint has no trajectory model");
+  return reading(path_, "trajectory model config", [&] { return models::read_model_config(nested); });
+}
+
+void CheckpointReader::load_trajectory(models::LiftingModel& model) {
+  torch::serialize::InputArchive nested;
+  if (!archive_.try_read(kTrajectory, nested)) throw Error(path_ + ": the checkpoint has no trajectory model");
+  reading(path_, "trajectory model weights", [&] { models::read_model_weights(nested, model); });
 }
 
 void CheckpointReader::load_optimizer(torch::optim::Optimizer& optimizer) {

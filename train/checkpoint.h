@@ -2,6 +2,7 @@
 // Adam state, epoch, sampler RNG, resolved config, per-epoch history), written atomically.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -22,6 +23,12 @@ struct EpochMetrics {
   double bn_momentum = 0;          // BatchNorm momentum used in this epoch
   double seconds = 0;              // wall time of training + validation
   double samples_per_s = 0;        // training samples (output frames) per second
+  // With a trajectory model (NaN without, and for terms an epoch did not have):
+  double train_trajectory = std::nan("");   // mean 1/depth-weighted root error (the trajectory loss)
+  double val_trajectory_mm = std::nan("");  // mean root position error on the test subjects, mm
+  double train_projection = std::nan("");   // mean 2D reprojection error of the unlabelled half, normalised screen units
+  double train_bone_m = std::nan("");       // mean bone-length penalty, metres
+  bool has_trajectory() const { return !std::isnan(train_trajectory) || !std::isnan(val_trajectory_mm); }
 };
 
 // Facts about a run that are not config keys, recorded in every checkpoint and compared
@@ -50,13 +57,22 @@ struct TrainingState {
   double epoch_loss_sum_m = 0;  // sum over those steps of loss x output frames, metres
   int64_t epoch_samples = 0;    // output frames of those steps
   torch::Tensor torch_rng;      // torch's default CPU generator state (dropout masks) after them
+  // Semi-supervision: the unlabelled stream's state (data::EndlessChunkStream::state()) at
+  // the start of epoch `epochs_done`; empty without unlabelled subjects.
+  std::string unlabeled_sampler;
+  // A mid-epoch checkpoint with a trajectory model: the sums of the other terms so far
+  // (trajectory x frames, projection x unlabelled frames, bone x unlabelled frames,
+  // unlabelled frames); empty otherwise.
+  std::vector<double> epoch_extra_sums;
 };
 
 // Writes model (models::write_model), optimizer and state to "<path>.tmp-<pid>", then
 // renames it over `path`. Throws liftkit::Error naming `path`; on failure the previous
-// file at `path` is untouched and no temporary file remains.
+// file at `path` is untouched and no temporary file remains. A trajectory model goes
+// under "trajectory/" with the same keys and checksums as the pose model's.
 void write_checkpoint(const std::string& path, models::LiftingModel& model,
-                      const torch::optim::Optimizer& optimizer, const TrainingState& state);
+                      const torch::optim::Optimizer& optimizer, const TrainingState& state,
+                      models::LiftingModel* trajectory = nullptr);
 
 // Reads a checkpoint written by write_checkpoint; throws liftkit::Error naming the file
 // when it is missing or not a liftkit checkpoint.
@@ -68,6 +84,9 @@ class CheckpointReader {
   models::ModelConfig model_config();
   TrainingState state();
   void load_model(models::LiftingModel& model);        // model built from model_config()
+  bool has_trajectory();                                 // a "trajectory/" model is stored
+  models::ModelConfig trajectory_config();              // throws without one
+  void load_trajectory(models::LiftingModel& model);   // built from trajectory_config()
   void load_optimizer(torch::optim::Optimizer& optimizer);  // over model's parameters
 
  private:

@@ -118,7 +118,7 @@ class TableReader {
   }
 };
 
-const std::vector<std::string> kTables{"model", "data", "synth", "train"};
+const std::vector<std::string> kTables{"model", "data", "synth", "train", "trajectory"};
 
 // Reads every field of one table's list, then checks each value in list order.
 template <class Visit, class T>
@@ -160,6 +160,10 @@ std::string unit_fraction(const double& v) { return v > 0.0 && v <= 1.0 ? "" : "
 std::string positive_float(const double& v) { return v > 0.0 ? "" : "must be > 0"; }
 std::string non_negative_float(const double& v) { return v >= 0.0 ? "" : "must be >= 0"; }
 std::string non_negative_i64(const int64_t& v) { return v >= 0 ? "" : "must be >= 0 (0 = never)"; }
+std::string at_least_zero(const int64_t& v) { return v >= 0 ? "" : "must be >= 0, got " + std::to_string(v); }
+std::string optional_odd_widths(const std::vector<int64_t>& v) {
+  return v.empty() ? "" : models::checks::odd_widths(v);
+}
 std::string precision_name(const std::string& v) {
   return v == "fp32" || v == "bf16" ? "" : "must be \"fp32\" or \"bf16\", got \"" + data::escaped(v) + "\"";
 }
@@ -200,12 +204,20 @@ RunConfig config_from_toml(const TomlDocument& doc) {
     data.check(std::find(cfg.data.subjects_train.begin(), cfg.data.subjects_train.end(), subject) ==
                    cfg.data.subjects_train.end(),
                "subjects_test", "shares '" + subject + "' with data.subjects_train");
+  for (const auto& subject : cfg.data.subjects_unlabeled)
+    data.check(std::find(cfg.data.subjects_test.begin(), cfg.data.subjects_test.end(), subject) ==
+                   cfg.data.subjects_test.end(),
+               "subjects_unlabeled", "shares '" + subject + "' with data.subjects_test (the test subjects' 2D "
+               "must not be trained on)");
 
   TableReader synth(doc, "synth");
   read_table(synth, [](auto& d, auto&& f) { visit_synth_fields(d, f); }, cfg.data.synth);
 
   TableReader train(doc, "train");
   read_table(train, [](auto& d, auto&& f) { visit_train_fields(d, f); }, cfg.train);
+
+  TableReader trajectory(doc, "trajectory");
+  read_table(trajectory, [](auto& d, auto&& f) { visit_trajectory_fields(d, f); }, cfg.trajectory);
   return cfg;
 }
 
@@ -241,6 +253,7 @@ void for_each_table(Config& c, G&& g) {
   g("data", [](auto& d, auto&& f) { visit_data_fields(d, f); }, c.data);
   g("synth", [](auto& d, auto&& f) { visit_synth_fields(d, f); }, c.data.synth);
   g("train", [](auto& d, auto&& f) { visit_train_fields(d, f); }, c.train);
+  g("trajectory", [](auto& d, auto&& f) { visit_trajectory_fields(d, f); }, c.trajectory);
 }
 
 // f(key, a's value, b's value) for every field of one list, a and b of the same type.

@@ -20,6 +20,9 @@ struct DataConfig {
   std::vector<std::string> actions;  // action-name prefixes; empty = every action
   int downsample = 1;                // keep every k-th frame
   double subset = 1.0;               // fraction of each training sequence, in (0, 1]
+  // Semi-supervised training (VideoPose3D's back-projection): these subjects' 2D is used
+  // without their 3D; non-empty turns on the trajectory model (train.trajectory).
+  std::vector<std::string> subjects_unlabeled;
 };
 
 struct TrainConfig {
@@ -40,6 +43,23 @@ struct TrainConfig {
   // "fp32", or "bf16": matmuls and convolutions in bfloat16 (oneDNN), with fp32 master
   // weights, fp32 BatchNorm statistics and an fp32 loss.
   std::string precision = "fp32";
+  // A trajectory model ([trajectory]) beside the pose model: it regresses the root's
+  // camera-frame position, trained with VideoPose3D's 1/depth-weighted MPJPE. Always on
+  // with data.subjects_unlabeled (the projection needs the root).
+  bool trajectory = false;
+  // Semi-supervision: epochs of supervised losses only before the unlabelled terms join.
+  int64_t warmup = 1;
+  bool projection_loss = true;    // the unlabelled half's 2D reprojection error
+  bool bone_length_loss = true;   // mean bone lengths, unlabelled against labelled predictions
+  bool linear_projection = false; // project without the cameras' distortion
+};
+
+// The trajectory model: VideoPose3D's temporal network with one output joint (the root's
+// camera-frame position, metres). Causal when the pose model is.
+struct TrajectoryConfig {
+  std::vector<int64_t> filter_widths;  // [] = the pose model's receptive field
+  int64_t channels = 0;                // 0 = the pose model's channels
+  double dropout = 0.25;
 };
 
 struct RunConfig {
@@ -47,6 +67,10 @@ struct RunConfig {
   models::ModelConfig model;          // num_joints_* are set from the data, not configured
   DataConfig data;
   TrainConfig train;
+  TrajectoryConfig trajectory;
+  // Whether the run trains a trajectory model: train.trajectory or unlabelled subjects.
+  bool has_trajectory() const { return train.trajectory || !data.subjects_unlabeled.empty(); }
+  bool semi_supervised() const { return !data.subjects_unlabeled.empty(); }
 };
 
 // ---- One field list per table --------------------------------------------------------
@@ -71,6 +95,8 @@ std::string positive_float(const double& v);          // > 0
 std::string non_negative_float(const double& v);      // >= 0
 std::string non_negative_i64(const int64_t& v);       // >= 0 (0 = never)
 std::string precision_name(const std::string& v);     // "fp32" or "bf16"
+std::string at_least_zero(const int64_t& v);            // >= 0
+std::string optional_odd_widths(const std::vector<int64_t>& v);  // [] or models::checks::odd_widths
 }  // namespace checks
 
 template <class Self, class F>
@@ -81,6 +107,8 @@ void visit_data_fields(Self& d, F&& f) {  // [data]
   f("actions", d.actions, "prefixes; [] = all", &checks::anything<std::vector<std::string>>);
   f("downsample", d.downsample, "", &checks::at_least_one);
   f("subset", d.subset, "", &checks::unit_fraction);
+  f("subjects_unlabeled", d.subjects_unlabeled, "2D only: semi-supervised training; [] = none",
+    &checks::optional_subject_list);
 }
 
 template <class Self, class F>
@@ -106,6 +134,22 @@ void visit_train_fields(Self& t, F&& f) {  // [train]
   f("checkpoint_every", t.checkpoint_every, "0 = never", &checks::non_negative_i64);
   f("sync_bn", t.sync_bn, "data-parallel runs: BatchNorm statistics over the global batch", &checks::anything<bool>);
   f("precision", t.precision, "fp32 or bf16 (matmuls and convolutions)", &checks::precision_name);
+  f("trajectory", t.trajectory, "also train a trajectory model (root position, [trajectory])",
+    &checks::anything<bool>);
+  f("warmup", t.warmup, "semi-supervised: supervised-only epochs first", &checks::at_least_zero);
+  f("projection_loss", t.projection_loss, "semi-supervised: 2D reprojection of the unlabelled half",
+    &checks::anything<bool>);
+  f("bone_length_loss", t.bone_length_loss, "semi-supervised: bone lengths, unlabelled against labelled",
+    &checks::anything<bool>);
+  f("linear_projection", t.linear_projection, "semi-supervised: project without lens distortion",
+    &checks::anything<bool>);
+}
+
+template <class Self, class F>
+void visit_trajectory_fields(Self& t, F&& f) {  // [trajectory]
+  f("filter_widths", t.filter_widths, "[] = the pose model's receptive field", &checks::optional_odd_widths);
+  f("channels", t.channels, "0 = the pose model's", &checks::at_least_zero);
+  f("dropout", t.dropout, "", &models::checks::probability);
 }
 
 // One key whose value differs between two configs: "data.downsample", "1", "2" (values as
@@ -116,7 +160,7 @@ struct ConfigDifference {
 
 // Every key whose typed value differs between a and b, in config.toml's order:
 // "description", then "model.family" (when the families differ, no other model key) or
-// the differing "model.<field>", then "data.*", "synth.*", "train.*". The joint layout,
+// the differing "model.<field>", then "data.*", "synth.*", "train.*", "trajectory.*". The joint layout,
 // which comes from the data, is not compared.
 std::vector<ConfigDifference> config_differences(const RunConfig& a, const RunConfig& b);
 

@@ -4,6 +4,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -62,21 +63,21 @@ void StepContext::broadcast_buffers() {
   }
 }
 
-DataParallel::DataParallel(ProcessGroup* group, models::LiftingModel& model, bool sync_bn,
+DataParallel::DataParallel(ProcessGroup* group, torch::nn::Module& model, bool sync_bn,
                            models::Precision precision) {
   context_.precision = precision;
   if (group == nullptr) return;
   torch::NoGradGuard no_grad;
-  for (auto& p : model->parameters()) group->broadcast_from_rank0(p);
-  for (auto& b : model->buffers()) group->broadcast_from_rank0(b);
-  gradients_ = std::make_unique<GradientAllReduce>(model->parameters(), *group);
+  for (auto& p : model.parameters()) group->broadcast_from_rank0(p);
+  for (auto& b : model.buffers()) group->broadcast_from_rank0(b);
+  gradients_ = std::make_unique<GradientAllReduce>(model.parameters(), *group);
   if (sync_bn)
     bn_sync_ = std::make_unique<models::ScopedBatchNormSync>([group](torch::Tensor& t) { group->all_reduce_sum(t); });
   context_.group = group;
   context_.gradients = gradients_.get();
   if (!sync_bn) {
     int64_t numel = 0;
-    for (auto& b : model->buffers())
+    for (auto& b : model.buffers())
       if (b.is_floating_point()) {
         context_.float_buffers.push_back(b);
         numel += b.numel();
@@ -87,16 +88,19 @@ DataParallel::DataParallel(ProcessGroup* group, models::LiftingModel& model, boo
   context_.fault = RankFault::from_environment();
 }
 
-void reduce_step(StepContext& parallel, double& loss_sum_m, int64_t& samples, int& signal) {
+void reduce_step(StepContext& parallel, double& loss_sum_m, int64_t& samples, int& signal,
+                 std::vector<double>* extra) {
   if (parallel.group == nullptr) return;
-  torch::Tensor t = torch::tensor({loss_sum_m, static_cast<double>(samples), signal == SIGINT ? 1.0 : 0.0,
-                                   signal != 0 && signal != SIGINT ? 1.0 : 0.0},
-                                  torch::kDouble);
+  std::vector<double> values{loss_sum_m, static_cast<double>(samples), signal == SIGINT ? 1.0 : 0.0,
+                             signal != 0 && signal != SIGINT ? 1.0 : 0.0};
+  if (extra != nullptr) values.insert(values.end(), extra->begin(), extra->end());
+  torch::Tensor t = torch::tensor(values, torch::kDouble);
   parallel.group->all_reduce_sum(t);
   const double* v = t.data_ptr<double>();
   loss_sum_m = v[0];
   samples = static_cast<int64_t>(std::llround(v[1]));
   signal = v[2] > 0.0 ? SIGINT : v[3] > 0.0 ? SIGTERM : 0;
+  if (extra != nullptr) std::copy(v + 4, v + 4 + extra->size(), extra->begin());
 }
 
 }  // namespace liftkit::train

@@ -57,12 +57,12 @@ struct StepContext {
 
 // A data-parallel run's shared state for the lifetime of the training call: rank 0's
 // weights and buffers broadcast to every rank, the gradient all-reduce over `model`'s
-// parameters, synchronised BatchNorm with `sync_bn` (else the buffer broadcast of
+// parameters (the pose model, or a module holding it and the trajectory model), synchronised BatchNorm with `sync_bn` (else the buffer broadcast of
 // StepContext), the rank fault from the environment. A single process (null group) gets
 // a context with only its precision.
 class DataParallel {
  public:
-  DataParallel(ProcessGroup* group, models::LiftingModel& model, bool sync_bn, models::Precision precision);
+  DataParallel(ProcessGroup* group, torch::nn::Module& model, bool sync_bn, models::Precision precision);
   DataParallel(const DataParallel&) = delete;
   DataParallel& operator=(const DataParallel&) = delete;
   StepContext& context() { return context_; }
@@ -76,7 +76,9 @@ class DataParallel {
 
 // Sums (loss x samples, samples, SIGINTs, SIGTERMs) over the ranks of one step, so that
 // every rank logs the same loss and all stop after the same step, for the same reason
-// (SIGINT wins). `signal`: this rank's stop signal or 0, then the job's. No-op alone.
-void reduce_step(StepContext& parallel, double& loss_sum_m, int64_t& samples, int& signal);
+// (SIGINT wins). `signal`: this rank's stop signal or 0, then the job's. `extra` (the
+// trajectory and semi-supervised terms' sums) is summed too. No-op alone.
+void reduce_step(StepContext& parallel, double& loss_sum_m, int64_t& samples, int& signal,
+                 std::vector<double>* extra = nullptr);
 
 }  // namespace liftkit::train

@@ -144,7 +144,8 @@ std::string line_plot_svg(const LinePlot& plot) {
   return os.str();
 }
 
-std::string loss_curve_svg(const std::vector<double>& train_mm, const std::vector<double>& val_mm) {
+std::string loss_curve_svg(const std::vector<double>& train_mm, const std::vector<double>& val_mm,
+                           std::vector<PlotSeries> extra) {
   LIFTKIT_ASSERT(train_mm.size() == val_mm.size() && !train_mm.empty(), "one value per epoch");
   LinePlot plot;
   plot.title = "Loss curve";
@@ -153,6 +154,13 @@ std::string loss_curve_svg(const std::vector<double>& train_mm, const std::vecto
   for (size_t i = 0; i < train_mm.size(); ++i) plot.x.push_back(static_cast<double>(i + 1));
   plot.series.push_back(PlotSeries{"train (MPJPE loss)", train_mm, "#1f77b4", true});
   plot.series.push_back(PlotSeries{"validation MPJPE", val_mm, "#ff7f0e", false});
+  static const char* const kExtraColors[] = {"#2ca02c", "#d62728", "#9467bd", "#8c564b"};
+  for (size_t i = 0; i < extra.size(); ++i) {
+    LIFTKIT_ASSERT(extra[i].y.size() == train_mm.size(), "one value per epoch: " + extra[i].label);
+    extra[i].color = kExtraColors[i % 4];
+    plot.series.push_back(std::move(extra[i]));
+  }
+  if (!extra.empty()) plot.legend_width = 230;
   return line_plot_svg(plot);
 }
 

@@ -30,7 +30,9 @@ std::vector<double> nice_ticks(double lo, double hi, int target);
 std::string line_plot_svg(const LinePlot& plot);
 
 // The run's loss curve: training MPJPE and validation MPJPE per epoch, mm.
-std::string loss_curve_svg(const std::vector<double>& train_mm, const std::vector<double>& val_mm);
+// `extra`: more series on the same axes (a trajectory model's curves), coloured here.
+std::string loss_curve_svg(const std::vector<double>& train_mm, const std::vector<double>& val_mm,
+                           std::vector<PlotSeries> extra = {});
 
 // One run's curves, per epoch from epoch 1, mm.
 struct LossCurve {

@@ -2,11 +2,13 @@
 #include "train/step.h"
 
 #include <chrono>
+#include <cmath>
 
 #include "core/error.h"
 #include "models/precision.h"
 #include "train/adam_step.h"
 #include "train/distributed.h"
+#include "train/semi_supervised.h"
 
 namespace liftkit::train {
 
@@ -40,9 +42,76 @@ torch::Tensor mpjpe_loss(const torch::Tensor& predicted, const torch::Tensor& ta
   return (predicted - target).norm(2, {-1}).mean();
 }
 
+namespace {
+
+// The forward and loss of a step with a trajectory model and perhaps an unlabelled half.
+torch::Tensor extras_loss(models::LiftingModel& model, data::Batch& batch, torch::Device device,
+                          models::Precision precision, const StepExtras& extras, StepLosses& losses,
+                          double& terms_ms) {
+  const int64_t joints = batch.num_joints, B = batch.size, T = batch.output_frames;
+  LIFTKIT_ASSERT(extras.trajectory && !batch.roots.empty(), "a trajectory model and root targets");
+  auto inputs = torch::from_blob(batch.inputs.data(), {B, batch.input_frames, joints, 2});
+  auto targets = torch::from_blob(batch.targets.data(), {B, T, joints, 3});
+  auto roots = torch::from_blob(batch.roots.data(), {B, T, 1, 3});
+  data::Batch* const u = extras.unlabeled;
+  torch::Tensor cameras_u;
+  if (u != nullptr) {
+    LIFTKIT_ASSERT(u->input_frames == batch.input_frames && u->num_joints == joints && u->output_frames == T,
+                   "the unlabelled batch has the labelled batch's window");
+    auto inputs_u = torch::from_blob(u->inputs.data(), {u->size, u->input_frames, joints, 2});
+    cameras_u = torch::from_blob(u->cameras.data(), {u->size, 9});
+    inputs = torch::cat({inputs, inputs_u});
+  }
+  if (!device.is_cpu()) {
+    inputs = inputs.to(device);
+    targets = targets.to(device);
+    roots = roots.to(device);
+    if (cameras_u.defined()) cameras_u = cameras_u.to(device);
+  }
+  torch::Tensor pose, root;  // [B (+ B_u), T, J, 3], [B (+ B_u), T, 1, 3]
+  {
+    models::ScopedPrecision guard(precision, device);
+    pose = model->forward(inputs);
+    models::LiftingModel trajectory = extras.trajectory;  // a handle to the same module
+    root = trajectory->forward(models::crop_window(inputs, model->geometry(), trajectory->geometry()));
+  }
+  pose = pose.to(torch::kFloat);
+  root = root.to(torch::kFloat);
+  const auto pose_loss = mpjpe_loss(pose.narrow(0, 0, B), targets);
+  const auto root_loss = weighted_trajectory_loss(root.narrow(0, 0, B), roots);
+  auto loss = pose_loss + root_loss;
+  losses.pose_m = pose_loss.item<double>();
+  losses.trajectory = root_loss.item<double>();
+  losses.projection = losses.bone_m = std::nan("");
+  if (u != nullptr && extras.unlabeled_losses) {
+    if (device.is_cuda()) torch::cuda::synchronize();
+    const auto start = std::chrono::steady_clock::now();
+    const int64_t Bu = u->size;
+    const auto pose_u = pose.narrow(0, B, Bu);
+    if (extras.projection) {
+      // The output frames' own 2D: input frames [past, past + T) of each window.
+      const auto target_2d = inputs.narrow(0, B, Bu).narrow(1, model->geometry().past, T);
+      const auto projected = project_to_2d(pose_u + root.narrow(0, B, Bu), cameras_u, extras.linear_projection);
+      const auto projection = (projected - target_2d).norm(2, {-1}).mean();
+      losses.projection = projection.item<double>();
+      loss = loss + projection;
+    }
+    if (extras.bone_length) {
+      const auto bone = bone_length_penalty(pose.narrow(0, 0, B), pose_u, extras.parents);
+      losses.bone_m = bone.item<double>();
+      loss = loss + bone;
+    }
+    if (device.is_cuda()) torch::cuda::synchronize();
+    terms_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  }
+  return loss;
+}
+
+}  // namespace
+
 double train_step(models::LiftingModel& model, torch::optim::Adam& optimizer, data::Batch& batch,
                   torch::Device device, StepTimes* times, GradientAllReduce* gradients,
-                  models::Precision precision) {
+                  models::Precision precision, const StepExtras* extras, StepLosses* losses) {
   using Clock = std::chrono::steady_clock;
   auto now = [&]() {
     if (times && device.is_cuda()) torch::cuda::synchronize();
@@ -53,6 +122,25 @@ double train_step(models::LiftingModel& model, torch::optim::Adam& optimizer, da
   };
   LIFTKIT_ASSERT(batch.output_frames == model->training_output_frames() && !batch.targets.empty(),
                  "chunks of the model's training output frames, with 3D targets");
+  if (extras != nullptr) {
+    StepLosses parts;
+    double terms_ms = 0;
+    const auto t0 = now();
+    auto loss = extras_loss(model, batch, device, precision, *extras, parts, terms_ms);
+    const auto t1 = now();
+    model->zero_grad(/*set_to_none=*/true);
+    models::LiftingModel(extras->trajectory)->zero_grad(/*set_to_none=*/true);
+    if (gradients != nullptr)
+      gradients->begin(static_cast<double>(batch.size) / static_cast<double>(batch.global_size));
+    loss.backward();
+    if (gradients != nullptr) gradients->finish();
+    const auto t2 = now();
+    adam_step(optimizer);
+    const auto t3 = now();
+    if (times) *times = StepTimes{ms(t0, t1), ms(t1, t2), ms(t2, t3), terms_ms};
+    if (losses) *losses = parts;
+    return parts.pose_m;
+  }
   const int64_t joints = batch.num_joints;
   // inputs: [B, R, J, 2] -> predicted: [B, 1, J, 3]; targets root-relative, root = 0.
   auto inputs = torch::from_blob(batch.inputs.data(), {batch.size, batch.input_frames, joints, 2});
@@ -82,7 +170,9 @@ double train_step(models::LiftingModel& model, torch::optim::Adam& optimizer, da
   adam_step(optimizer);
   const auto t3 = now();
   if (times) *times = StepTimes{ms(t0, t1), ms(t1, t2), ms(t2, t3)};
-  return loss.item<double>();
+  const double loss_m = loss.item<double>();
+  if (losses) *losses = StepLosses{loss_m, std::nan(""), std::nan(""), std::nan("")};
+  return loss_m;
 }
 
 }  // namespace liftkit::train

@@ -12,6 +12,7 @@
 #include <ATen/CPUGeneratorImpl.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -29,6 +30,7 @@
 #include "train/resume.h"
 #include "train/run_dir.h"
 #include "train/run_files.h"
+#include "train/semi_supervised.h"
 #include "train/schedule.h"
 #include "train/stop_signals.h"
 
@@ -83,25 +85,43 @@ void set_learning_rate(torch::optim::Adam& optimizer, double lr) {
 struct EpochLoss {
   double sum_m = 0;     // sum over samples of the loss, metres (all ranks)
   int64_t samples = 0;  // output frames (all ranks)
+  // With a trajectory model: sums of trajectory x frames, projection x unlabelled frames,
+  // bone x unlabelled frames, and the unlabelled frames (all ranks); empty without.
+  std::vector<double> extra;
   int64_t steps = 0;    // sampler batches consumed in the epoch (Adam steps, and skipped ones)
   bool stopped = false;  // a stop signal ended the epoch before its last step
   int signal = 0;        // which (SIGINT or SIGTERM; of any rank in a data-parallel run)
 };
 
+// A run's trajectory model and semi-supervision: the Dense copy validated each epoch, the
+// unlabelled stream and its batch, and what each step adds (train/step.h).
+struct SemiState {
+  StepExtras extras;
+  models::LiftingModel dense{nullptr};          // the trajectory model's Dense variant
+  std::unique_ptr<data::EndlessChunkStream> stream;  // unlabelled 2D; null without unlabelled subjects
+  data::Batch unlabeled;
+  int64_t warmup = 0;
+};
+
 // One pass of the sampler; the caller has set lr, BN momentum, torch's seed. `resumed`
 // continues a mid-epoch checkpoint: its steps are replayed through the sampler (not
 // trained) and torch's generator is set to `rng` before the next step.
+// `semi` (a trajectory model, perhaps an unlabelled stream) adds those terms to each step.
 EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer,
                       data::ChunkSampler& sampler, data::Batch& batch, torch::Device device,
                       ProgressBar& progress, int64_t epoch, const EpochLoss& resumed,
-                      const torch::Tensor& rng, StepContext& parallel) {
+                      const torch::Tensor& rng, StepContext& parallel, SemiState* semi) {
   model->train();
+  if (semi != nullptr) semi->extras.trajectory->train();
   sampler.start_epoch();
   EpochLoss loss = resumed;
-  for (int64_t i = 0; i < resumed.steps; ++i)
+  if (semi != nullptr && loss.extra.empty()) loss.extra.assign(4, 0.0);
+  for (int64_t i = 0; i < resumed.steps; ++i) {
     if (!sampler.next(batch))
       throw Error(fmt::format("the mid-epoch checkpoint holds {} steps of epoch {}, which has only {}",
                               resumed.steps, epoch + 1, i));
+    if (semi != nullptr && semi->stream) semi->stream->skip();
+  }
   if (resumed.steps > 0 && rng.defined()) set_torch_rng_state(rng);
   int64_t& step = loss.steps;
   const int64_t steps_per_epoch = sampler.num_batches();
@@ -113,11 +133,22 @@ EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer
     // that on some rank is skipped by every rank (at most 2 x ranks - 1 chunks per epoch).
     const bool skip = world > 1 && batch.global_size < 2 * world;
     double loss_m = 0.0;
+    std::array<double, 3> step_extra{0, 0, 0};  // trajectory, projection, bone terms of this step
     if (!skip) {
       parallel.fault.at_step(parallel.rank(), ++parallel.steps_run);
       if (parallel.rank() > 0) torch::manual_seed(epoch_seed(parallel.dropout_seed, step));
-      loss_m = train_step(model, optimizer, batch, device, /*times=*/nullptr, parallel.gradients, precision);
+      if (semi == nullptr) {
+        loss_m = train_step(model, optimizer, batch, device, /*times=*/nullptr, parallel.gradients, precision);
+      } else {
+        if (semi->stream) semi->stream->next(semi->unlabeled);
+        StepLosses parts;
+        loss_m = train_step(model, optimizer, batch, device, /*times=*/nullptr, parallel.gradients, precision,
+                            &semi->extras, &parts);
+        step_extra = {parts.trajectory, parts.projection, parts.bone_m};
+      }
       parallel.broadcast_buffers();
+    } else if (semi != nullptr && semi->stream) {
+      semi->stream->skip();  // every step draws one unlabelled batch, trained or not
     }
     if (!std::isfinite(loss_m))
       throw Error(fmt::format("epoch {} step {}: the training loss is {} although every data value is "
@@ -126,9 +157,17 @@ EpochLoss train_epoch(models::LiftingModel& model, torch::optim::Adam& optimizer
     int64_t n = skip ? 0 : batch.size * batch.output_frames;
     double sum_m = loss_m * static_cast<double>(n);
     int signal = pending_stop_signal();
-    reduce_step(parallel, sum_m, n, signal);
+    std::vector<double> extra;
+    if (semi != nullptr) {
+      const bool unlabeled = !skip && semi->stream && semi->extras.unlabeled_losses;
+      const double nu = unlabeled ? static_cast<double>(semi->unlabeled.size * semi->unlabeled.output_frames) : 0.0;
+      auto term = [](double v, double weight) { return std::isnan(v) ? 0.0 : v * weight; };
+      extra = {term(step_extra[0], static_cast<double>(n)), term(step_extra[1], nu), term(step_extra[2], nu), nu};
+    }
+    reduce_step(parallel, sum_m, n, signal, semi != nullptr ? &extra : nullptr);
     loss.sum_m += sum_m;
     loss.samples += n;
+    for (size_t i = 0; i < extra.size(); ++i) loss.extra[i] += extra[i];
     progress.update(step, loss.samples);
     if (signal != 0 && step < steps_per_epoch) {
       loss.stopped = true;
@@ -194,6 +233,41 @@ double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet&
   return 1000.0 * sum_m / static_cast<double>(count);
 }
 
+double validation_trajectory_mm(models::LiftingModel& trajectory, const data::SequenceSet& set,
+                                torch::Device device, ProcessGroup* group) {
+  LIFTKIT_ASSERT(!set.root_3d.empty(), "trajectory validation needs root positions");
+  torch::NoGradGuard no_grad;
+  trajectory->eval();
+  const int64_t pad = trajectory->pad(), joints = set.num_joints;
+  data::SequenceIterator sequences(set, pad, trajectory->causal_shift());
+  data::EvalSequence seq;
+  double sum_m = 0;
+  int64_t count = 0;
+  const int rank = group ? group->rank() : 0, world = group ? group->size() : 1;
+  const int64_t total = set.total_frames();
+  int64_t first_frame = 0;
+  while (sequences.next(seq)) {
+    const int64_t owner = world == 1 ? 0 : first_frame * world / std::max<int64_t>(total, 1);
+    first_frame += seq.frames;
+    if (owner != rank) continue;
+    auto inputs = torch::from_blob(seq.inputs.data(), {1, seq.frames + 2 * pad, joints, 2}).to(device);
+    auto target = torch::from_blob(const_cast<float*>(set.root_3d.data()) + seq.sequence->offset * 3,
+                                   {1, seq.frames, 1, 3}).to(device);
+    auto predicted = trajectory->forward(inputs);
+    LIFTKIT_ASSERT(predicted.sizes() == target.sizes(), "Dense output must cover every frame");
+    sum_m += (predicted - target).norm(2, {-1}).sum().item<double>();
+    count += seq.frames;
+  }
+  if (group != nullptr) {
+    torch::Tensor t = torch::tensor({sum_m, static_cast<double>(count)}, torch::kDouble);
+    group->all_reduce_sum(t);
+    sum_m = t[0].item<double>();
+    count = static_cast<int64_t>(std::llround(t[1].item<double>()));
+  }
+  LIFTKIT_ASSERT(count > 0, "no validation frames");
+  return 1000.0 * sum_m / static_cast<double>(count);
+}
+
 models::ModelConfig model_config_for(const RunConfig& config, const data::Dataset& dataset) {
   models::ModelConfig m = config.model;
   m.joints = models::joint_layout(dataset.skeleton);
@@ -226,6 +300,28 @@ void check_receptive_field(const models::LiftingModelImpl& model, const data::Se
                                  "or longer sequences", model.receptive_field(), source, longest));
 }
 
+// The trajectory loss weighs by 1 / the root's depth: every training root must be in front
+// of its camera.
+void check_root_depths(const data::SequenceSet& set, const std::string& source) {
+  for (const data::Sequence& q : set.sequences)
+    for (int64_t t = 0; t < q.frames; ++t) {
+      const float z = set.root_3d[static_cast<size_t>((q.offset + t) * 3 + 2)];
+      if (!(z > 0.01f))
+        throw Error(fmt::format("{}: subject {} action '{}' camera {} frame {}: the root is {} m from the camera "
+                                "plane (depth); the trajectory model needs roots in front of the camera (> 0.01 m)",
+                                source, q.subject, q.action, q.camera, t, z));
+    }
+}
+
+// The unlabelled subjects' whole sequences, 2D only (their 3D, if any, is not read).
+data::SplitOptions unlabeled_split(const RunConfig& config) {
+  data::SplitOptions s = split_options(config, false);
+  s.subjects = config.data.subjects_unlabeled;
+  s.subset = 1.0;
+  s.require_3d = false;
+  return s;
+}
+
 }  // namespace
 
 namespace {
@@ -248,7 +344,7 @@ struct EpochLoop {
 // files. A stop signal ends it at a step (a mid-epoch last.pt) or at the epoch's end.
 TrainResult run_epochs(const EpochLoop& job, models::LiftingModel& model, models::LiftingModel& dense,
                        torch::optim::Adam& optimizer, data::ChunkSampler& sampler, TrainingState& state,
-                       StepContext& parallel, std::ostream& out) {
+                       StepContext& parallel, SemiState* semi, std::ostream& out) {
   const TrainConfig& tc = job.tc;
   const TrainOptions& options = job.options;
   const std::string& dir = options.run_dir;
@@ -262,6 +358,8 @@ TrainResult run_epochs(const EpochLoop& job, models::LiftingModel& model, models
   for (const auto& m : state.history) best_val = std::min(best_val, m.val_mpjpe_mm);
 
   state.sampler_rng = sampler.rng_state();  // a mid-epoch checkpoint of epoch 1 needs it too
+  if (semi != nullptr && semi->stream) state.unlabeled_sampler = semi->stream->state();
+  models::LiftingModel* const trajectory = semi != nullptr ? &semi->extras.trajectory : nullptr;
   TrainResult result;
   const StopSignals stop_signals;
   data::Batch batch;
@@ -272,6 +370,10 @@ TrainResult run_epochs(const EpochLoop& job, models::LiftingModel& model, models
     const double lr = lr_at_epoch(tc, epoch), bn_momentum = bn_momentum_at_epoch(tc, epoch);
     set_learning_rate(optimizer, lr);
     model->set_bn_momentum(bn_momentum);
+    if (semi != nullptr) {
+      semi->extras.trajectory->set_bn_momentum(bn_momentum);
+      semi->extras.unlabeled_losses = semi->stream != nullptr && epoch >= semi->warmup;
+    }
     torch::manual_seed(epoch_seed(tc.seed, epoch));
     parallel.dropout_seed = epoch_seed(rank_seed(tc.seed, rank), epoch);
 
@@ -281,12 +383,14 @@ TrainResult run_epochs(const EpochLoop& job, models::LiftingModel& model, models
     resumed.sum_m = state.epoch_loss_sum_m;
     resumed.samples = state.epoch_samples;
     resumed.steps = state.steps_in_epoch;
-    const EpochLoss loss =
-        train_epoch(model, optimizer, sampler, batch, device, progress, epoch, resumed, state.torch_rng, parallel);
+    resumed.extra = state.epoch_extra_sums;
+    const EpochLoss loss = train_epoch(model, optimizer, sampler, batch, device, progress, epoch, resumed,
+                                       state.torch_rng, parallel, semi);
     state.steps_in_epoch = 0;
     state.epoch_loss_sum_m = 0;
     state.epoch_samples = 0;
     state.torch_rng = torch::Tensor();
+    state.epoch_extra_sums.clear();
     if (loss.stopped) {
       // A mid-epoch checkpoint: the sampler state stays the one this epoch started from.
       progress.finish();
@@ -295,9 +399,10 @@ TrainResult run_epochs(const EpochLoop& job, models::LiftingModel& model, models
       partial.epoch_loss_sum_m = loss.sum_m;
       partial.epoch_samples = loss.samples;
       partial.torch_rng = torch_rng_state();
+      partial.epoch_extra_sums = loss.extra;
       partial.lr = lr;
       partial.bn_momentum = bn_momentum;
-      if (writer) write_checkpoint(last_path, model, optimizer, partial);
+      if (writer) write_checkpoint(last_path, model, optimizer, partial, trajectory);
       result.stop_signal = loss.signal;
       out << fmt::format("stopped by {} after step {} of {} of epoch {}/{}: last.pt holds the run up to "
                          "that step (a resume continues from it bit-identically)\n",
@@ -308,6 +413,11 @@ TrainResult run_epochs(const EpochLoop& job, models::LiftingModel& model, models
     progress.note(fmt::format("validating on {} frames", test_set.total_frames()));
     copy_weights(model, dense);
     const double val_mm = validation_mpjpe_mm(dense, test_set, device, group);
+    double val_root_mm = std::nan("");
+    if (semi != nullptr) {
+      copy_weights(semi->extras.trajectory, semi->dense);
+      val_root_mm = validation_trajectory_mm(semi->dense, test_set, device, group);
+    }
     progress.finish();
 
     EpochMetrics m;
@@ -318,14 +428,23 @@ TrainResult run_epochs(const EpochLoop& job, models::LiftingModel& model, models
     m.bn_momentum = bn_momentum;
     m.seconds = seconds_since(start);
     m.samples_per_s = static_cast<double>(loss.samples - resumed.samples) / train_seconds;
+    if (semi != nullptr) {
+      m.train_trajectory = loss.extra[0] / static_cast<double>(loss.samples);
+      m.val_trajectory_mm = val_root_mm;
+      if (loss.extra[3] > 0) {
+        if (semi->extras.projection) m.train_projection = loss.extra[1] / loss.extra[3];
+        if (semi->extras.bone_length) m.train_bone_m = loss.extra[2] / loss.extra[3];
+      }
+    }
     state.history.push_back(m);
     state.epochs_done = epoch + 1;
     state.lr = lr_at_epoch(tc, epoch + 1);
     state.bn_momentum = bn_momentum_at_epoch(tc, epoch + 1);
     state.sampler_rng = sampler.rng_state();
+    if (semi != nullptr && semi->stream) state.unlabeled_sampler = semi->stream->state();
 
     if (writer) {
-      write_checkpoint(last_path, model, optimizer, state);
+      write_checkpoint(last_path, model, optimizer, state, trajectory);
       core::crash_point("after_last_pt");
       if (val_mm < best_val) core::publish_copy(last_path, dir + "/best.pt");
       if (tc.checkpoint_every > 0 && (epoch + 1) % tc.checkpoint_every == 0)
@@ -385,14 +504,47 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
   models::LiftingModel dense = models::make_model(model_cfg, models::Variant::Dense);
   model->to(device);
   dense->to(device);
-  torch::optim::Adam optimizer(model->parameters(),
-                               torch::optim::AdamOptions(tc.lr).amsgrad(tc.amsgrad));
+  // The trajectory model (after the pose model, so the pose model's initial weights are
+  // those of a run without one), and one Adam over both, as VideoPose3D.
+  std::unique_ptr<SemiState> semi;
+  std::vector<torch::Tensor> parameters = model->parameters();
+  if (config.has_trajectory()) {
+    semi = std::make_unique<SemiState>();
+    const models::ModelConfig traj_cfg = trajectory_model_config(config, *model);
+    semi->extras.trajectory = models::make_model(traj_cfg, models::Variant::Training);
+    semi->dense = models::make_model(traj_cfg, models::Variant::Dense);
+    semi->extras.trajectory->to(device);
+    semi->dense->to(device);
+    semi->extras.projection = tc.projection_loss;
+    semi->extras.bone_length = tc.bone_length_loss;
+    semi->extras.linear_projection = tc.linear_projection;
+    semi->extras.parents = dataset.skeleton.parents;
+    semi->warmup = tc.warmup;
+    check_root_depths(train_set, source);
+    set_output_bias(semi->extras.trajectory, mean_root(train_set, tc.augment_flip));
+    for (const auto& p : semi->extras.trajectory->parameters()) parameters.push_back(p);
+  }
+  torch::optim::Adam optimizer(parameters, torch::optim::AdamOptions(tc.lr).amsgrad(tc.amsgrad));
   data::ChunkSampler sampler(train_set, chunk_options(config, *model));
   sampler.set_shard(rank, world);
   if (sampler.num_chunks() == 0)
     throw Error(fmt::format("{}: no training frames for subjects {}", source,
                             fmt::join(config.data.subjects_train, ",")));
   check_receptive_field(*model, train_set, source);
+  data::SequenceSet unlabeled_set;
+  if (config.semi_supervised()) {
+    unlabeled_set = data::prepare_sequences(dataset, unlabeled_split(config), source);
+    data::check_sequence_values(unlabeled_set, source, "unlabelled");
+    data::ChunkOptions c = chunk_options(config, *model);
+    c.with_3d = false;
+    c.seed = tc.seed + 3087;  // VideoPose3D's 4321 beside its 1234
+    semi->stream = std::make_unique<data::EndlessChunkStream>(unlabeled_set, c);
+    semi->stream->set_shard(rank, world);
+    semi->extras.unlabeled = &semi->unlabeled;
+    if (semi->stream->num_chunks() == 0)
+      throw Error(fmt::format("{}: no frames for the unlabelled subjects {}", source,
+                              fmt::join(config.data.subjects_unlabeled, ",")));
+  }
 
   TrainingState state;
   state.config_toml = config_text;
@@ -404,6 +556,16 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     check_resume(last_path, saved, config, state.facts, options.allow_changes, out);
     reader.load_model(model);
     check_finite_parameters(model, last_path);
+    if (semi != nullptr) {
+      if (!reader.has_trajectory())
+        throw UsageError(last_path + ": the run has no trajectory model, but the config asks for one "
+                                     "(train.trajectory or data.subjects_unlabeled)");
+      check_same_model(last_path + " (trajectory model)", reader.trajectory_config(), semi->extras.trajectory->config());
+      reader.load_trajectory(semi->extras.trajectory);
+      check_finite_parameters(semi->extras.trajectory, last_path);
+    } else if (reader.has_trajectory()) {
+      throw UsageError(last_path + ": the run has a trajectory model, but the config asks for none");
+    }
     reader.load_optimizer(optimizer);
     state.epochs_done = saved.epochs_done;
     state.history = saved.history;
@@ -411,7 +573,13 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     state.epoch_loss_sum_m = saved.epoch_loss_sum_m;
     state.epoch_samples = saved.epoch_samples;
     state.torch_rng = writer ? saved.torch_rng : torch::Tensor();  // rank 0's dropout stream
+    state.epoch_extra_sums = saved.epoch_extra_sums;
     sampler.set_rng_state(saved.sampler_rng);
+    if (semi != nullptr && semi->stream) {
+      if (saved.unlabeled_sampler.empty())
+        throw Error(last_path + ": no unlabelled sampler state, but the config has unlabelled subjects");
+      semi->stream->set_state(saved.unlabeled_sampler);
+    }
     // A mid-epoch last.pt does not hold an epoch's final weights: nothing to publish from it
     // (the process that wrote it repaired best.pt and epoch_NNN.pt when it started).
     if (!writer) {
@@ -425,7 +593,10 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
 
   // Data parallel: identical replicas to start from (rank 0's), the gradient all-reduce,
   // and BatchNorm statistics over all ranks with train.sync_bn.
-  DataParallel data_parallel(group, model, tc.sync_bn, models::parse_precision(tc.precision));
+  torch::nn::Module trained;  // the modules data-parallel training keeps in step
+  trained.register_module("pose", model.ptr());
+  if (semi != nullptr) trained.register_module("trajectory", semi->extras.trajectory.ptr());
+  DataParallel data_parallel(group, trained, tc.sync_bn, models::parse_precision(tc.precision));
   StepContext& parallel = data_parallel.context();
   const int threads = torch::get_num_threads();
 
@@ -436,6 +607,16 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
                      source, fmt::join(config.data.subjects_train, ","), train_set.total_frames(),
                      train_set.sequences.size(), fmt::join(config.data.subjects_test, ","),
                      test_set.total_frames(), test_set.sequences.size());
+  if (semi != nullptr)
+    out << fmt::format("trajectory: {} | receptive field {} frames | {} parameters{}\n",
+                       models::describe(semi->extras.trajectory->config()), semi->extras.trajectory->receptive_field(),
+                       models::count_parameters(*semi->extras.trajectory),
+                       semi->stream ? fmt::format(" | unlabelled {} ({} frames, {} sequences; 2D only) from epoch {}{}{}",
+                                                  fmt::join(config.data.subjects_unlabeled, ","),
+                                                  unlabeled_set.total_frames(), unlabeled_set.sequences.size(),
+                                                  tc.warmup + 1, tc.projection_loss ? (tc.linear_projection ? ", linear projection" : ", projection") : "",
+                                                  tc.bone_length_loss ? ", bone lengths" : "")
+                                    : std::string());
   out << fmt::format("run: {} | device {}{} | {} steps of {} per epoch | {}\n", dir, device.str(),
                      group == nullptr ? std::string()
                                       : fmt::format(" | {} processes ({}, {} threads each, {:.2f} MiB of gradients "
@@ -457,7 +638,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
   out.flush();
 
   const EpochLoop job{config.train, options, test_set};
-  return run_epochs(job, model, dense, optimizer, sampler, state, parallel, out);
+  return run_epochs(job, model, dense, optimizer, sampler, state, parallel, semi.get(), out);
 }
 
 }  // namespace

@@ -107,6 +107,11 @@ models::ModelConfig model_config_for(const RunConfig& config, const data::Datase
 double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet& set,
                            torch::Device device, ProcessGroup* group = nullptr);
 
+// Mean root position error in mm of the Dense trajectory model over every sequence of
+// `set` (its root_3d), shared over ranks as validation_mpjpe_mm.
+double validation_trajectory_mm(models::LiftingModel& trajectory, const data::SequenceSet& set,
+                                torch::Device device, ProcessGroup* group = nullptr);
+
 // Copies every parameter and buffer of `from` into `to` by name (the two variants share
 // names and shapes).
 void copy_weights(models::LiftingModel& from, models::LiftingModel& to);

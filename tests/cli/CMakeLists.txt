@@ -23,3 +23,6 @@ add_test(NAME precision COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR
 # Every command's input/output paths (same file, FIFO, device, directory): issue 17.
 add_test(NAME io_guards COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_io_guards.py
                                 $<TARGET_FILE:liftkit>)
+# The trajectory model and semi-supervised training end to end (issue 19): about a minute.
+add_test(NAME semi_supervised COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_semi_supervised.py
+                                $<TARGET_FILE:liftkit>)

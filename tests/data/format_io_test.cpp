@@ -102,9 +102,10 @@ TEST_F(FormatTest, WriteReplacesAnExistingFile) {
 
 std::vector<PredictionRecord> prediction_records() {
   return {
-      {"S9", "Walking 1", {"cam_a", "cam_b"}, ramp({2, 4, 3, 3}, 0.25f), ramp({2, 4, 3, 3}, -9.0f)},
-      {"S9", "Sitting", {"cam_b"}, ramp({1, 7, 3, 3}, 3.0f), ramp({1, 7, 3, 3}, 5.0f)},
-      {"S11", "Walking 1", {"cam_a"}, ramp({1, 2, 3, 3}, 8.0f), ramp({1, 2, 3, 3}, 1.0f)}};
+      {"S9", "Walking 1", {"cam_a", "cam_b"}, ramp({2, 4, 3, 3}, 0.25f), ramp({2, 4, 3, 3}, -9.0f),
+       ramp({2, 4, 1, 3}, 2.0f), ramp({2, 4, 1, 3}, 4.0f)},  // with a trajectory model's roots
+      {"S9", "Sitting", {"cam_b"}, ramp({1, 7, 3, 3}, 3.0f), ramp({1, 7, 3, 3}, 5.0f), {}, {}},
+      {"S11", "Walking 1", {"cam_a"}, ramp({1, 2, 3, 3}, 8.0f), ramp({1, 2, 3, 3}, 1.0f), {}, {}}};
 }
 
 TEST_F(FormatTest, PredictionsRoundTripThroughTheCApi) {
@@ -125,7 +126,23 @@ TEST_F(FormatTest, PredictionsRoundTripThroughTheCApi) {
     EXPECT_EQ(get_strings(g, "cameras"), r.cameras);
     expect_same(get_dataset(g, "predictions_3d"), r.predictions_3d, r.subject + r.action);
     expect_same(get_dataset(g, "targets_3d"), r.targets_3d, r.subject + r.action);
+    if (!r.root_3d.empty()) {
+      expect_same(get_dataset(g, "root_3d"), r.root_3d, r.subject + r.action);
+      expect_same(get_dataset(g, "target_root_3d"), r.target_root_3d, r.subject + r.action);
+    }
   }
+  // The reader gives back what was written, roots included.
+  const Predictions back = read_predictions(path("predictions.h5"));
+  ASSERT_EQ(back.records.size(), records.size());
+  bool roots_seen = false;
+  for (const PredictionRecord& got : back.records)
+    for (const PredictionRecord& r : records)
+      if (got.subject == r.subject && got.action == r.action) {
+        EXPECT_EQ(got.root_3d.values, r.root_3d.values) << r.subject << r.action;
+        EXPECT_EQ(got.target_root_3d.shape, r.target_root_3d.shape) << r.subject << r.action;
+        roots_seen = roots_seen || !got.root_3d.empty();
+      }
+  EXPECT_TRUE(roots_seen);
 }
 
 TEST_F(FormatTest, PredictionsAreCheckedBeforeWriting) {
@@ -149,6 +166,9 @@ TEST_F(FormatTest, PredictionsAreCheckedBeforeWriting) {
       {[](auto& r) { r[0].targets_3d.values.pop_back(); }, {walk + "/targets_3d: holds 71 values"}},
       {[](auto& r) { r.push_back(r[0]); }, {walk + ": two prediction records"}},
       {[](auto& r) { r[1].action = "a/b"; }, {"/subjects/S9/actions: action name 'a/b'"}},
+      {[](auto& r) { r[0].root_3d = ramp({2, 4, 3, 3}, 0); }, {walk + "/root_3d: expected shape [C=2, T=4, 1, 3]"}},
+      {[](auto& r) { r[1].target_root_3d = ramp({1, 7, 1, 3}, 0); },
+       {"/subjects/S9/actions/Sitting/target_root_3d: is present without root_3d"}},
   };
   for (const Case& c : cases) {
     std::vector<PredictionRecord> records = prediction_records();
