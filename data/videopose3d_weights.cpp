@@ -32,6 +32,18 @@ VideoPose3DWeights read_videopose3d_weights(const std::string& path) {
   h5::Group weights = h5::open_group(f, "weights", root, "a group of the state dict's tensors");
   for (const std::string& name : h5::child_names(weights.get(), at))
     out.weights[name] = h5::read_float_dataset(weights.get(), name, at);
+  if (h5::has_link(f, "trajectory")) {
+    const h5::Where tat = root.child("trajectory");
+    h5::Group t = h5::open_group(f, "trajectory", root, "the trajectory model's group");
+    for (int w : h5::read_ints(t.get(), "filter_widths", tat)) out.trajectory.filter_widths.push_back(w);
+    out.trajectory.channels = h5::read_int(t.get(), "channels", tat);
+    out.trajectory.joints_in = h5::read_int(t.get(), "joints_in", tat);
+    out.trajectory.joints_out = h5::read_int(t.get(), "joints_out", tat);
+    const h5::Where twat = tat.child("weights");
+    h5::Group tw = h5::open_group(t.get(), "weights", tat, "a group of the state dict's tensors");
+    for (const std::string& name : h5::child_names(tw.get(), twat))
+      out.trajectory.weights[name] = h5::read_float_dataset(tw.get(), name, twat);
+  }
   return out;
 }
 

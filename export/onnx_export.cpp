@@ -6,6 +6,8 @@
 #include <onnx/shape_inference/implementation.h>
 
 #include <algorithm>
+#include <limits>
+#include <memory>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
@@ -74,7 +76,7 @@ bool is_window_family(const std::string& family) {
   return find_exporter(family) != nullptr && models::evaluated_by_window(family);
 }
 
-OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options) {
+OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options, models::LiftingModel* trajectory) {
   if (options.opset < kMinOpset || options.opset > kMaxOpset)
     throw UsageError(fmt::format("--opset must be {} to {}, got {}", kMinOpset, kMaxOpset, options.opset));
   const models::ModelConfig& cfg = model->config();
@@ -89,6 +91,19 @@ OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options) {
                             "joint layout for both", joints.num_joints_in, joints.num_joints_out));
   const ExportSource src(model);
   check_weights(src);
+  std::unique_ptr<ExportSource> traj_src;
+  const FamilyExporter* traj_exporter = nullptr;
+  if (trajectory != nullptr) {
+    const auto& tj = (*trajectory)->config().joints;
+    traj_exporter = find_exporter((*trajectory)->config().family());
+    const auto outer = model->geometry(), inner = (*trajectory)->geometry();
+    if (traj_exporter == nullptr || tj.num_joints_in != joints.num_joints_in || tj.num_joints_out != 1 ||
+        inner.past > outer.past || inner.future > outer.future)
+      throw Error("cannot export the trajectory model: it must be an exportable family mapping the pose model's "
+                  "input joints to 1, within the pose model's window");
+    traj_src = std::make_unique<ExportSource>(*trajectory);
+    check_weights(*traj_src);
+  }
 
   const models::TemporalGeometry geo = model->geometry();
   const int64_t R = geo.receptive_field(), J = joints.num_joints_in, Jo = joints.num_joints_out;
@@ -99,6 +114,9 @@ OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options) {
                                         : OnnxTensor{kInputName, {-1, -1, J, 2}, {"batch", "frames", "", ""}});
   out.outputs.push_back(out.window ? OnnxTensor{kOutputName, {-1, 1, Jo, 3}, {"batch", "", "", ""}}
                                          : OnnxTensor{kOutputName, {-1, -1, Jo, 3}, {"batch", "frames_out", "", ""}});
+  if (trajectory != nullptr)
+    out.outputs.push_back(out.window ? OnnxTensor{kRootOutputName, {-1, 1, 1, 3}, {"batch", "", "", ""}}
+                                     : OnnxTensor{kRootOutputName, {-1, -1, 1, 3}, {"batch", "frames_out", "", ""}});
   auto dims_of = [](const OnnxTensor& t) {
     std::vector<Dim> d;
     for (size_t i = 0; i < t.dims.size(); ++i)
@@ -116,6 +134,28 @@ OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options) {
     y = g.mul(g.add(y, flipped), g.constant("half", torch::full({1}, 0.5f)));
   }
   g.output(y, kOutputName, dims_of(out.outputs[0]));
+  if (trajectory != nullptr) {
+    // The trajectory model's window inside the pose model's: the input without the frames
+    // only the pose model sees (none when their receptive fields agree).
+    const models::TemporalGeometry inner = (*trajectory)->geometry();
+    const int64_t front = geo.past - inner.past, back = geo.future - inner.future;
+    auto crop = [&](const std::string& v) {
+      return front == 0 && back == 0 ? v
+                                     : g.slice(v, 1, front, back == 0 ? std::numeric_limits<int64_t>::max() : -back);
+    };
+    g.set_key_scope("trajectory/");
+    std::string root = traj_exporter->emit(g, *traj_src, crop(x));
+    if (options.tta) {
+      const torch::Tensor perm = eval::mirror_permutation(static_cast<int>(J), joints.joints_left,
+                                                          joints.joints_right, torch::kCPU);
+      const torch::Tensor root_perm = torch::zeros({1}, torch::kInt64);
+      const std::string flipped =
+          mirror(g, traj_exporter->emit(g, *traj_src, crop(mirror(g, x, perm, 2))), root_perm, 3);
+      root = g.mul(g.add(root, flipped), g.constant("half", torch::full({1}, 0.5f)));
+    }
+    g.set_key_scope("");
+    g.output(root, kRootOutputName, dims_of(out.outputs[1]));
+  }
 
   out.metadata = {
       {"liftkit.family", family},
@@ -135,6 +175,13 @@ OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options) {
        "pixels (u, v) of a w x h image: x = 2u/w - 1, y = 2v/w - h/w (VideoPose3D's normalize_screen_coordinates)"},
       {"liftkit.output", "metres, root-relative, camera frame"},
       {"liftkit.tta", options.tta ? "true" : "false"},
+      {"liftkit.outputs", trajectory != nullptr ? std::string(kOutputName) + "," + kRootOutputName : kOutputName},
+      {"liftkit.trajectory",
+       trajectory != nullptr
+           ? fmt::format("{}: root_3d [batch, frames_out, 1, 3], the root joint's camera-frame position in metres "
+                         "(positions_3d + root_3d: absolute positions); receptive field {}",
+                         models::describe((*trajectory)->config()), (*trajectory)->receptive_field())
+           : std::string("none")},
   };
   for (const auto& [k, v] : out.metadata) g.set_metadata(k, v);
   g.model().set_doc_string(fmt::format("liftkit {} model: {} -> {}", family, kInputName, kOutputName));
@@ -150,10 +197,10 @@ OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options) {
 }
 
 OnnxModel export_checkpoint(const std::string& checkpoint_path, const OnnxOptions& options) {
-  auto model = eval::load_dense_model(checkpoint_path, torch::kCPU);
+  eval::DenseModels models = eval::load_dense_models(checkpoint_path, torch::kCPU);
   try {
     torch::NoGradGuard no_grad;
-    return export_onnx(model, options);
+    return export_onnx(models.pose, options, models.trajectory ? &models.trajectory : nullptr);
   } catch (const UsageError&) {
     throw;
   } catch (const Error& e) {

@@ -20,6 +20,7 @@ namespace liftkit::exporting {
 constexpr int64_t kMinOpset = 13, kMaxOpset = 17;
 constexpr const char* kInputName = "keypoints_2d";
 constexpr const char* kOutputName = "positions_3d";
+constexpr const char* kRootOutputName = "root_3d";  // a trajectory model's output, when exported
 
 struct OnnxOptions {
   int64_t opset = 13;
@@ -54,9 +55,15 @@ bool is_window_family(const std::string& family);
 // options out of range and liftkit::Error saying why a model cannot be exported (no
 // exporter for its family, --tta without a mirror layout, non-finite weights, a graph that
 // fails ONNX's checker).
-OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options);
+// With `trajectory` (a Dense trajectory model beside `model`), the graph has a second output
+// root_3d [B, T_out, 1, 3] (metres, camera frame: add it to positions_3d for absolute
+// positions), from the same input cropped to the trajectory model's window, TTA as the pose
+// output; the metadata says so (liftkit.outputs, liftkit.trajectory).
+OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options,
+                      models::LiftingModel* trajectory = nullptr);
 
-// Loads a checkpoint's Dense model and exports it; errors name the checkpoint.
+// Loads a checkpoint's Dense model (and trajectory model, when it has one) and exports it;
+// errors name the checkpoint.
 OnnxModel export_checkpoint(const std::string& checkpoint_path, const OnnxOptions& options);
 
 // Writes the model atomically (temp file, then rename).

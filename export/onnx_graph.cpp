@@ -60,7 +60,8 @@ void OnnxGraph::output(const std::string& value, const std::string& name, const 
   set_dims(info, dims);
 }
 
-std::string OnnxGraph::constant(const std::string& key, const torch::Tensor& t) {
+std::string OnnxGraph::constant(const std::string& unscoped_key, const torch::Tensor& t) {
+  const std::string key = scope_ + unscoped_key;
   if (auto it = constants_.find(key); it != constants_.end()) return it->second;
   const std::string name = fresh(key);
   auto* init = graph_->add_initializer();

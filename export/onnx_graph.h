@@ -36,7 +36,10 @@ class OnnxGraph {
   // network in a TTA graph shares its weights).
   std::string constant(const std::string& key, const torch::Tensor& t);
   std::string ints(const std::string& key, const std::vector<int64_t>& values);  // int64 [N]
-  bool has_constant(const std::string& key) const { return constants_.count(key) > 0; }
+  bool has_constant(const std::string& key) const { return constants_.count(scope_ + key) > 0; }
+  // A prefix for the keys of later constants ("trajectory/"): a second network in the same
+  // graph gets initializers of its own although its emitter names its weights alike.
+  void set_key_scope(const std::string& scope) { scope_ = scope; }
 
   // Adds one node with a single output; returns the output's value name.
   std::string op(const std::string& type, const std::vector<std::string>& inputs,
@@ -61,7 +64,8 @@ class OnnxGraph {
   std::string fresh(const std::string& hint);
   onnx::ModelProto model_;
   onnx::GraphProto* graph_;
-  std::map<std::string, std::string> constants_;  // key -> value name
+  std::map<std::string, std::string> constants_;  // scoped key -> value name
+  std::string scope_;
   std::map<std::string, int64_t> counters_;
 };
 

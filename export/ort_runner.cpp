@@ -82,8 +82,9 @@ std::string find_ort_runner(const std::string& requested) {
 
 std::vector<torch::Tensor> run_ort(const std::string& runner, const std::string& model_path,
                                    const std::string& work_dir, const std::vector<torch::Tensor>& inputs,
-                                   int threads) {
-  const nlohmann::json job{{"model", model_path}, {"threads", threads}, {"cases", cases_for(work_dir, inputs, 1)}};
+                                   int threads, const std::string& output_name) {
+  nlohmann::json job{{"model", model_path}, {"threads", threads}, {"cases", cases_for(work_dir, inputs, 1)}};
+  if (!output_name.empty()) job["output_name"] = output_name;
   const nlohmann::json result = run_node(runner, "run", work_dir, job);
   std::vector<torch::Tensor> out;
   for (const auto& o : result.at("outputs"))

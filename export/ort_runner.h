@@ -17,11 +17,11 @@ namespace liftkit::exporting {
 std::string find_ort_runner(const std::string& requested);
 
 // Runs `model_path` on each float32 input (CPU tensors) with `threads` intra-op threads;
-// files go to `work_dir`. Returns the outputs in order. Throws liftkit::Error with node's
+// files go to `work_dir`. Returns the graph's first output (or `output_name`) per input, in order. Throws liftkit::Error with node's
 // message on failure.
 std::vector<torch::Tensor> run_ort(const std::string& runner, const std::string& model_path,
                                    const std::string& work_dir, const std::vector<torch::Tensor>& inputs,
-                                   int threads);
+                                   int threads, const std::string& output_name = "");
 
 // Times `repeats` runs of each input (after one warm-up); returns milliseconds per run.
 std::vector<std::vector<double>> bench_ort(const std::string& runner, const std::string& model_path,

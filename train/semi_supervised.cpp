@@ -4,6 +4,8 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
+
 #include "core/error.h"
 
 namespace liftkit::train {
@@ -128,6 +130,18 @@ std::array<float, 3> mean_root(const data::SequenceSet& set, bool augment_flip) 
   for (int d = 0; d < 3; ++d) mean[d] = static_cast<float>(sum[d] / static_cast<double>(n));
   if (augment_flip) mean[0] = 0.0f;
   return mean;
+}
+
+double mean_root_error_mm(const data::SequenceSet& set, const std::array<float, 3>& root) {
+  LIFTKIT_ASSERT(!set.root_3d.empty(), "mean_root_error_mm needs root positions");
+  const size_t n = set.root_3d.size() / 3;
+  double sum = 0;
+  for (size_t i = 0; i < n; ++i) {
+    double d2 = 0;
+    for (int d = 0; d < 3; ++d) d2 += std::pow(double(set.root_3d[i * 3 + d]) - root[d], 2);
+    sum += std::sqrt(d2);
+  }
+  return 1000.0 * sum / static_cast<double>(n);
 }
 
 void set_output_bias(models::LiftingModel& trajectory, const std::array<float, 3>& root) {

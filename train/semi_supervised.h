@@ -46,6 +46,9 @@ models::ModelConfig trajectory_model_config(const RunConfig& config, const model
 // mirrored copies average it out): where a trajectory model starts (set_output_bias).
 std::array<float, 3> mean_root(const data::SequenceSet& set, bool augment_flip);
 
+// The baseline a trajectory model must beat: the mean distance (mm) of `set`'s roots from `root`.
+double mean_root_error_mm(const data::SequenceSet& set, const std::array<float, 3>& root);
+
 // Sets the trajectory model's output bias (its last layer, "shrink.bias") to `root`, so it
 // starts by predicting the mean training root instead of the camera's centre (VideoPose3D
 // starts from zero; reaching a ~5 m depth from there takes thousands of Adam steps).

@@ -608,9 +608,11 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
                      train_set.sequences.size(), fmt::join(config.data.subjects_test, ","),
                      test_set.total_frames(), test_set.sequences.size());
   if (semi != nullptr)
-    out << fmt::format("trajectory: {} | receptive field {} frames | {} parameters{}\n",
+    out << fmt::format("trajectory: {} | receptive field {} frames | {} parameters | the mean training root "
+                       "scores {:.1f} mm on the test subjects{}\n",
                        models::describe(semi->extras.trajectory->config()), semi->extras.trajectory->receptive_field(),
                        models::count_parameters(*semi->extras.trajectory),
+                       mean_root_error_mm(test_set, mean_root(train_set, tc.augment_flip)),
                        semi->stream ? fmt::format(" | unlabelled {} ({} frames, {} sequences; 2D only) from epoch {}{}{}",
                                                   fmt::join(config.data.subjects_unlabeled, ","),
                                                   unlabeled_set.total_frames(), unlabeled_set.sequences.size(),

@@ -167,15 +167,15 @@ def shape_str(shape):
     return "[" + ", ".join(str(d) for d in shape) + "]"
 
 
-def find_state_dict(path, checkpoint):
-    """run.py's dict -> (model_pos with "module." stripped, epoch or -1)."""
+def find_state_dict(path, checkpoint, entry="model_pos"):
+    """run.py's dict -> (its `entry` state dict with "module." stripped, epoch or -1)."""
     if not isinstance(checkpoint, dict):
         raise ConversionFailure(path, f"holds a {type(checkpoint).__name__}; expected a dict as "
                                       f"VideoPose3D's run.py saves ('epoch', 'model_pos', ...)")
     keys = [str(k) for k in checkpoint]
     if "model_pos" not in checkpoint:
         if "model_traj" in checkpoint:
-            hint = "it holds only a trajectory model ('model_traj'), which liftkit does not use"
+            hint = "it holds only a trajectory model ('model_traj'), which needs its pose model"
         elif any(str(k).endswith("expand_conv.weight") for k in checkpoint):
             hint = "it looks like a bare state dict, not run.py's checkpoint dict"
         else:
@@ -185,20 +185,20 @@ def find_state_dict(path, checkpoint):
     if isinstance(epoch, bool) or not isinstance(epoch, (int, np.integer)):
         raise ConversionFailure(path, f"'epoch' is a {type(epoch).__name__}; expected an integer")
 
-    model_pos = checkpoint["model_pos"]
-    if not isinstance(model_pos, dict):
-        raise ConversionFailure(path, f"'model_pos' is a {type(model_pos).__name__}; expected a "
+    model = checkpoint[entry]
+    if not isinstance(model, dict):
+        raise ConversionFailure(path, f"'{entry}' is a {type(model).__name__}; expected a "
                                       f"state dict (parameter name -> tensor)")
     state = {}
-    for key, value in model_pos.items():
+    for key, value in model.items():
         if not isinstance(key, str):
-            raise ConversionFailure(path, f"'model_pos' has a key {key!r}; expected names")
+            raise ConversionFailure(path, f"'{entry}' has a key {key!r}; expected names")
         name = key[len(DATA_PARALLEL_PREFIX):] if key.startswith(DATA_PARALLEL_PREFIX) else key
         if name in state:
-            raise ConversionFailure(path, f"model_pos has '{name}' twice (with and without "
+            raise ConversionFailure(path, f"{entry} has '{name}' twice (with and without "
                                           f"'{DATA_PARALLEL_PREFIX}'); expected it once")
         if not isinstance(value, torch.Tensor):
-            raise ConversionFailure(path, f"model_pos['{key}'] is a {type(value).__name__}; "
+            raise ConversionFailure(path, f"{entry}['{key}'] is a {type(value).__name__}; "
                                           f"expected a tensor")
         state[name] = value
     return state, int(epoch)
@@ -213,8 +213,9 @@ def expected_keys(num_blocks):
     return required, {f"{m}.{BN_COUNTER}" for m in bn_modules}
 
 
-def check_layout(path, state):
-    """Validates a TemporalModel state dict -> (weights {key: float32 array}, hyper-parameters)."""
+def check_layout(path, state, entry="model_pos"):
+    """Validates a TemporalModel state dict (run.py's `entry`) -> (weights {key: float32 array},
+    hyper-parameters)."""
     # Blocks from the highest layer index; a layer missing below it shows as a missing key.
     indices = [int(m.group(1)) for k in state if (m := re.match(r"layers_(?:conv|bn)\.(\d+)\.", k))]
     num_blocks = (max(indices) // 2 + 1) if indices else 0
@@ -224,12 +225,12 @@ def check_layout(path, state):
         parts = ([f"missing {some(missing)}"] if missing else []) + \
                 ([f"unexpected {some(unexpected)}"] if unexpected else [])
         layers = f"layers_conv/layers_bn.0-{2 * num_blocks - 1}, " if num_blocks else ""
-        raise ConversionFailure(path, f"model_pos: {'; '.join(parts)}; expected VideoPose3D's "
+        raise ConversionFailure(path, f"{entry}: {'; '.join(parts)}; expected VideoPose3D's "
                                       f"TemporalModel keys for {num_blocks} block(s): expand_conv, "
                                       f"expand_bn, {layers}shrink")
 
     def where(key):
-        return f"model_pos['{key}']"
+        return f"{entry}['{key}']"
 
     for key in sorted(optional & state.keys(), key=natural_key):
         t = state[key]
@@ -298,7 +299,7 @@ def check_layout(path, state):
 
 # ---- Writing ----------------------------------------------------------------------------
 
-def write_weights(out, weights, params, epoch, source, serialisation):
+def write_weights(out, weights, params, epoch, source, serialisation, trajectory=None):
     out_dir = os.path.dirname(os.path.abspath(out))
     if not os.path.isdir(out_dir):
         raise ConversionFailure(out, f"cannot write: directory {out_dir} does not exist")
@@ -317,6 +318,15 @@ def write_weights(out, weights, params, epoch, source, serialisation):
             group = f.create_group("weights")
             for key, array in weights.items():
                 group.create_dataset(key, data=array, dtype=np.float32)
+            if trajectory is not None:  # model_traj: the same layout in a group of its own
+                traj_weights, traj_params = trajectory
+                t = f.create_group("trajectory")
+                t.attrs["filter_widths"] = np.array(traj_params["filter_widths"], dtype=np.int64)
+                for name in ("channels", "joints_in", "joints_out"):
+                    t.attrs[name] = np.int64(traj_params[name])
+                tw = t.create_group("weights")
+                for key, array in traj_weights.items():
+                    tw.create_dataset(key, data=array, dtype=np.float32)
         os.replace(tmp, out)
     except BaseException:
         if os.path.exists(tmp):
@@ -328,12 +338,19 @@ def convert(path_in, path_out):
     checkpoint, serialisation = load_checkpoint(path_in)
     state, epoch = find_state_dict(path_in, checkpoint)
     weights, params = check_layout(path_in, state)
-    write_weights(path_out, weights, params, epoch, path_in, serialisation)
+    trajectory = None
+    if "model_traj" in checkpoint:  # semi-supervised run.py checkpoints: the trajectory model
+        traj_state, _ = find_state_dict(path_in, checkpoint, "model_traj")
+        trajectory = check_layout(path_in, traj_state, "model_traj")
+        if trajectory[1]["joints_out"] != 1:
+            raise ConversionFailure(path_in, f"model_traj maps to {trajectory[1]['joints_out']} joints; "
+                                             f"expected VideoPose3D's trajectory model (1 output joint)")
+    write_weights(path_out, weights, params, epoch, path_in, serialisation, trajectory)
     widths = params["filter_widths"]
     print(f"wrote {path_out}: filter widths {','.join(map(str, widths))} "
           f"(R = {int(np.prod(widths))}), {params['channels']} channels, "
           f"{params['joints_in']} -> {params['joints_out']} joints, epoch {epoch}, "
-          f"{serialisation} serialisation")
+          f"{serialisation} serialisation" + (", with model_traj" if trajectory else ""))
 
 
 def main(argv=None):

@@ -61,38 +61,77 @@ models::ModelConfig import_videopose3d(const std::string& bin_path, const std::s
   if (auto problem = models::find_config_problem(cfg))
     throw Error(fmt::format("{}: the weights imply an invalid model: {} {}", bin_path, problem->key, problem->message));
 
-  auto model = models::make_model(cfg, models::Variant::Dense);
-  std::set<std::string> used;
-  auto assign = [&](const std::string& name, torch::Tensor& target) {
-    auto it = w.weights.find(name);
-    if (it == w.weights.end()) {
-      if (name.size() > 20 && name.substr(name.size() - 20) == ".num_batches_tracked") return;  // optional
-      throw Error(fmt::format("{}: model_pos has no tensor '{}'", bin_path, name));
-    }
-    if (it->second.shape != target.sizes().vec())
-      throw Error(fmt::format("{}: model_pos['{}'] has shape [{}], expected [{}]", bin_path, name,
-                              fmt::join(it->second.shape, ", "), fmt::join(target.sizes().vec(), ", ")));
-    torch::NoGradGuard no_grad;
-    target.copy_(torch::from_blob(const_cast<float*>(it->second.values.data()), it->second.shape, torch::kFloat32));
-    used.insert(name);
+  // Copies run.py's state dict `entry` into `model`, every tensor exactly once.
+  auto fill = [&](models::LiftingModel& model, const std::map<std::string, data::FloatArray>& weights,
+                  const char* entry, const std::vector<int64_t>& widths) {
+    std::set<std::string> used;
+    auto assign = [&](const std::string& name, torch::Tensor& target) {
+      auto it = weights.find(name);
+      if (it == weights.end()) {
+        if (name.size() > 20 && name.substr(name.size() - 20) == ".num_batches_tracked") return;  // optional
+        throw Error(fmt::format("{}: {} has no tensor '{}'", bin_path, entry, name));
+      }
+      if (it->second.shape != target.sizes().vec())
+        throw Error(fmt::format("{}: {}['{}'] has shape [{}], expected [{}]", bin_path, entry, name,
+                                fmt::join(it->second.shape, ", "), fmt::join(target.sizes().vec(), ", ")));
+      torch::NoGradGuard no_grad;
+      target.copy_(torch::from_blob(const_cast<float*>(it->second.values.data()), it->second.shape, torch::kFloat32));
+      used.insert(name);
+    };
+    for (auto& p : model->named_parameters()) assign(p.key(), p.value());
+    for (auto& b : model->named_buffers()) assign(b.key(), b.value());
+    for (const auto& [name, array] : weights)
+      if (!used.count(name))
+        throw Error(fmt::format("{}: {}['{}'] has no place in a VideoPose3D model with widths [{}]", bin_path, entry,
+                                name, fmt::join(widths, ", ")));
   };
-  for (auto& p : model->named_parameters()) assign(p.key(), p.value());
-  for (auto& b : model->named_buffers()) assign(b.key(), b.value());
-  for (const auto& [name, array] : w.weights)
-    if (!used.count(name))
-      throw Error(fmt::format("{}: model_pos['{}'] has no place in a VideoPose3D model with widths [{}]", bin_path,
-                              name, fmt::join(w.filter_widths, ", ")));
+  auto model = models::make_model(cfg, models::Variant::Dense);
+  fill(model, w.weights, "model_pos", w.filter_widths);
+
+  // A semi-supervised checkpoint's model_traj: the trajectory model (docs/semi-supervised.md).
+  models::LiftingModel trajectory{nullptr};
+  const auto& wt = w.trajectory;
+  if (!wt.weights.empty()) {
+    if (wt.joints_in != 17 || wt.joints_out != 1)
+      throw Error(fmt::format("{}: model_traj maps {} joints to {}; expected Human3.6M's 17 to the root", bin_path,
+                              wt.joints_in, wt.joints_out));
+    models::ModelConfig tcfg;
+    models::VideoPose3DOptions to;
+    to.filter_widths = wt.filter_widths;
+    to.channels = wt.channels;
+    to.causal = causal;
+    tcfg.options = to;
+    tcfg.joints = cfg.joints;
+    tcfg.joints.num_joints_out = 1;
+    if (auto problem = models::find_config_problem(tcfg))
+      throw Error(fmt::format("{}: model_traj's weights imply an invalid model: {} {}", bin_path, problem->key,
+                              problem->message));
+    trajectory = models::make_model(tcfg, models::Variant::Dense);
+    const auto outer = model->geometry(), inner = trajectory->geometry();
+    if (inner.past > outer.past || inner.future > outer.future)
+      throw Error(fmt::format("{}: model_traj's receptive field ({} frames) is wider than model_pos's ({}); liftkit's "
+                              "trajectory model reads the pose model's windows",
+                              bin_path, trajectory->receptive_field(), model->receptive_field()));
+    fill(trajectory, wt.weights, "model_traj", wt.filter_widths);
+  }
 
   train::RunConfig run;
   run.description = fmt::format("imported from VideoPose3D checkpoint {} (epoch {}, {} serialisation)", bin_path,
                                 w.epoch, w.serialisation);
   run.model = cfg;
-  torch::optim::Adam optimizer(model->parameters(), torch::optim::AdamOptions(run.train.lr));
+  std::vector<torch::Tensor> parameters = model->parameters();
+  if (trajectory) {
+    run.train.trajectory = true;
+    run.trajectory.filter_widths = wt.filter_widths;
+    run.trajectory.channels = wt.channels;
+    for (const auto& p : trajectory->parameters()) parameters.push_back(p);
+  }
+  torch::optim::Adam optimizer(parameters, torch::optim::AdamOptions(run.train.lr));
   train::TrainingState state;
   state.lr = run.train.lr;
   state.bn_momentum = run.train.bn_momentum_start;
   state.config_toml = train::config_to_toml(run);
-  train::write_checkpoint(out_path, model, optimizer, state);
+  train::write_checkpoint(out_path, model, optimizer, state, trajectory ? &trajectory : nullptr);
   return cfg;
 }
 

@@ -13,8 +13,9 @@ namespace liftkit::train {
 
 // Returns the imported model's config (videopose3d, widths/channels/joints from the
 // shapes, `causal` as given: the weights do not record it, Human3.6M's 17-joint layout).
-// Throws liftkit::Error naming `bin_path` when the file is not such a checkpoint; writes
-// `out_path` atomically.
+// A semi-supervised checkpoint's 'model_traj' becomes the checkpoint's trajectory model
+// (train/checkpoint.h). Throws liftkit::Error naming `bin_path` when the file is not such a
+// checkpoint; writes `out_path` atomically.
 models::ModelConfig import_videopose3d(const std::string& bin_path, const std::string& out_path, bool causal);
 
 }  // namespace liftkit::train

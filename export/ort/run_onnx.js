@@ -6,7 +6,8 @@
 //                                    print {"outputs": [{"output", "dims"}]} on stdout
 //   node run_onnx.js bench JOB.json  each case: `warmup` untimed runs, then `repeats` timed
 //                                    ones; prints {"cases": [{"dims", "ms": [...]}]}
-// JOB.json: {"model": PATH, "threads": N, "input_name": "keypoints_2d", "cases": [...]}
+// JOB.json: {"model": PATH, "threads": N, "input_name": "keypoints_2d", "output_name": (default
+// the first output), "cases": [...]}
 'use strict';
 const fs = require('fs');
 const path = require('path');
@@ -43,7 +44,9 @@ async function main() {
     graphOptimizationLevel: 'all',
   });
   const inputName = job.input_name || session.inputNames[0];
-  const outputName = session.outputNames[0];
+  const outputName = job.output_name || session.outputNames[0];
+  if (!session.outputNames.includes(outputName))
+    fail(`${job.model} has no output '${outputName}' (it has ${session.outputNames.join(', ')})`);
   const results = [];
   for (const c of job.cases) {
     const feeds = {[inputName]: readInput(c.input, c.dims)};

@@ -18,6 +18,7 @@ import sys
 import unittest
 
 import h5py
+import onnx
 import numpy as np
 import torch
 
@@ -178,6 +179,78 @@ class SemiSupervisedTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         header, _ = metrics(plain)
         self.assertEqual(header, ["epoch", "train_mpjpe_mm", "val_mpjpe_mm", "lr", "bn_momentum", "seconds",
                                   "samples_per_s"])
+
+    def bvh_root_path(self, path):
+        """The ROOT's Xposition, Yposition, Zposition per frame of a BVH file (cm)."""
+        with open(path) as f:
+            lines = f.read().splitlines()
+        start = lines.index("MOTION") + 3  # MOTION, Frames:, Frame Time:
+        return np.array([[float(v) for v in line.split()[:3]] for line in lines[start:] if line.strip()])
+
+    def test_infer_moves_the_root_along_the_true_path(self):
+        best = os.path.join(self.reference, "best.pt")
+        action, camera = "Walking 1", "54138969"
+        out = self.path("walk.bvh")
+        r = liftkit("--threads", 1, "infer", "--checkpoint", best, "--keypoints", self.data, "--subject", "S1",
+                    "--action", action, "--camera", camera, "--out", out, "--ground", "off",
+                    "--save-3d", self.path("walk3d.h5"))
+        self.assert_exit(r, 0)
+        self.assertIn("the root follows its camera-frame path", r.stdout)
+        path = self.bvh_root_path(out) / 100.0  # metres, BVH axes: camera (x, -y, -z)
+        with h5py.File(self.data, "r") as d:
+            world = d[f"subjects/S1/actions/{action}/positions_3d"][:, 0]  # [T, 3] the hip
+            cam = d[f"subjects/S1/cameras/{camera}"].attrs
+            w, x, y, z = [float(v) for v in cam["orientation"]]
+            n = np.sqrt(w * w + x * x + y * y + z * z)
+            w, x, y, z = w / n, x / n, y / n, z / n
+            rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+            true_cam = (world - np.array(cam["translation"], dtype=np.float64)) @ rot  # R^T (X - t)
+        true_bvh = true_cam * np.array([1, -1, -1])
+        self.assertEqual(path.shape, true_bvh.shape)
+        travelled = np.linalg.norm(true_bvh[-1] - true_bvh[0])
+        self.assertGreater(travelled, 0.5, "the synthetic walk should cross the floor")
+        predicted_travel = np.linalg.norm(path[-1] - path[0])
+        self.assertGreater(predicted_travel, 0.5 * travelled, (predicted_travel, travelled))
+        # Along the true path: the horizontal displacement follows the truth's, frame by frame.
+        for axis in (0, 2):
+            c = np.corrcoef(path[:, axis], true_bvh[:, axis])[0, 1]
+            if np.ptp(true_bvh[:, axis]) > 0.3:
+                self.assertGreater(c, 0.9, f"axis {axis}: correlation {c}")
+        with h5py.File(self.path("walk3d.h5"), "r") as f:
+            self.assertEqual(f[f"subjects/S1/actions/{action}/root_3d"].shape, (1, path.shape[0], 1, 3))
+        # --ground on (the default) levels it and says by how much.
+        r = liftkit("--threads", 1, "infer", "--checkpoint", best, "--keypoints", self.data, "--subject", "S1",
+                    "--action", action, "--camera", camera, "--out", self.path("walk_level.bvh"))
+        self.assert_exit(r, 0)
+        self.assertRegex(r.stdout, r"ground: (levelled \(the floor was tilted [0-9.]+ deg|not levelled: )")
+        # `bvh` on eval's predictions (with root_3d) moves the root too.
+        pred = self.path("pred_s1.h5")
+        self.assert_exit(liftkit("--threads", 1, "eval", "--checkpoint", best, "--data", self.data, "--subjects",
+                                 "S1", "--actions", "Walking", "--save-predictions", pred), 0)
+        r = liftkit("bvh", "--positions", pred, "--subject", "S1", "--action", action, "--camera", camera,
+                    "--out", self.path("from_pred.bvh"), "--ground", "off")
+        self.assert_exit(r, 0)
+        from_pred = self.bvh_root_path(self.path("from_pred.bvh")) / 100.0
+        self.assertGreater(np.linalg.norm(from_pred[-1] - from_pred[0]), 0.5 * travelled)
+
+    def test_export_has_a_root_output(self):
+        best = os.path.join(self.reference, "best.pt")
+        out = self.path("semi.onnx")
+        self.assert_exit(liftkit("export", "onnx", "--checkpoint", best, "--out", out), 0)
+        model = onnx.load(out)
+        onnx.checker.check_model(model, full_check=True)
+        self.assertEqual([o.name for o in model.graph.output], ["positions_3d", "root_3d"])
+        meta = {p.key: p.value for p in model.metadata_props}
+        self.assertEqual(meta["liftkit.outputs"], "positions_3d,root_3d")
+        self.assertIn("root_3d", meta["liftkit.trajectory"])
+        repo = self.path("triton")
+        self.assert_exit(liftkit("export", "triton", "--checkpoint", best, "--repo", repo, "--name", "lifter"), 0)
+        with open(os.path.join(repo, "lifter", "config.pbtxt")) as f:
+            config = f.read()
+        self.assertIn('name: "root_3d"', config)
+        self.assertIn('name: "positions_3d"', config)
 
     def test_bad_semi_supervised_configs_are_refused(self):
         r = liftkit(*self.args(self.path("leak"), "--subjects-unlabeled", "S9"))

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -159,6 +160,70 @@ TEST_F(OnnxExport, EveryFamilyAndAblationMatchesLibTorchWithAndWithoutTta) {
       std::cout << fmt::format("  {}{}: max |ORT - LibTorch| = {:.2e} m over {} inputs\n", label,
                                tta ? " --tta" : "", worst, inputs.size());
       EXPECT_LE(worst, kTolerance) << label << (tta ? " --tta" : "") << ": max |ORT - LibTorch| = " << worst << " m";
+    }
+  }
+}
+
+// A trajectory model beside the pose model: the second output root_3d equals LibTorch's
+// trajectory over the pose model's window (cropped when its receptive field is narrower),
+// with and without TTA, for a sequence family and a window family; positions_3d is unchanged.
+TEST_F(OnnxExport, TrajectoryOutputMatchesLibTorch) {
+  for (const std::string& family : {std::string("videopose3d"), std::string("graph_attention")}) {
+    for (const std::vector<int64_t>& widths : {std::vector<int64_t>{3, 3, 3}, std::vector<int64_t>{3, 3}}) {
+      const std::string label = fmt::format("{} + trajectory {}", family, fmt::join(widths, ","));
+      auto pose = random_model(*variant(family, ""), 40 + widths.size());
+      models::ModelConfig tcfg = *variant("videopose3d", "");
+      tcfg.get<models::VideoPose3DOptions>().filter_widths = widths;
+      tcfg.joints.num_joints_out = 1;
+      auto traj = random_model(tcfg, 50 + widths.size());
+      {  // the root's depth a few metres, as trained ones predict
+        torch::NoGradGuard no_grad;
+        traj->named_parameters()["shrink.bias"].copy_(torch::tensor({0.1f, -0.2f, 4.5f}));
+      }
+      const int64_t R = pose->receptive_field();
+      std::vector<torch::Tensor> inputs;
+      if (is_window_family(family)) {
+        for (int64_t b : {1, 3}) inputs.push_back(torch::randn({b, R, 17, 2}) * 0.4);
+      } else {
+        for (int64_t t : {R, R + 9}) inputs.push_back(torch::randn({2, t, 17, 2}) * 0.4);
+      }
+      for (bool tta : {false, true}) {
+        const OnnxModel m = export_onnx(pose, OnnxOptions{13, tta}, &traj);
+        ASSERT_EQ(m.outputs.size(), 2u);
+        EXPECT_EQ(m.outputs[1].name, kRootOutputName);
+        bool described = false;
+        for (const auto& [k, v] : m.metadata) described = described || (k == "liftkit.outputs" && v == "positions_3d,root_3d");
+        EXPECT_TRUE(described) << label;
+        core::TempDir dir("liftkit-onnx-traj");
+        const std::string path = (fs::path(dir.path()) / "model.onnx").string();
+        write_onnx(m, path);
+        const auto roots = run_ort(*runner_, path, dir.path(), inputs, 1, kRootOutputName);
+        const auto poses = run_ort(*runner_, path, dir.path(), inputs, 1);
+        double worst = 0;
+        for (size_t i = 0; i < inputs.size(); ++i) {
+          torch::NoGradGuard no_grad;
+          const auto x = inputs[i];
+          const auto cropped = models::crop_window(x, pose->geometry(), traj->geometry());
+          torch::Tensor expected;
+          if (!tta) {
+            expected = traj->forward(cropped);
+          } else {
+            const auto perm = eval::mirror_permutation(17, pose->config().joints.joints_left,
+                                                       pose->config().joints.joints_right, torch::kCPU);
+            std::vector<torch::Tensor> out;
+            for (int64_t b = 0; b < x.size(0); ++b)
+              out.push_back(eval::predict_window(traj, cropped[b], perm, torch::zeros({1}, torch::kInt64)));
+            expected = torch::stack(out);
+          }
+          ASSERT_EQ(roots[i].sizes(), expected.sizes()) << label;
+          ASSERT_EQ(poses[i].sizes(), libtorch_output(pose, x, tta).sizes()) << label;
+          EXPECT_GT(expected.abs().max().item<double>(), 1.0) << label;
+          worst = std::max(worst, (roots[i] - expected).abs().max().item<double>());
+          worst = std::max(worst, (poses[i] - libtorch_output(pose, x, tta)).abs().max().item<double>());
+        }
+        std::cout << fmt::format("  {}{}: max |ORT - LibTorch| = {:.2e} m\n", label, tta ? " --tta" : "", worst);
+        EXPECT_LE(worst, kTolerance) << label << (tta ? " --tta" : "");
+      }
     }
   }
 }

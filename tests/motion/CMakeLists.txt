@@ -3,6 +3,7 @@
 add_executable(liftkit_motion_tests
   bvh_test.cpp
   bvh_solve_test.cpp
+  ground_test.cpp
 )
 target_link_libraries(liftkit_motion_tests PRIVATE liftkit_motion GTest::gtest GTest::gtest_main liftkit_warnings fmt::fmt)
 liftkit_use_torch(liftkit_motion_tests)

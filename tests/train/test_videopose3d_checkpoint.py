@@ -211,14 +211,28 @@ class ConverterChecks:
         self.convert_ok(src, out)
         self.check_output(out, self.model_27, src, "zip", epoch=-1)
 
-    def test_trajectory_model_beside_the_pose_model_is_ignored(self):
-        traj = ref.ReferenceTemporalModel(17, 1, (3, 3, 3), C)
+    def test_trajectory_model_beside_the_pose_model_is_kept(self):
+        traj = ref.ReferenceTemporalModel(17, 1, (3, 3), C)
+        ref.randomise_batch_norm(traj, torch.Generator().manual_seed(8))
         checkpoint = ref.run_py_dict(self.model_27.state_dict())
         checkpoint["model_traj"] = traj.state_dict()
         src = self.save("with_traj.bin", checkpoint)
         out = self.path("with_traj.h5")
-        self.convert_ok(src, out)
-        self.check_output(out, self.model_27, src, "legacy")
+        self.assertIn("with model_traj", self.convert_ok(src, out))
+        state = {k: v for k, v in traj.state_dict().items() if not k.endswith("num_batches_tracked")}
+        with h5py.File(out, "r") as f:
+            self.assertEqual(sorted(f.keys()), ["trajectory", "weights"])
+            t = f["trajectory"]
+            self.assertEqual(list(t.attrs["filter_widths"]), [3, 3])
+            self.assertEqual(int(t.attrs["channels"]), C)
+            self.assertEqual((int(t.attrs["joints_in"]), int(t.attrs["joints_out"])), (17, 1))
+            self.assertEqual(sorted(t["weights"].keys()), sorted(state))
+            for key, tensor in state.items():
+                np.testing.assert_array_equal(t["weights"][key][()], tensor.numpy(), key)
+        # A model_traj that is not a trajectory model (17 output joints) is refused by name.
+        bad = ref.run_py_dict(self.model_27.state_dict())
+        bad["model_traj"] = self.model_27.state_dict()
+        self.assert_refused(self.save("bad_traj.bin", bad), "model_traj maps to 17 joints")
 
     def test_random_state_needs_the_numpy_fallback(self):
         # What makes the fallback necessary: torch's weights_only loader refuses run.py's files.
@@ -527,6 +541,47 @@ class ProductPathChecks:
     def test_liftkit_matches_the_reference_model(self):
         model, data, predictions = self.import_and_evaluate("centred")
         self.compare_with_reference(model, data, predictions)
+
+    def test_imported_trajectory_model_matches_the_reference(self):
+        # A semi-supervised run.py checkpoint: model_traj becomes the checkpoint's trajectory
+        # model; `liftkit eval --save-predictions` writes its root_3d, which must equal the
+        # reference trajectory model on the same padded input.
+        p = self.product()
+        src = self.path("semi.bin")
+        pose = ref.make_run_py_checkpoint(src, (3, 3, 3), C, 17, seed=23)
+        traj = ref.ReferenceTemporalModel(17, 1, (3, 3), C)
+        ref.randomise_batch_norm(traj, torch.Generator().manual_seed(9))
+        traj.eval()
+        checkpoint = torch.load(src, weights_only=False)
+        checkpoint["model_traj"] = traj.state_dict()
+        torch.save(checkpoint, src)
+        ckpt, predictions = self.path("semi.pt"), self.path("semi_predictions.h5")
+        self.assert_exit(liftkit("import", "videopose3d", "--checkpoint", src, "--out", ckpt), 0)
+        r = liftkit("eval", "--checkpoint", ckpt, "--data", p["data"], "--subjects", "S1", "--actions", "Walking",
+                    "--no-tta", "--save-predictions", predictions)
+        self.assert_exit(r, 0)
+        self.assertIn("Root", r.stdout)
+        pad = (traj.receptive_field() - 1) // 2
+        worst, compared = 0.0, 0
+        with h5py.File(p["data"], "r") as d, h5py.File(predictions, "r") as f:
+            for action, group in f["subjects/S1/actions"].items():
+                source = d[f"subjects/S1/actions/{action}"]
+                source_cameras = [text(c) for c in source.attrs["cameras"]]
+                roots = group["root_3d"][()]  # [C, T, 1, 3]
+                for i, camera in enumerate(text(c) for c in group.attrs["cameras"]):
+                    attrs = d[f"subjects/S1/cameras/{camera}"].attrs
+                    w, h = int(attrs["res_w"]), int(attrs["res_h"])
+                    kp = source["keypoints_2d"][source_cameras.index(camera), :FRAMES].astype(np.float64)
+                    kp = np.stack([kp[..., 0] / w * 2 - 1, kp[..., 1] / w * 2 - h / w], -1)
+                    x = np.pad(kp.astype(np.float32), ((pad, pad), (0, 0), (0, 0)), "edge")
+                    with torch.no_grad():
+                        expected = traj(torch.from_numpy(x)[None])[0].numpy()
+                    self.assertEqual(roots[i].shape, expected.shape)
+                    worst = max(worst, float(np.abs(expected - roots[i]).max()))
+                    compared += 1
+        self.assertEqual(compared, 8)
+        self.assertLessEqual(worst, TOLERANCE_M, f"the imported trajectory differs by {worst} m")
+        del pose
 
     def test_liftkit_matches_the_causal_reference_model(self):
         model, data, predictions = self.import_and_evaluate("causal")
