@@ -92,16 +92,13 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
     lane.model->set_bn_momentum(config.train.bn_momentum_start);
     std::vector<torch::Tensor> parameters = lane.model->parameters();
     if (semi && k > 0) {
-      lane.extras = std::make_unique<StepExtras>();
-      lane.extras->trajectory = models::make_model(trajectory_model_config(config, *lane.model), models::Variant::Training);
+      lane.extras = std::make_unique<StepExtras>(step_extras(
+          config, models::make_model(trajectory_model_config(config, *lane.model), models::Variant::Training),
+          dataset.skeleton.parents));
       lane.extras->trajectory->to(device);
       lane.extras->trajectory->train();
       lane.extras->trajectory->set_bn_momentum(config.train.bn_momentum_start);
       lane.extras->unlabeled_losses = k == 3;
-      lane.extras->projection = config.train.projection_loss;
-      lane.extras->bone_length = config.train.bone_length_loss;
-      lane.extras->linear_projection = config.train.linear_projection;
-      lane.extras->parents = dataset.skeleton.parents;
       for (const auto& p : lane.extras->trajectory->parameters()) parameters.push_back(p);
     }
     lane.optimizer = std::make_unique<torch::optim::Adam>(
@@ -116,14 +113,8 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
   std::unique_ptr<data::EndlessChunkStream> stream;
   data::Batch unlabeled;
   if (semi) {
-    data::SplitOptions split = split_options(config, false);
-    split.subjects = config.data.subjects_unlabeled;
-    split.subset = 1.0;
-    split.require_3d = false;
-    unlabeled_set = data::prepare_sequences(dataset, split, source);
-    data::ChunkOptions c = chunk_options(config, *model);
-    c.with_3d = false;
-    stream = std::make_unique<data::EndlessChunkStream>(unlabeled_set, c);
+    unlabeled_set = data::prepare_sequences(dataset, unlabeled_split_options(config), source);
+    stream = std::make_unique<data::EndlessChunkStream>(unlabeled_set, unlabeled_chunk_options(config, *model));
     if (stream->num_chunks() == 0) throw Error(source + ": no unlabelled frames");
     lanes[2].extras->unlabeled = lanes[3].extras->unlabeled = &unlabeled;
   }

@@ -58,7 +58,7 @@ struct TrainConfig {
 // camera-frame position, metres). Causal when the pose model is.
 struct TrajectoryConfig {
   std::vector<int64_t> filter_widths;  // [] = the pose model's receptive field
-  int64_t channels = 0;                // 0 = the pose model's channels
+  int64_t channels = 0;                // 0 = a quarter of the pose model's (at least 16)
   double dropout = 0.25;
 };
 
@@ -148,7 +148,7 @@ void visit_train_fields(Self& t, F&& f) {  // [train]
 template <class Self, class F>
 void visit_trajectory_fields(Self& t, F&& f) {  // [trajectory]
   f("filter_widths", t.filter_widths, "[] = the pose model's receptive field", &checks::optional_odd_widths);
-  f("channels", t.channels, "0 = the pose model's", &checks::at_least_zero);
+  f("channels", t.channels, "0 = a quarter of the pose model's channels (at least 16)", &checks::at_least_zero);
   f("dropout", t.dropout, "", &models::checks::probability);
 }
 

@@ -87,7 +87,7 @@ models::ModelConfig trajectory_model_config(const RunConfig& config, const model
   std::visit(
       [&](const auto& p) {
         using P = std::decay_t<decltype(p)>;
-        if (o.channels == 0) o.channels = p.channels;
+        if (o.channels == 0) o.channels = std::max<int64_t>(16, p.channels / 4);
         if constexpr (std::is_same_v<P, models::VideoPose3DOptions>) {
           o.causal = p.causal;
           if (o.filter_widths.empty()) o.filter_widths = p.filter_widths;

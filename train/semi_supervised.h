@@ -38,7 +38,7 @@ torch::Tensor bone_length_penalty(const torch::Tensor& labelled, const torch::Te
 
 // The trajectory model of a run: VideoPose3D with one output joint, the [trajectory] keys,
 // defaults from the pose model (its receptive field as 3-wide layers, or its filter
-// widths; its channels; causal when it is). Throws liftkit::UsageError when the trajectory
+// widths; a quarter of its channels, at least 16; causal when it is). Throws liftkit::UsageError when the trajectory
 // model would see frames the pose model's windows do not hold (a wider past or future).
 models::ModelConfig trajectory_model_config(const RunConfig& config, const models::LiftingModelImpl& pose);
 

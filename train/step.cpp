@@ -22,6 +22,31 @@ data::SplitOptions split_options(const RunConfig& config, bool test) {
   return s;
 }
 
+data::SplitOptions unlabeled_split_options(const RunConfig& config) {
+  data::SplitOptions s = split_options(config, false);
+  s.subjects = config.data.subjects_unlabeled;
+  s.subset = 1.0;
+  s.require_3d = false;
+  return s;
+}
+
+data::ChunkOptions unlabeled_chunk_options(const RunConfig& config, const models::LiftingModelImpl& model) {
+  data::ChunkOptions c = chunk_options(config, model);
+  c.with_3d = false;
+  c.seed = config.train.seed + 3087;
+  return c;
+}
+
+StepExtras step_extras(const RunConfig& config, models::LiftingModel trajectory, const std::vector<int>& parents) {
+  StepExtras e;
+  e.trajectory = std::move(trajectory);
+  e.projection = config.train.projection_loss;
+  e.bone_length = config.train.bone_length_loss;
+  e.linear_projection = config.train.linear_projection;
+  e.parents = parents;
+  return e;
+}
+
 data::ChunkOptions chunk_options(const RunConfig& config, const models::LiftingModelImpl& model) {
   data::ChunkOptions c;
   c.batch_size = config.train.batch_size;

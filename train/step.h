@@ -20,6 +20,12 @@ data::SplitOptions split_options(const RunConfig& config, bool test);
 // geometry, flipped and shuffled as the config says.
 data::ChunkOptions chunk_options(const RunConfig& config, const models::LiftingModelImpl& model);
 
+// Semi-supervision's unlabelled half: data.subjects_unlabeled's whole sequences, 2D only
+// (their 3D, if any, is not read), chunked as the labelled ones but without targets and
+// shuffled by their own seed (train.seed + 3087: VideoPose3D's 4321 beside its 1234).
+data::SplitOptions unlabeled_split_options(const RunConfig& config);
+data::ChunkOptions unlabeled_chunk_options(const RunConfig& config, const models::LiftingModelImpl& model);
+
 // MPJPE loss: mean over B, T, J of the Euclidean distance, in the input unit.
 // predicted, target: [B, T, J, 3].
 torch::Tensor mpjpe_loss(const torch::Tensor& predicted, const torch::Tensor& target);
@@ -44,6 +50,11 @@ struct StepExtras {
   bool linear_projection = false;
   std::vector<int> parents;                  // the skeleton, for bone lengths
 };
+
+// The extras of a run with a trajectory model: `trajectory` (Training variant) and the
+// config's switches (projection, bone length, linear projection); the skeleton's parents for
+// the bones. No unlabelled batch yet, and no unlabelled losses (the warm-up's state).
+StepExtras step_extras(const RunConfig& config, models::LiftingModel trajectory, const std::vector<int>& parents);
 
 // The terms of one step, each as its loss (NaN where the step had none).
 struct StepLosses {

@@ -313,15 +313,6 @@ void check_root_depths(const data::SequenceSet& set, const std::string& source) 
     }
 }
 
-// The unlabelled subjects' whole sequences, 2D only (their 3D, if any, is not read).
-data::SplitOptions unlabeled_split(const RunConfig& config) {
-  data::SplitOptions s = split_options(config, false);
-  s.subjects = config.data.subjects_unlabeled;
-  s.subset = 1.0;
-  s.require_3d = false;
-  return s;
-}
-
 }  // namespace
 
 namespace {
@@ -511,14 +502,10 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
   if (config.has_trajectory()) {
     semi = std::make_unique<SemiState>();
     const models::ModelConfig traj_cfg = trajectory_model_config(config, *model);
-    semi->extras.trajectory = models::make_model(traj_cfg, models::Variant::Training);
+    semi->extras = step_extras(config, models::make_model(traj_cfg, models::Variant::Training), dataset.skeleton.parents);
     semi->dense = models::make_model(traj_cfg, models::Variant::Dense);
     semi->extras.trajectory->to(device);
     semi->dense->to(device);
-    semi->extras.projection = tc.projection_loss;
-    semi->extras.bone_length = tc.bone_length_loss;
-    semi->extras.linear_projection = tc.linear_projection;
-    semi->extras.parents = dataset.skeleton.parents;
     semi->warmup = tc.warmup;
     check_root_depths(train_set, source);
     set_output_bias(semi->extras.trajectory, mean_root(train_set, tc.augment_flip));
@@ -533,12 +520,9 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
   check_receptive_field(*model, train_set, source);
   data::SequenceSet unlabeled_set;
   if (config.semi_supervised()) {
-    unlabeled_set = data::prepare_sequences(dataset, unlabeled_split(config), source);
+    unlabeled_set = data::prepare_sequences(dataset, unlabeled_split_options(config), source);
     data::check_sequence_values(unlabeled_set, source, "unlabelled");
-    data::ChunkOptions c = chunk_options(config, *model);
-    c.with_3d = false;
-    c.seed = tc.seed + 3087;  // VideoPose3D's 4321 beside its 1234
-    semi->stream = std::make_unique<data::EndlessChunkStream>(unlabeled_set, c);
+    semi->stream = std::make_unique<data::EndlessChunkStream>(unlabeled_set, unlabeled_chunk_options(config, *model));
     semi->stream->set_shard(rank, world);
     semi->extras.unlabeled = &semi->unlabeled;
     if (semi->stream->num_chunks() == 0)

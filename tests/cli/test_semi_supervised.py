@@ -252,6 +252,16 @@ class SemiSupervisedTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         self.assertIn('name: "root_3d"', config)
         self.assertIn('name: "positions_3d"', config)
 
+    def test_bench_train_times_the_four_steps_side_by_side(self):
+        r = liftkit("--threads", 1, "bench", "train", "--config", "smoke", "--data", self.data, "--batches", 2,
+                    "--warmup", 1, "--set", "model.channels=16", "--set", "train.batch_size=128",
+                    "--subjects-train", "S1", "--subjects-unlabeled", "S5")
+        self.assert_exit(r, 0)
+        for lane in ("supervised", "supervised + trajectory", "semi, no 2D/bone terms", "semi-supervised"):
+            self.assertRegex(r.stdout, rf"\n{re.escape(lane)} step: [0-9.]+ ms")
+        self.assertRegex(r.stdout, r"semi-supervised / supervised step time: [0-9.]+x \(pose only\), [0-9.]+x")
+        self.assertRegex(r.stdout, r"projection \+ bone-length terms: forward [0-9.]+ ms")
+
     def test_bad_semi_supervised_configs_are_refused(self):
         r = liftkit(*self.args(self.path("leak"), "--subjects-unlabeled", "S9"))
         self.assert_exit(r, 2)  # a command-line value (--subjects-unlabeled is a --set)

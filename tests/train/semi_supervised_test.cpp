@@ -190,7 +190,7 @@ TEST(SemiSupervisedLosses, TrajectoryConfigFollowsThePoseModel) {
   const models::ModelConfig t = trajectory_model_config(c, *pose);
   const auto& o = t.get<models::VideoPose3DOptions>();
   EXPECT_EQ(o.filter_widths, (std::vector<int64_t>{3, 3}));
-  EXPECT_EQ(o.channels, 64);
+  EXPECT_EQ(o.channels, 16);  // a quarter of the pose model's
   EXPECT_TRUE(o.causal);
   EXPECT_EQ(t.joints.num_joints_out, 1);
   // A wider trajectory model than the pose model's windows is refused.
