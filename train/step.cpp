@@ -147,46 +147,38 @@ double train_step(models::LiftingModel& model, torch::optim::Adam& optimizer, da
   };
   LIFTKIT_ASSERT(batch.output_frames == model->training_output_frames() && !batch.targets.empty(),
                  "chunks of the model's training output frames, with 3D targets");
-  if (extras != nullptr) {
-    StepLosses parts;
-    double terms_ms = 0;
-    const auto t0 = now();
-    auto loss = extras_loss(model, batch, device, precision, *extras, parts, terms_ms);
-    const auto t1 = now();
-    model->zero_grad(/*set_to_none=*/true);
-    models::LiftingModel(extras->trajectory)->zero_grad(/*set_to_none=*/true);
-    if (gradients != nullptr)
-      gradients->begin(static_cast<double>(batch.size) / static_cast<double>(batch.global_size));
-    loss.backward();
-    if (gradients != nullptr) gradients->finish();
-    const auto t2 = now();
-    adam_step(optimizer);
-    const auto t3 = now();
-    if (times) *times = StepTimes{ms(t0, t1), ms(t1, t2), ms(t2, t3), terms_ms};
-    if (losses) *losses = parts;
-    return parts.pose_m;
-  }
   const int64_t joints = batch.num_joints;
-  // inputs: [B, R, J, 2] -> predicted: [B, 1, J, 3]; targets root-relative, root = 0.
-  auto inputs = torch::from_blob(batch.inputs.data(), {batch.size, batch.input_frames, joints, 2});
-  auto targets = torch::from_blob(batch.targets.data(), {batch.size, batch.output_frames, joints, 3});
-  if (!device.is_cpu()) {
-    inputs = inputs.to(device);
-    targets = targets.to(device);
+  // Pose only: inputs [B, R, J, 2] -> predicted [B, 1, J, 3]; targets root-relative, root = 0.
+  torch::Tensor inputs, targets;
+  if (extras == nullptr) {
+    inputs = torch::from_blob(batch.inputs.data(), {batch.size, batch.input_frames, joints, 2});
+    targets = torch::from_blob(batch.targets.data(), {batch.size, batch.output_frames, joints, 3});
+    if (!device.is_cpu()) {
+      inputs = inputs.to(device);
+      targets = targets.to(device);
+    }
   }
+  StepLosses parts;
+  double terms_ms = 0;
   const auto t0 = now();
-  torch::Tensor predicted;  // [B, 1, J, 3]
-  {
-    // bf16: the forward's matmuls and convolutions in bfloat16 (models/precision.h); the
-    // loss, the gradients the step hands on and the optimizer stay float32.
-    models::ScopedPrecision guard(precision, device);
-    predicted = model->forward(inputs);
+  torch::Tensor loss;
+  if (extras != nullptr) {
+    loss = extras_loss(model, batch, device, precision, *extras, parts, terms_ms);
+  } else {
+    torch::Tensor predicted;  // [B, 1, J, 3]
+    {
+      // bf16: the forward's matmuls and convolutions in bfloat16 (models/precision.h); the
+      // loss, the gradients the step hands on and the optimizer stay float32.
+      models::ScopedPrecision guard(precision, device);
+      predicted = model->forward(inputs);
+    }
+    loss = mpjpe_loss(predicted.to(torch::kFloat), targets);
   }
-  auto loss = mpjpe_loss(predicted.to(torch::kFloat), targets);
   const auto t1 = now();
   // Dropping the gradients (instead of zeroing them) saves a pass over each, and backward
   // then writes them fresh instead of accumulating.
   model->zero_grad(/*set_to_none=*/true);
+  if (extras != nullptr) models::LiftingModel(extras->trajectory)->zero_grad(/*set_to_none=*/true);
   if (gradients != nullptr)
     gradients->begin(static_cast<double>(batch.size) / static_cast<double>(batch.global_size));
   loss.backward();
@@ -194,10 +186,10 @@ double train_step(models::LiftingModel& model, torch::optim::Adam& optimizer, da
   const auto t2 = now();
   adam_step(optimizer);
   const auto t3 = now();
-  if (times) *times = StepTimes{ms(t0, t1), ms(t1, t2), ms(t2, t3)};
-  const double loss_m = loss.item<double>();
-  if (losses) *losses = StepLosses{loss_m, std::nan(""), std::nan(""), std::nan("")};
-  return loss_m;
+  if (times) *times = StepTimes{ms(t0, t1), ms(t1, t2), ms(t2, t3), terms_ms};
+  if (extras == nullptr) parts = StepLosses{loss.item<double>(), std::nan(""), std::nan(""), std::nan("")};
+  if (losses) *losses = parts;
+  return parts.pose_m;
 }
 
 }  // namespace liftkit::train

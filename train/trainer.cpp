@@ -197,9 +197,14 @@ void copy_weights(models::LiftingModel& from, models::LiftingModel& to) {
   copy_all(from->named_buffers(), to->named_buffers(), "buffers");
 }
 
-double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet& set,
-                           torch::Device device, ProcessGroup* group) {
-  LIFTKIT_ASSERT(set.has_3d(), "validation needs 3D targets");
+namespace {
+
+// Sums error(seq, inputs) -> (metres summed, items) over this rank's share of `set` (the
+// sequences whose first frame falls in its share of all frames; every sequence alone) with
+// `model`'s padding, all-reduced over the group: every rank returns the same sums.
+template <class F>
+std::pair<double, int64_t> sum_over_sequences(models::LiftingModel& model, const data::SequenceSet& set,
+                                              torch::Device device, ProcessGroup* group, F&& error) {
   torch::NoGradGuard no_grad;
   model->eval();
   const int64_t pad = model->pad(), joints = set.num_joints;
@@ -207,7 +212,6 @@ double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet&
   data::EvalSequence seq;
   double sum_m = 0;
   int64_t count = 0;
-  // This rank's sequences: those whose first frame falls in its share of all frames.
   const int rank = group ? group->rank() : 0, world = group ? group->size() : 1;
   const int64_t total = set.total_frames();
   int64_t first_frame = 0;
@@ -215,13 +219,11 @@ double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet&
     const int64_t owner = world == 1 ? 0 : first_frame * world / std::max<int64_t>(total, 1);
     first_frame += seq.frames;
     if (owner != rank) continue;
-    // inputs: [1, T + 2 pad, J, 2] -> predicted: [1, T, J, 3]
+    // inputs: [1, T + 2 pad, J, 2]
     auto inputs = torch::from_blob(seq.inputs.data(), {1, seq.frames + 2 * pad, joints, 2}).to(device);
-    auto target = torch::from_blob(const_cast<float*>(seq.targets), {1, seq.frames, joints, 3}).to(device);
-    auto predicted = model->forward(inputs);
-    LIFTKIT_ASSERT(predicted.sizes() == target.sizes(), "Dense output must cover every frame");
-    sum_m += (predicted - target).norm(2, {-1}).sum().item<double>();
-    count += seq.frames * joints;
+    const auto [sum, items] = error(seq, model->forward(inputs));
+    sum_m += sum;
+    count += items;
   }
   if (group != nullptr) {
     torch::Tensor t = torch::tensor({sum_m, static_cast<double>(count)}, torch::kDouble);
@@ -230,41 +232,34 @@ double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet&
     count = static_cast<int64_t>(std::llround(t[1].item<double>()));
   }
   LIFTKIT_ASSERT(count > 0, "no validation frames");
+  return {sum_m, count};
+}
+
+}  // namespace
+
+double validation_mpjpe_mm(models::LiftingModel& model, const data::SequenceSet& set,
+                           torch::Device device, ProcessGroup* group) {
+  LIFTKIT_ASSERT(set.has_3d(), "validation needs 3D targets");
+  const int64_t joints = set.num_joints;
+  const auto [sum_m, count] = sum_over_sequences(
+      model, set, device, group, [&](const data::EvalSequence& seq, const torch::Tensor& predicted) {
+        auto target = torch::from_blob(const_cast<float*>(seq.targets), {1, seq.frames, joints, 3}).to(device);
+        LIFTKIT_ASSERT(predicted.sizes() == target.sizes(), "Dense output must cover every frame");
+        return std::pair<double, int64_t>{(predicted - target).norm(2, {-1}).sum().item<double>(), seq.frames * joints};
+      });
   return 1000.0 * sum_m / static_cast<double>(count);
 }
 
 double validation_trajectory_mm(models::LiftingModel& trajectory, const data::SequenceSet& set,
                                 torch::Device device, ProcessGroup* group) {
   LIFTKIT_ASSERT(!set.root_3d.empty(), "trajectory validation needs root positions");
-  torch::NoGradGuard no_grad;
-  trajectory->eval();
-  const int64_t pad = trajectory->pad(), joints = set.num_joints;
-  data::SequenceIterator sequences(set, pad, trajectory->causal_shift());
-  data::EvalSequence seq;
-  double sum_m = 0;
-  int64_t count = 0;
-  const int rank = group ? group->rank() : 0, world = group ? group->size() : 1;
-  const int64_t total = set.total_frames();
-  int64_t first_frame = 0;
-  while (sequences.next(seq)) {
-    const int64_t owner = world == 1 ? 0 : first_frame * world / std::max<int64_t>(total, 1);
-    first_frame += seq.frames;
-    if (owner != rank) continue;
-    auto inputs = torch::from_blob(seq.inputs.data(), {1, seq.frames + 2 * pad, joints, 2}).to(device);
-    auto target = torch::from_blob(const_cast<float*>(set.root_3d.data()) + seq.sequence->offset * 3,
-                                   {1, seq.frames, 1, 3}).to(device);
-    auto predicted = trajectory->forward(inputs);
-    LIFTKIT_ASSERT(predicted.sizes() == target.sizes(), "Dense output must cover every frame");
-    sum_m += (predicted - target).norm(2, {-1}).sum().item<double>();
-    count += seq.frames;
-  }
-  if (group != nullptr) {
-    torch::Tensor t = torch::tensor({sum_m, static_cast<double>(count)}, torch::kDouble);
-    group->all_reduce_sum(t);
-    sum_m = t[0].item<double>();
-    count = static_cast<int64_t>(std::llround(t[1].item<double>()));
-  }
-  LIFTKIT_ASSERT(count > 0, "no validation frames");
+  const auto [sum_m, count] = sum_over_sequences(
+      trajectory, set, device, group, [&](const data::EvalSequence& seq, const torch::Tensor& predicted) {
+        auto target = torch::from_blob(const_cast<float*>(set.root_3d.data()) + seq.sequence->offset * 3,
+                                       {1, seq.frames, 1, 3}).to(device);
+        LIFTKIT_ASSERT(predicted.sizes() == target.sizes(), "Dense output must cover every frame");
+        return std::pair<double, int64_t>{(predicted - target).norm(2, {-1}).sum().item<double>(), seq.frames};
+      });
   return 1000.0 * sum_m / static_cast<double>(count);
 }
 

@@ -20,12 +20,7 @@ namespace {
 
 using testing::TempDir;
 
-TrainOptions quiet(const std::string& dir) {
-  TrainOptions o;
-  o.run_dir = dir;
-  o.progress = ProgressBar::Mode::Off;
-  return o;
-}
+using testing::quiet;
 
 double mean_of_last(const std::vector<EpochMetrics>& history, size_t n, double EpochMetrics::*field) {
   double sum = 0;

@@ -14,6 +14,7 @@
 #include "data/synth.h"
 #include "models/model.h"
 #include "train/config.h"
+#include "train/trainer.h"
 
 namespace liftkit::train::testing {
 
@@ -43,6 +44,14 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+// Training options that write only into `dir` and show no progress bar.
+inline TrainOptions quiet(const std::string& dir) {
+  TrainOptions o;
+  o.run_dir = dir;
+  o.progress = ProgressBar::Mode::Off;
+  return o;
+}
 
 // S1 (train) and S9 (test), two action types, `frames` frames each: a few thousand chunks.
 inline data::Dataset tiny_dataset(int64_t frames = 40) {

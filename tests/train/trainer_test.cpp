@@ -23,12 +23,7 @@ namespace {
 
 using testing::TempDir;
 
-TrainOptions quiet(const std::string& dir) {
-  TrainOptions o;
-  o.run_dir = dir;
-  o.progress = ProgressBar::Mode::Off;
-  return o;
-}
+using testing::quiet;
 
 std::string read_file(const std::string& path) {
   std::ifstream in(path);
