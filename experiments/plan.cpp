@@ -21,7 +21,7 @@ using train::TomlEntry;
 using train::TomlTable;
 using train::TomlValue;
 
-const std::vector<std::string> kRootKeys{"description", "runs"};
+const std::vector<std::string> kRootKeys{"description", "runs", "seeds", "baseline"};
 const std::vector<std::string> kSharedKeys{"set"};
 const std::vector<std::string> kRunKeys{"config", "label", "set"};
 
@@ -151,6 +151,44 @@ std::vector<std::pair<std::string, std::string>> flatten_config(const train::Run
   return out;
 }
 
+namespace {
+
+// seeds = [1, 2, 3]: distinct non-negative integers, at least one.
+std::vector<uint64_t> seeds_of(const TomlEntry& e) {
+  const auto bad = [&](const std::string& why) {
+    fail(e.origin, fmt::format("seeds {}; expected distinct non-negative integers, e.g. seeds = [1, 2, 3]", why));
+  };
+  if (e.value.kind != TomlValue::Kind::Array) bad("is not an array");
+  std::vector<uint64_t> out;
+  for (const auto& item : e.value.array) {
+    if (item.kind != TomlValue::Kind::Integer || item.integer < 0)
+      bad("holds " + train::format_toml_value(item));
+    const uint64_t s = static_cast<uint64_t>(item.integer);
+    if (std::find(out.begin(), out.end(), s) != out.end()) bad(fmt::format("lists {} twice", s));
+    out.push_back(s);
+  }
+  if (out.empty()) bad("is empty");
+  return out;
+}
+
+}  // namespace
+
+std::vector<PlanJob> plan_jobs(const Plan& plan) {
+  std::vector<PlanJob> jobs;
+  for (const PlanRun& row : plan.runs) {
+    if (plan.seeds.empty()) {
+      jobs.push_back({&row, false, row.config.train.seed, row.name, row.config});
+      continue;
+    }
+    for (uint64_t s : plan.seeds) {
+      PlanJob job{&row, true, s, fmt::format("{}/seed_{}", row.name, s), row.config};
+      job.config.train.seed = s;
+      jobs.push_back(std::move(job));
+    }
+  }
+  return jobs;
+}
+
 Plan load_plan(const std::string& path, const PlanOverrides& overrides) {
   const train::TomlDocument doc = train::read_toml_file(path);
   Plan plan;
@@ -223,6 +261,13 @@ Plan load_plan(const std::string& path, const PlanOverrides& overrides) {
     plan.runs.push_back(std::move(run));
   }
   check_runs_agree(plan);
+  if (const TomlEntry* e = root.find("seeds")) plan.seeds = seeds_of(*e);
+  if (!overrides.seeds.empty()) plan.seeds = overrides.seeds;
+  if (const TomlEntry* e = root.find("baseline")) {
+    plan.baseline = string_of(*e);
+    if (std::find(names.begin(), names.end(), plan.baseline) == names.end())
+      fail(e->origin, fmt::format("baseline '{}' is not one of the runs ({})", plan.baseline, fmt::join(names, ", ")));
+  }
   return plan;
 }
 

@@ -2,6 +2,7 @@
 // a row label and --set overrides each), resolved into one RunConfig per run.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -13,6 +14,9 @@ namespace liftkit::experiments {
 //
 //   description = "Table 3.3: VideoPose3D vs GCNAttention"   # optional
 //   runs = ["vp3d", "gcn"]          # the table's rows, in order; each names a table below
+//   seeds = [1, 2, 3]               # optional: every row once per seed (train.seed), in
+//                                   # DIR/<run>/seed_<s>/; without it one run per row in DIR/<run>/
+//   baseline = "vp3d"               # optional: the row compare.md compares every other row with
 //
 //   [shared]                        # optional: overrides for every run, applied first
 //   set = ["train.epochs=60"]
@@ -33,6 +37,8 @@ struct Plan {
   std::string path;          // the plan file
   std::string description;
   std::vector<PlanRun> runs;  // in the order of `runs`
+  std::vector<uint64_t> seeds;  // empty: one run per row with its config's train.seed
+  std::string baseline;         // a run name, or "" for none
 };
 
 // What the command line adds to every run: --set overrides, applied after the plan's, and
@@ -41,7 +47,20 @@ struct PlanOverrides {
   std::vector<std::string> sets;  // "table.key=value"
   std::string data_path;          // "" keeps each config's data.path
   std::string configs_dir;        // where bare config names live; "" = train::find_configs_dir()
+  std::vector<uint64_t> seeds;    // --seeds: replaces the plan's seeds (empty: keep them)
 };
+
+// One training run of a plan: a row at one seed (or the row itself without seeds).
+struct PlanJob {
+  const PlanRun* row = nullptr;
+  bool seeded = false;
+  uint64_t seed = 0;             // its train.seed
+  std::string dir;               // relative to DIR: "<run>" or "<run>/seed_<s>"
+  train::RunConfig config;       // the row's config with train.seed = seed
+};
+
+// The plan's runs, row by row, each row's seeds in the plan's order.
+std::vector<PlanJob> plan_jobs(const Plan& plan);
 
 // Reads, resolves and checks a plan. Throws liftkit::Error naming "plan:line" and what was
 // expected for a bad plan (unknown keys list the valid ones; unknown tables, missing or

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <functional>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -17,6 +18,7 @@
 #include "core/error.h"
 #include "data/text.h"
 #include "data/h36m.h"
+#include "experiments/stats.h"
 #include "train/plot_svg.h"
 
 namespace liftkit::experiments {
@@ -84,6 +86,34 @@ const char* plural(int64_t n) { return n == 1 ? "" : "s"; }
 
 }  // namespace
 
+std::vector<RowRuns> rows_of(const ExperimentResults& results) {
+  std::vector<RowRuns> rows;
+  for (const auto& run : results.runs) {
+    if (rows.empty() || rows.back().name != run.name) rows.push_back({run.name, run.label, {}});
+    rows.back().runs.push_back(&run);
+  }
+  return rows;
+}
+
+namespace {
+
+// `metric` of every run of a row (NaN where one lacks it).
+std::vector<double> values_of(const RowRuns& row, const std::function<double(const RunResult&)>& metric) {
+  std::vector<double> out;
+  for (const RunResult* r : row.runs) out.push_back(metric(*r));
+  return out;
+}
+
+// "46.2 ± 0.8" over two or more seeds, "46.2" for one, "-" when a seed lacks the value.
+std::string mean_cell(const std::vector<double>& values) {
+  for (double v : values)
+    if (!std::isfinite(v)) return "-";
+  const double m = mean(values);
+  return values.size() >= 2 ? fmt::format("{:.1f} ± {:.1f}", m, sample_std(values)) : mm(m);
+}
+
+}  // namespace
+
 const GroupResult* RunResult::find(const std::string& group) const {
   for (const auto& g : groups)
     if (g.group == group) return &g;
@@ -124,31 +154,43 @@ std::string markdown_table(const ExperimentResults& results, double eval::Errors
   std::vector<std::vector<std::string>> rows;  // header first
   rows.push_back({"Method"});
   for (const auto& s : shorts) rows[0].push_back(s);
-  rows[0].insert(rows[0].end(), {"Avg", "Parameters"});
+  const bool seeded = !results.seeds.empty();
+  rows[0].push_back("Avg");
+  if (seeded) rows[0].push_back("Seeds");
+  rows[0].push_back("Parameters");
   bool tta = true;
-  for (const auto& run : results.runs) {
-    std::vector<std::string> row{md_cell(run.label)};
+  for (const RowRuns& r : rows_of(results)) {
+    std::vector<std::string> row{md_cell(r.label)};
     for (const auto& group : groups) {
-      const GroupResult* g = run.find(group);
-      row.push_back(g ? mm(g->errors.*metric) : "-");
+      row.push_back(mean_cell(values_of(r, [&](const RunResult& run) {
+        const GroupResult* g = run.find(group);
+        return g ? g->errors.*metric : kNaN;
+      })));
     }
-    row.push_back(mm(run.average.*metric));
-    row.push_back(parameter_count(run.parameters));
+    row.push_back(mean_cell(values_of(r, [&](const RunResult& run) { return run.average.*metric; })));
+    if (seeded) row.push_back(std::to_string(r.runs.size()));
+    row.push_back(parameter_count(r.runs.front()->parameters));
     rows.push_back(std::move(row));
-    tta = tta && run.tta;
+    for (const RunResult* run : r.runs) tta = tta && run->tta;
   }
   std::vector<size_t> widths(rows[0].size(), 3);  // "---"
   for (const auto& row : rows)
-    for (size_t i = 0; i < row.size(); ++i) widths[i] = std::max(widths[i], row[i].size());
+    for (size_t i = 0; i < row.size(); ++i) widths[i] = std::max(widths[i], data::display_width(row[i]));
 
   std::string out = fmt::format(
       "{}{} in mm on {} after {} epoch{}, {} test-time flip augmentation; parameters in millions.\n\n",
       results.description.empty() ? "" : md_cell(results.description) + ". ", metric_name,
       fmt::join(results.subjects_test, ", "), results.epochs, plural(results.epochs),
       tta ? "with" : "without");
+  if (seeded)
+    out.insert(out.size() - 2, fmt::format(" Each cell: the mean over seeds {} (± the sample standard deviation "
+                                           "with two or more).",
+                                           fmt::join(results.seeds, ", ")));
   auto line = [&](const std::vector<std::string>& cells) {
-    for (size_t i = 0; i < cells.size(); ++i)
-      out += fmt::format(i == 0 ? "| {:<{}} " : "| {:>{}} ", cells[i], widths[i]);
+    for (size_t i = 0; i < cells.size(); ++i) {
+      const std::string pad(widths[i] - data::display_width(cells[i]), ' ');  // "±" is two bytes
+      out += i == 0 ? "| " + cells[i] + pad + " " : "| " + pad + cells[i] + " ";
+    }
     out += "|\n";
   };
   line(rows[0]);
@@ -161,15 +203,17 @@ std::string markdown_table(const ExperimentResults& results, double eval::Errors
 }
 
 std::string results_csv(const ExperimentResults& results) {
-  std::string out =
-      "run,label,group,frames,mpjpe_mm,p_mpjpe_mm,n_mpjpe_mm,mpjve_mm,parameters,epochs,train_seconds,"
-      "samples_per_s\n";
+  const bool seeded = !results.seeds.empty();
+  std::string out = seeded ? "run,label,seed,group,frames,mpjpe_mm,p_mpjpe_mm,n_mpjpe_mm,mpjve_mm,parameters,epochs,"
+                             "train_seconds,samples_per_s\n"
+                           : "run,label,group,frames,mpjpe_mm,p_mpjpe_mm,n_mpjpe_mm,mpjve_mm,parameters,epochs,"
+                             "train_seconds,samples_per_s\n";
   for (const auto& run : results.runs) {
     auto row = [&](const std::string& group, int64_t frames, const eval::Errors& e) {
-      out += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{}\n", csv_field(run.name), csv_field(run.label),
-                         csv_field(group), frames, exact(e.mpjpe_mm), exact(e.p_mpjpe_mm),
-                         exact(e.n_mpjpe_mm), exact(e.mpjve_mm), run.parameters, run.train_mm.size(),
-                         exact(run.train_seconds), exact(run.samples_per_s));
+      out += fmt::format("{},{},{}{},{},{},{},{},{},{},{},{},{}\n", csv_field(run.name), csv_field(run.label),
+                         seeded ? std::to_string(run.seed) + "," : std::string(), csv_field(group), frames,
+                         exact(e.mpjpe_mm), exact(e.p_mpjpe_mm), exact(e.n_mpjpe_mm), exact(e.mpjve_mm),
+                         run.parameters, run.train_mm.size(), exact(run.train_seconds), exact(run.samples_per_s));
     };
     int64_t frames = 0;
     for (const auto& g : run.groups) {
@@ -178,6 +222,18 @@ std::string results_csv(const ExperimentResults& results) {
     }
     row("Avg", frames, run.average);
   }
+  // With seeds: each row's Avg over its seeds, as "mean" and "std" rows.
+  if (seeded)
+    for (const RowRuns& r : rows_of(results))
+      for (const char* stat : {"mean", "std"}) {
+        auto of = [&](double eval::Errors::*m) {
+          const auto v = values_of(r, [&](const RunResult& run) { return run.average.*m; });
+          return exact(std::string(stat) == "mean" ? mean(v) : sample_std(v));
+        };
+        out += fmt::format("{},{},{},Avg,,{},{},{},{},{},{},,\n", csv_field(r.name), csv_field(r.label), stat,
+                           of(&eval::Errors::mpjpe_mm), of(&eval::Errors::p_mpjpe_mm), of(&eval::Errors::n_mpjpe_mm),
+                           of(&eval::Errors::mpjve_mm), r.runs.front()->parameters, results.epochs);
+      }
   return out;
 }
 
@@ -190,9 +246,9 @@ std::string results_json(const ExperimentResults& results) {
       a.update(json_of(g.errors));
       actions[g.group] = std::move(a);
     }
-    runs.push_back(Json{{"name", run.name},
-                        {"label", run.label},
-                        {"config", run.config_path},
+    Json entry{{"name", run.name}, {"label", run.label}};
+    if (run.seeded) entry["seed"] = run.seed;
+    entry.update(Json{{"config", run.config_path},
                         {"epochs", run.train_mm.size()},
                         {"train_seconds", run.train_seconds},
                         {"samples_per_s", run.samples_per_s},
@@ -202,13 +258,62 @@ std::string results_json(const ExperimentResults& results) {
                         {"tta", run.tta},
                         {"actions", std::move(actions)},
                         {"average", json_of(run.average)}});
+    runs.push_back(std::move(entry));
   }
-  const Json j{{"description", results.description},
-               {"plan", results.plan_path},
-               {"subjects_test", results.subjects_test},
-               {"epochs", results.epochs},
-               {"runs", std::move(runs)}};
+  Json j{{"description", results.description},
+         {"plan", results.plan_path},
+         {"subjects_test", results.subjects_test},
+         {"epochs", results.epochs},
+         {"runs", std::move(runs)}};
+  if (!results.seeds.empty()) {
+    // Each row's Avg over its seeds: mean and sample standard deviation per protocol.
+    j["seeds"] = results.seeds;
+    Json summary = Json::array();
+    for (const RowRuns& r : rows_of(results)) {
+      Json average = Json::object();
+      for (const auto& [key, m] : {std::pair{"mpjpe", &eval::Errors::mpjpe_mm}, std::pair{"p_mpjpe", &eval::Errors::p_mpjpe_mm},
+                                   std::pair{"n_mpjpe", &eval::Errors::n_mpjpe_mm}, std::pair{"mpjve", &eval::Errors::mpjve_mm}}) {
+        const auto v = values_of(r, [&](const RunResult& run) { return run.average.*m; });
+        average[key] = Json{{"mean", number_or_null(mean(v))}, {"std", number_or_null(sample_std(v))}};
+      }
+      summary.push_back(Json{{"name", r.name}, {"label", r.label}, {"seeds", r.runs.size()}, {"average", average}});
+    }
+    j["summary"] = std::move(summary);
+  }
   return j.dump(2, ' ', /*ensure_ascii=*/false, Json::error_handler_t::replace) + "\n";
+}
+
+std::string compare_table(const ExperimentResults& results) {
+  const std::vector<RowRuns> rows = rows_of(results);
+  const auto base = std::find_if(rows.begin(), rows.end(), [&](const RowRuns& r) { return r.name == results.baseline; });
+  LIFTKIT_ASSERT(base != rows.end(), "the baseline is a row of the plan");
+  std::string out = fmt::format(
+      "{}Differences to the baseline \"{}\" (row minus baseline, mm; negative: the row is better), paired by "
+      "seed; 95% confidence intervals from Student's t over the seeds' differences (2 or more seeds). * marks "
+      "an interval that excludes 0.\n\n",
+      results.description.empty() ? "" : md_cell(results.description) + ". ", md_cell(base->label));
+  out += "| Method | Δ Avg MPJPE | 95% CI | Δ Avg P-MPJPE | 95% CI | Seeds | Test |\n";
+  out += "| :--- | ---: | ---: | ---: | ---: | ---: | :--- |\n";
+  for (const RowRuns& r : rows) {
+    if (r.name == base->name) continue;
+    std::vector<std::string> cells{md_cell(r.label)};
+    int n = 0;
+    for (double eval::Errors::*m : {&eval::Errors::mpjpe_mm, &eval::Errors::p_mpjpe_mm}) {
+      std::vector<double> diffs;  // paired by seed: the same seeds in the same order
+      for (const RunResult* a : r.runs)
+        for (const RunResult* b : base->runs)
+          if (a->seed == b->seed && std::isfinite(a->average.*m) && std::isfinite(b->average.*m))
+            diffs.push_back(a->average.*m - b->average.*m);
+      const Interval ci = paired_t_interval(diffs);
+      n = ci.n;
+      cells.push_back(ci.n == 0 ? "-" : fmt::format("{:+.1f}{}", ci.mean, ci.excludes_zero() ? " *" : ""));
+      cells.push_back(ci.n >= 2 ? fmt::format("[{:+.1f}, {:+.1f}]", ci.lo, ci.hi) : "-");
+    }
+    cells.push_back(std::to_string(n));
+    cells.push_back(n >= 2 ? "paired t over seeds" : "one seed: no interval");
+    out += "| " + fmt::format("{}", fmt::join(cells, " | ")) + " |\n";
+  }
+  return out;
 }
 
 void write_results(const ExperimentResults& results, const std::string& dir) {
@@ -219,8 +324,24 @@ void write_results(const ExperimentResults& results, const std::string& dir) {
   core::write_text_atomically(dir + "/results.csv", results_csv(results));
   core::write_text_atomically(dir + "/results.json", results_json(results));
   std::vector<train::LossCurve> curves;
-  for (const auto& run : results.runs) curves.push_back({run.label, run.train_mm, run.val_mm});
+  for (const RowRuns& r : rows_of(results)) {
+    // With seeds, the mean curve over the row's seeds (epochs every seed has).
+    train::LossCurve c{r.label, {}, {}};
+    size_t epochs = r.runs.front()->train_mm.size();
+    for (const RunResult* run : r.runs) epochs = std::min(epochs, run->train_mm.size());
+    for (size_t e = 0; e < epochs; ++e) {
+      std::vector<double> t, v;
+      for (const RunResult* run : r.runs) {
+        t.push_back(run->train_mm[e]);
+        v.push_back(run->val_mm[e]);
+      }
+      c.train_mm.push_back(mean(t));
+      c.val_mm.push_back(mean(v));
+    }
+    curves.push_back(std::move(c));
+  }
   core::write_text_atomically(dir + "/loss.svg", train::loss_curves_svg(curves));
+  if (!results.baseline.empty()) core::write_text_atomically(dir + "/compare.md", compare_table(results));
 }
 
 }  // namespace liftkit::experiments

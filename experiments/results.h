@@ -19,6 +19,8 @@ struct GroupResult {
 
 struct RunResult {
   std::string name, label, config_path;  // as in the plan (experiments/plan.h)
+  bool seeded = false;                   // one seed of a row (a plan with seeds)
+  uint64_t seed = 0;                     // its train.seed
   // From eval.json (eval::to_json).
   std::string model;
   int64_t parameters = 0;
@@ -39,8 +41,17 @@ struct ExperimentResults {
   std::string plan_path;
   std::vector<std::string> subjects_test;  // what every run was evaluated on
   int64_t epochs = 0;                      // what every run was trained for
-  std::vector<RunResult> runs;             // table rows, in the plan's order
+  std::vector<RunResult> runs;             // in the plan's order; with seeds, each row's seeds in turn
+  std::vector<uint64_t> seeds;             // the plan's seeds (empty: one run per row)
+  std::string baseline;                    // the plan's baseline row, or ""
 };
+
+// A table row: the runs of one plan row (one per seed, or the one run).
+struct RowRuns {
+  std::string name, label;
+  std::vector<const RunResult*> runs;
+};
+std::vector<RowRuns> rows_of(const ExperimentResults& results);
 
 // Fills the eval.json part of `run` from the file at `path` (written by eval::write_json);
 // throws liftkit::Error naming the file when it cannot be read or lacks a key.
@@ -54,6 +65,8 @@ double median(std::vector<double> values);
 // order) and one row per run: its label, the group means of `metric` in mm to one decimal
 // ("-" for a group the data lacks or a value not computed), Avg (the report's average) and
 // the parameter count in millions to two decimals ("8.56M"; below 10,000 the exact count).
+// With seeds, one row per plan row: each cell the mean over its seeds and, with two or
+// more, "± s" (the sample standard deviation), and a "Seeds" column before "Parameters".
 // `metric_name` is the caption's name for it, e.g. "MPJPE (Protocol #1)".
 std::string markdown_table(const ExperimentResults& results, double eval::Errors::*metric,
                            const std::string& metric_name);
@@ -69,8 +82,15 @@ std::string results_csv(const ExperimentResults& results);
 // "mpjve"}}, "average": {...}}]}; values not computed are null.
 std::string results_json(const ExperimentResults& results);
 
-// Writes mpjpe.md, p_mpjpe.md, results.csv, results.json and loss.svg (every run's training
-// and validation curves overlaid) into `dir`, each atomically.
+// With a baseline: for every other row, its difference to the baseline in Avg MPJPE and
+// P-MPJPE (row minus baseline, mm), paired by seed, with the 95% Student t interval over
+// seeds (2 or more seeds; the test is named in the table), intervals that exclude 0
+// marked "*".
+std::string compare_table(const ExperimentResults& results);
+
+// Writes mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg (every run's training
+// and validation curves overlaid; with seeds, each row's mean over its seeds) and, with a
+// baseline, compare.md into `dir`, each atomically.
 void write_results(const ExperimentResults& results, const std::string& dir);
 
 }  // namespace liftkit::experiments

@@ -26,18 +26,19 @@ namespace fs = std::filesystem;
 // The epochs a run directory holds: 0 without last.pt. Throws liftkit::UsageError when its
 // last.pt was trained with another config than `wanted` (train.epochs aside: a shorter run
 // may be continued) or with more epochs than `wanted` asks for.
-int64_t epochs_done_in(const std::string& run_dir, const PlanRun& run) {
+int64_t epochs_done_in(const std::string& run_dir, const PlanJob& job) {
+  const PlanRun& run = *job.row;
   const std::string last = run_dir + "/last.pt";
   if (!fs::exists(last)) return 0;
   const train::TrainingState state = train::CheckpointReader(last).state();
   const train::RunConfig saved =
       train::config_from_toml(train::parse_toml(state.config_toml, last + " (saved config)"));
-  const int64_t wanted_epochs = run.config.train.epochs;
+  const int64_t wanted_epochs = job.config.train.epochs;
   if (state.epochs_done > wanted_epochs)
     throw UsageError(fmt::format("{}: {} epochs are done but run '{}' asks for train.epochs = {}; "
                                  "delete {} to retrain it, or choose another --out",
                                  last, state.epochs_done, run.name, wanted_epochs, run_dir));
-  train::RunConfig wanted = run.config;
+  train::RunConfig wanted = job.config;
   wanted.train.epochs = saved.train.epochs;
   std::map<std::string, std::string> saved_keys;
   for (auto& [key, value] : flatten_config(saved)) saved_keys[key] = value;
@@ -53,11 +54,14 @@ int64_t epochs_done_in(const std::string& run_dir, const PlanRun& run) {
 }
 
 // Each run's evaluation and training history, as the tables need them.
-RunResult collect(const PlanRun& run, const std::string& run_dir) {
+RunResult collect(const PlanJob& job, const std::string& run_dir) {
+  const PlanRun& run = *job.row;
   RunResult r;
   r.name = run.name;
   r.label = run.label;
   r.config_path = run.config_path;
+  r.seeded = job.seeded;
+  r.seed = job.seed;
   read_eval_json(run_dir + "/eval.json", r);
   std::vector<double> rates;
   for (const auto& m : train::CheckpointReader(run_dir + "/last.pt").state().history) {
@@ -89,18 +93,21 @@ ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::
     return *dataset;
   };
 
-  for (size_t i = 0; i < plan.runs.size(); ++i) {
-    const PlanRun& run = plan.runs[i];
-    const std::string dir = options.out_dir + "/" + run.name;
+  const std::vector<PlanJob> jobs = plan_jobs(plan);
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    const PlanJob& job = jobs[i];
+    const PlanRun& run = *job.row;
+    const std::string dir = options.out_dir + "/" + job.dir;
     const std::string eval_json = dir + "/eval.json";
-    const int64_t done = epochs_done_in(dir, run), epochs = run.config.train.epochs;
+    const int64_t done = epochs_done_in(dir, job), epochs = job.config.train.epochs;
     const bool train = done < epochs;
     // A kill after last.pt and before best.pt (or the metrics) leaves a finished run with
     // stale files: repaired as `train --resume` would, then evaluated again.
     std::ostringstream repaired;
-    if (!train) train::repair_run(dir, run.config.train, repaired);
+    if (!train) train::repair_run(dir, job.config.train, repaired);
     const bool evaluate = train || !repaired.str().empty() || !fs::exists(eval_json);
-    out << fmt::format("== run {}/{} {} ({}): {} -> {}: {}\n", i + 1, plan.runs.size(), run.name, run.label,
+    out << fmt::format("== run {}/{} {}{} ({}): {} -> {}: {}\n", i + 1, jobs.size(), run.name,
+                       job.seeded ? fmt::format(" seed {}", job.seed) : std::string(), run.label,
                        run.config_path, dir,
                        train ? (done > 0 ? fmt::format("resuming after epoch {} of {}", done, epochs)
                                          : fmt::format("training {} epoch{}", epochs, epochs == 1 ? "" : "s"))
@@ -114,12 +121,12 @@ ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::
       train_options.resume = done > 0;
       train_options.device = device;
       train_options.progress = options.progress;
-      train::train(run.config, data(), source, train_options, out);
+      train::train(job.config, data(), source, train_options, out);
     }
     if (evaluate) {
       eval::EvalOptions eval_options;
-      eval_options.subjects = run.config.data.subjects_test;
-      eval_options.action_prefixes = run.config.data.actions;
+      eval_options.subjects = job.config.data.subjects_test;
+      eval_options.action_prefixes = job.config.data.actions;
       eval_options.tta = true;
       eval_options.device = options.device;
       const eval::EvalReport report =
@@ -134,10 +141,14 @@ ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::
   results.plan_path = plan.path;
   results.subjects_test = plan.runs.front().config.data.subjects_test;
   results.epochs = plan.runs.front().config.train.epochs;
-  for (const auto& run : plan.runs) results.runs.push_back(collect(run, options.out_dir + "/" + run.name));
+  results.seeds = plan.seeds;
+  results.baseline = plan.baseline;
+  for (const auto& job : jobs) results.runs.push_back(collect(job, options.out_dir + "/" + job.dir));
   write_results(results, options.out_dir);
   out << "\n" << markdown_table(results, &eval::Errors::mpjpe_mm, "MPJPE (Protocol #1)");
-  out << "wrote " << options.out_dir << "/mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg\n";
+  if (!plan.baseline.empty()) out << "\n" << compare_table(results);
+  out << "wrote " << options.out_dir << "/mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg"
+      << (plan.baseline.empty() ? "" : ", compare.md") << "\n";
   return results;
 }
 

@@ -26,3 +26,6 @@ add_test(NAME io_guards COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR
 # The trajectory model and semi-supervised training end to end (issue 19): about a minute.
 add_test(NAME semi_supervised COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_semi_supervised.py
                                 $<TARGET_FILE:liftkit>)
+# Seeds, spread and paired comparisons of experiment plans (issue 20): about half a minute.
+add_test(NAME experiment_seeds COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_experiment_seeds.py
+                                 $<TARGET_FILE:liftkit>)

@@ -214,5 +214,42 @@ TEST(Plan, ShippedPlansLoad) {
   EXPECT_FALSE(t34.runs[1].config.model.get<models::GcnAttentionOptions>().skeleton);
 }
 
+TEST(Plan, SeedsExpandEveryRowAndABaselineNamesARow) {
+  PlanDir d;
+  const std::string text = std::string(kTwoRuns).replace(0, 0, "seeds = [3, 1]\nbaseline = \"y\"\n");
+  const Plan plan = d.load(text);
+  EXPECT_EQ(plan.seeds, (std::vector<uint64_t>{3, 1}));
+  EXPECT_EQ(plan.baseline, "y");
+  const auto jobs = plan_jobs(plan);
+  ASSERT_EQ(jobs.size(), 4u);
+  EXPECT_EQ(jobs[0].dir, "x/seed_3");
+  EXPECT_EQ(jobs[1].dir, "x/seed_1");
+  EXPECT_EQ(jobs[2].dir, "y/seed_3");
+  EXPECT_EQ(jobs[0].config.train.seed, 3u);
+  EXPECT_EQ(jobs[1].config.train.seed, 1u);
+  EXPECT_TRUE(jobs[3].seeded);
+  // --seeds replaces the plan's.
+  PlanOverrides o;
+  o.seeds = {7};
+  const auto one = plan_jobs(d.load(text, o));
+  ASSERT_EQ(one.size(), 2u);
+  EXPECT_EQ(one[1].dir, "y/seed_7");
+  // Without seeds: one run per row, in DIR/<run>, with the config's seed.
+  const auto plain = plan_jobs(d.load(kTwoRuns));
+  ASSERT_EQ(plain.size(), 2u);
+  EXPECT_EQ(plain[0].dir, "x");
+  EXPECT_FALSE(plain[0].seeded);
+  // Mistakes, at the plan's line.
+  for (const auto& [prefix, expected] : std::vector<std::pair<std::string, std::string>>{
+           {"seeds = [1, 1]\n", "plan.toml:1: seeds lists 1 twice"},
+           {"seeds = []\n", "plan.toml:1: seeds is empty"},
+           {"seeds = [-2]\n", "plan.toml:1: seeds holds -2"},
+           {"seeds = \"1,2\"\n", "plan.toml:1: seeds is not an array"},
+           {"baseline = \"z\"\n", "plan.toml:1: baseline 'z' is not one of the runs (x, y)"}}) {
+    const std::string message = error_of([&] { d.load(prefix + kTwoRuns); });
+    EXPECT_NE(message.find(expected), std::string::npos) << message;
+  }
+}
+
 }  // namespace
 }  // namespace liftkit::experiments
