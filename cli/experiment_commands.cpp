@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <iostream>
 #include <memory>
+#include <sstream>
+#include <tuple>
 #include <string>
 #include <vector>
 
@@ -21,9 +23,21 @@ struct ExperimentArgs {
   std::string plan, data, out, device = "cpu";
   std::vector<std::string> sets;
   std::vector<int64_t> seeds;  // --seeds 1,2,3
+  std::string shard;           // --shard I/N
+  bool list = false;           // --list
 };
 
-void run_experiment(const ExperimentArgs& a) {
+// "I/N" with 0 <= I < N.
+std::pair<int, int> parse_shard(const std::string& text) {
+  int i = -1, n = -1;
+  char slash = 0, rest = 0;
+  std::istringstream in(text);
+  if (!(in >> i >> slash >> n) || slash != '/' || (in >> rest) || n < 1 || i < 0 || i >= n || n > 100000)
+    throw UsageError("--shard " + text + ": expected I/N with 0 <= I < N, e.g. --shard 0/4");
+  return {i, n};
+}
+
+experiments::Plan load(const ExperimentArgs& a) {
   experiments::PlanOverrides overrides;
   overrides.sets = a.sets;
   overrides.data_path = a.data;
@@ -32,11 +46,24 @@ void run_experiment(const ExperimentArgs& a) {
       if (a.seeds[j] == a.seeds[i]) throw UsageError(fmt::format("--seeds lists {} twice", a.seeds[i]));
     overrides.seeds.push_back(static_cast<uint64_t>(a.seeds[i]));
   }
-  const experiments::Plan plan = experiments::load_plan(a.plan, overrides);
+  return experiments::load_plan(a.plan, overrides);
+}
+
+// No time stamp in the default: the same command continues the same experiment.
+std::string out_dir(const ExperimentArgs& a) {
+  return a.out.empty() ? "runs/" + std::filesystem::path(a.plan).stem().string() : a.out;
+}
+
+void run_experiment(const ExperimentArgs& a) {
+  const experiments::Plan plan = load(a);
+  if (a.list) {
+    experiments::list_plan(plan, out_dir(a), std::cout);
+    return;
+  }
   experiments::RunnerOptions options;
-  // No time stamp in the default: the same command continues the same experiment.
-  options.out_dir = a.out.empty() ? "runs/" + std::filesystem::path(a.plan).stem().string() : a.out;
+  options.out_dir = out_dir(a);
   options.device = a.device;
+  if (!a.shard.empty()) std::tie(options.shard_index, options.shard_count) = parse_shard(a.shard);
   experiments::run_plan(plan, options, std::cout);
 }
 
@@ -60,7 +87,22 @@ void register_experiment_commands(CLI::App& root, CLI::App& /*bench*/, std::vect
                   "Train every row once per seed (train.seed), in DIR/<run>/seed_<s>/, replacing the plan's seeds")
       ->delimiter(',')
       ->check(CLI::NonNegativeNumber);
+  app->add_option("--shard", args->shard,
+                  "Run only the runs whose index modulo N is I (I/N, e.g. 0/4: a Slurm array task); writes no tables");
+  app->add_flag("--list", args->list, "List every run (row, seed, directory, state) and exit");
   out.push_back(Command{app, [args] { run_experiment(*args); }});
+
+  auto report_args = std::make_shared<ExperimentArgs>();
+  CLI::App* report = group->add_subcommand(
+      "report", "Write a plan's tables from whatever runs are finished (after --shard jobs) and list the rest");
+  input_file(report->add_option("plan", report_args->plan, "Plan file (TOML)")->required());
+  input_file(report->add_option("--data", report_args->data, "As given to experiment run"));
+  output_dir(report->add_option("--out", report_args->out, "Experiment directory (default: runs/<plan name>)"));
+  report->add_option("--set", report_args->sets, "As given to experiment run");
+  report->add_option("--seeds", report_args->seeds, "As given to experiment run")->delimiter(',')->check(CLI::NonNegativeNumber);
+  out.push_back(Command{report, [report_args] {
+                          experiments::report_plan(load(*report_args), out_dir(*report_args), std::cout);
+                        }});
 }
 
 }  // namespace liftkit::cli

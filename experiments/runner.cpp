@@ -74,7 +74,77 @@ RunResult collect(const PlanJob& job, const std::string& run_dir) {
   return r;
 }
 
+// The experiment's results from the runs in `done` (the others are listed on `out`).
+ExperimentResults collect_results(const Plan& plan, const std::vector<PlanJob>& jobs, const std::vector<bool>& done,
+                                  const std::string& out_dir) {
+  ExperimentResults results;
+  results.description = plan.description.empty() ? fs::path(plan.path).stem().string() : plan.description;
+  results.plan_path = plan.path;
+  results.subjects_test = plan.runs.front().config.data.subjects_test;
+  results.epochs = plan.runs.front().config.train.epochs;
+  results.seeds = plan.seeds;
+  results.baseline = plan.baseline;
+  bool baseline_done = false;
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    if (!done[i]) continue;
+    results.runs.push_back(collect(jobs[i], out_dir + "/" + jobs[i].dir));
+    baseline_done = baseline_done || jobs[i].row->name == plan.baseline;
+  }
+  if (!baseline_done) results.baseline.clear();  // nothing to compare with yet
+  return results;
+}
+
 }  // namespace
+
+const char* job_state_name(JobState s) {
+  switch (s) {
+    case JobState::kNew: return "new";
+    case JobState::kPartial: return "partial";
+    case JobState::kDone: return "done";
+    case JobState::kConflict: return "other config";
+  }
+  return "?";
+}
+
+JobState job_state(const PlanJob& job, const std::string& out_dir) {
+  const std::string dir = out_dir + "/" + job.dir;
+  int64_t done = 0;
+  try {
+    done = epochs_done_in(dir, job);
+  } catch (const UsageError&) {
+    return JobState::kConflict;
+  }
+  if (done == 0) return JobState::kNew;
+  return done == job.config.train.epochs && fs::exists(dir + "/eval.json") ? JobState::kDone : JobState::kPartial;
+}
+
+void list_plan(const Plan& plan, const std::string& out_dir, std::ostream& out) {
+  const std::vector<PlanJob> jobs = plan_jobs(plan);
+  for (size_t i = 0; i < jobs.size(); ++i)
+    out << fmt::format("{:>3}  {:<24} {:<8} {:<40} {}\n", i, jobs[i].row->name,
+                       jobs[i].seeded ? fmt::format("seed {}", jobs[i].seed) : std::string("-"),
+                       out_dir + "/" + jobs[i].dir, job_state_name(job_state(jobs[i], out_dir)));
+}
+
+ExperimentResults report_plan(const Plan& plan, const std::string& out_dir, std::ostream& out) {
+  const std::vector<PlanJob> jobs = plan_jobs(plan);
+  std::vector<bool> done;
+  size_t finished = 0;
+  for (const PlanJob& job : jobs) {
+    const JobState s = job_state(job, out_dir);
+    done.push_back(s == JobState::kDone);
+    finished += s == JobState::kDone;
+    if (s != JobState::kDone)
+      out << fmt::format("not finished: {} ({})\n", out_dir + "/" + job.dir, job_state_name(s));
+  }
+  if (finished == 0) throw Error(fmt::format("{}: no run of {} is finished yet; nothing to report", out_dir, plan.path));
+  ExperimentResults results = collect_results(plan, jobs, done, out_dir);
+  write_results(results, out_dir);
+  out << markdown_table(results, &eval::Errors::mpjpe_mm, "MPJPE (Protocol #1)");
+  out << fmt::format("wrote {}/mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg{} from {} of {} runs\n",
+                     out_dir, results.baseline.empty() ? "" : ", compare.md", finished, jobs.size());
+  return results;
+}
 
 ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::ostream& out) {
   LIFTKIT_ASSERT(!plan.runs.empty(), "a loaded plan has runs");
@@ -94,7 +164,11 @@ ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::
   };
 
   const std::vector<PlanJob> jobs = plan_jobs(plan);
+  if (options.shard_count < 1 || options.shard_index < 0 || options.shard_index >= options.shard_count)
+    throw UsageError(fmt::format("--shard {}/{}: expected I/N with 0 <= I < N", options.shard_index, options.shard_count));
+  const bool sharded = options.shard_count > 1;
   for (size_t i = 0; i < jobs.size(); ++i) {
+    if (sharded && static_cast<int>(i % static_cast<size_t>(options.shard_count)) != options.shard_index) continue;
     const PlanJob& job = jobs[i];
     const PlanRun& run = *job.row;
     const std::string dir = options.out_dir + "/" + job.dir;
@@ -136,14 +210,15 @@ ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::
     }
   }
 
-  ExperimentResults results;
-  results.description = plan.description.empty() ? fs::path(plan.path).stem().string() : plan.description;
-  results.plan_path = plan.path;
-  results.subjects_test = plan.runs.front().config.data.subjects_test;
-  results.epochs = plan.runs.front().config.train.epochs;
-  results.seeds = plan.seeds;
-  results.baseline = plan.baseline;
-  for (const auto& job : jobs) results.runs.push_back(collect(job, options.out_dir + "/" + job.dir));
+  if (sharded) {
+    // The tables are another process's job: shards must never write the same file.
+    out << fmt::format("shard {}/{} is done; `liftkit experiment report {} --out {}` (or a run without --shard) "
+                       "writes the tables from every finished run\n",
+                       options.shard_index, options.shard_count, plan.path, options.out_dir);
+    return ExperimentResults{};
+  }
+  const ExperimentResults results =
+      collect_results(plan, jobs, std::vector<bool>(jobs.size(), true), options.out_dir);
   write_results(results, options.out_dir);
   out << "\n" << markdown_table(results, &eval::Errors::mpjpe_mm, "MPJPE (Protocol #1)");
   if (!plan.baseline.empty()) out << "\n" << compare_table(results);

@@ -15,7 +15,24 @@ struct RunnerOptions {
   std::string out_dir;     // DIR: DIR/<run>/ per run, the tables in DIR itself
   std::string device = "cpu";  // "cpu", "cuda" or "cuda:N", for training and evaluation
   train::ProgressBar::Mode progress = train::ProgressBar::Mode::Auto;
+  // --shard I/N: only the runs whose index (plan_jobs order) modulo N is I, and no tables
+  // (another shard may be writing its runs; `experiment report` or an unsharded run writes
+  // them). Runs of different shards never share a directory.
+  int shard_index = 0, shard_count = 1;
 };
+
+// Where a run stands: not started, trained partly (or trained but not evaluated), done
+// (every epoch and eval.json), or trained with another config than the plan's.
+enum class JobState { kNew, kPartial, kDone, kConflict };
+const char* job_state_name(JobState s);  // "new", "partial", "done", "other config"
+JobState job_state(const PlanJob& job, const std::string& out_dir);
+
+// `experiment run --list`: one line per run (index, row, seed, directory, state).
+void list_plan(const Plan& plan, const std::string& out_dir, std::ostream& out);
+
+// `experiment report`: the tables from every finished run (a row with some seeds done shows
+// those), the unfinished ones listed on `out`; throws liftkit::Error when none is done.
+ExperimentResults report_plan(const Plan& plan, const std::string& out_dir, std::ostream& out);
 
 // For each run, in DIR/<name>:
 // - no last.pt: trains from scratch (train::train), then evaluates;

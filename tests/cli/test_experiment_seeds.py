@@ -75,6 +75,16 @@ class ExperimentSeedsTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         cls.r = liftkit("experiment", "run", cls.plan, "--data", cls.data, "--out", cls.out)
         cls.again = liftkit("experiment", "run", cls.plan, "--data", cls.data, "--out", cls.path("again"),
                             "--seeds", "2")
+        # The same plan in two shards, at the same time, then `experiment report`.
+        cls.sharded = cls.path("sharded")
+        cls.list_before = liftkit("experiment", "run", cls.plan, "--data", cls.data, "--out", cls.sharded, "--list")
+        procs = [subprocess.Popen([LIFTKIT, "--threads", "1", "experiment", "run", cls.plan, "--data", cls.data,
+                                   "--out", cls.sharded, "--shard", f"{i}/2"], stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True) for i in (0, 1)]
+        cls.shards = [p.communicate(timeout=600) + (p.returncode,) for p in procs]
+        cls.files_after_shards = sorted(os.listdir(cls.sharded))
+        cls.report = liftkit("experiment", "report", cls.plan, "--data", cls.data, "--out", cls.sharded)
+        cls.list_after = liftkit("experiment", "run", cls.plan, "--data", cls.data, "--out", cls.sharded, "--list")
 
     def eval_json(self, run, seed, out=None):
         with open(os.path.join(out or self.out, run, f"seed_{seed}", "eval.json")) as f:
@@ -119,6 +129,36 @@ class ExperimentSeedsTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         self.assertEqual(cells[2], f"[{d.mean() - half:+.1f}, {d.mean() + half:+.1f}]")
         self.assertEqual(cells[5], "2")
         self.assertEqual(cells[1].endswith("*"), bool(d.mean() - half > 0 or d.mean() + half < 0))
+
+    def test_shards_then_report_equal_the_whole_plan(self):
+        for out, err, code in self.shards:
+            self.assertEqual(code, 0, out + err)
+            self.assertIn("writes the tables", out)
+        self.assertEqual(self.files_after_shards, ["base", "wide"], "a shard wrote a table")
+        self.assert_exit(self.report, 0)
+        for name in ("mpjpe.md", "p_mpjpe.md", "compare.md"):
+            with open(os.path.join(self.out, name)) as a, open(os.path.join(self.sharded, name)) as b:
+                self.assertEqual(a.read(), b.read(), name)
+        strip = lambda runs: [{k: v for k, v in r.items() if k not in ("train_seconds", "samples_per_s")} for r in runs]
+        with open(os.path.join(self.out, "results.json")) as a, open(os.path.join(self.sharded, "results.json")) as b:
+            whole, parts = json.load(a), json.load(b)
+        self.assertEqual(strip(whole["runs"]), strip(parts["runs"]))
+        self.assertEqual(whole["summary"], parts["summary"])
+
+    def test_list_shows_every_run_and_its_state(self):
+        self.assert_exit(self.list_before, 0)
+        lines = self.list_before.stdout.splitlines()
+        self.assertEqual(len(lines), 4)
+        self.assertEqual(lines[3].split()[:4], ["3", "wide", "seed", "2"])
+        self.assertTrue(all(line.endswith(" new") for line in lines), lines)
+        self.assertTrue(all(line.endswith(" done") for line in self.list_after.stdout.splitlines()),
+                        self.list_after.stdout)
+        r = liftkit("experiment", "report", self.plan, "--data", self.data, "--out", self.path("empty"))
+        self.assert_exit(r, 1)
+        self.assertIn("no run of", r.stderr)
+        r = liftkit("experiment", "run", self.plan, "--data", self.data, "--out", self.path("x"), "--shard", "2/2")
+        self.assert_exit(r, 2)
+        self.assertIn("expected I/N", r.stderr)
 
     def test_bad_seeds_are_refused(self):
         r = liftkit("experiment", "run", self.plan, "--data", self.data, "--out", self.path("bad"), "--seeds", "1,1")
