@@ -232,7 +232,8 @@ class Parser {
     expect("Time:", "'Frame Time:'");
     const Token ft = lex_.next();
     const std::optional<double> frame_time = to_number<double>(ft.text);
-    if (!frame_time || *frame_time <= 0) lex_.fail("a frame time in seconds (a finite number > 0)", ft);
+    if (!frame_time || !(*frame_time >= kMinFrameTimeS))
+      lex_.fail("a frame time in seconds (a finite number >= 1e-6)", ft);
     m_.frames = *frames;
     m_.frame_time_s = *frame_time;
 
@@ -272,7 +273,7 @@ class Parser {
 void validate(const BvhMotion& m) {
   const auto bad = [](const std::string& what) { throw Error("BVH motion: " + what); };
   if (m.joints.empty()) bad("expected at least one joint, found none");
-  if (!std::isfinite(m.frame_time_s) || m.frame_time_s < 1e-6)
+  if (!std::isfinite(m.frame_time_s) || m.frame_time_s < kMinFrameTimeS)
     bad(fmt::format("expected a frame time of at least 1e-6 s, found {}", m.frame_time_s));
   const int64_t k = m.channel_count();
   if (m.frames < 0 || (k > 0 && m.frames > kInt64Max / k) ||

@@ -37,9 +37,13 @@ struct BvhJoint {
   std::optional<Eigen::Vector3d> end_site;   // the End Site's offset, when the joint has one
 };
 
+// The shortest frame time the reader accepts and the writer writes (1 MHz; shorter ones
+// would print as 0 with the writer's six decimals).
+inline constexpr double kMinFrameTimeS = 1e-6;
+
 struct BvhMotion {
   std::vector<BvhJoint> joints;  // file (depth-first) order: a parent precedes its children
-  double frame_time_s = 0.02;    // "Frame Time:"
+  double frame_time_s = 0.02;    // "Frame Time:", >= kMinFrameTimeS
   int64_t frames = 0;
   std::vector<double> values;    // [frames x channel_count()], row-major, file channel order
 

@@ -593,7 +593,7 @@ struct Malformed {
 
 TEST(BvhReader, MalformedFilesNameTheLineAndWhatWasExpected) {
   const std::string counts = "expected 18 values for 2 frames of 9 channels, found ";
-  const std::string finite_time = "expected a frame time in seconds (a finite number > 0), found ";
+  const std::string finite_time = "expected a frame time in seconds (a finite number >= 1e-6), found ";
   const std::string channel_name =
       "expected a channel name (Xposition, Yposition, Zposition, Xrotation, Yrotation or Zrotation), found ";
   const int64_t max_frames = std::numeric_limits<int64_t>::max() / 9;
@@ -654,6 +654,9 @@ TEST(BvhReader, MalformedFilesNameTheLineAndWhatWasExpected) {
       {"frame time 0", base_with({{18, "Frame Time: 0"}}), 18, finite_time + "'0'"},
       {"frame time negative", base_with({{18, "Frame Time: -0.01"}}), 18, finite_time + "'-0.01'"},
       {"frame time nan", base_with({{18, "Frame Time: nan"}}), 18, finite_time + "'nan'"},
+      // Found by fuzz_bvh: positive but below what format_bvh writes (it printed as 0).
+      {"frame time 4e-87", base_with({{18, "Frame Time: 4e-87"}}), 18, finite_time + "'4e-87'"},
+      {"frame time below 1e-6", base_with({{18, "Frame Time: 0.0000009"}}), 18, finite_time + "'0.0000009'"},
       {"frame time inf", base_with({{18, "Frame Time: inf"}}), 18, finite_time + "'inf'"},
       {"frame time overflows", base_with({{18, "Frame Time: 1e999"}}), 18, finite_time + "'1e999'"},
       {"value nan", base_with({{20, "4 5 nan -10 -20 -30 -40 -50 -60"}}), 20,
