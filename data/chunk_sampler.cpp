@@ -152,7 +152,7 @@ bool ChunkSampler::next(Batch& batch) {
   const int64_t L = options_.chunk_length, W = L + 2 * options_.pad;
   const int64_t global = std::min(options_.batch_size, remaining);
   const int64_t first = global * rank_ / world_, B = global * (rank_ + 1) / world_ - first;
-  const bool with_3d = set_.has_3d() && options_.with_3d;
+  const bool with_3d = set_.has_3d();
   batch.size = B;
   batch.global_size = global;
   batch.input_frames = W;

@@ -21,6 +21,7 @@ struct SplitOptions {
   double subset = 1.0;                       // fraction in (0,1] of each sequence, contiguous
   uint64_t seed = 1234;                      // chooses where a subset starts
   bool require_3d = true;                    // error when an action has no positions_3d
+  bool read_3d = true;                       // false: 2D only (targets_3d and root_3d stay empty)
 };
 
 // One camera of one action.
@@ -83,9 +84,6 @@ struct ChunkOptions {
   bool augment_flip = true;    // every chunk appears once as is and once mirrored
   bool shuffle = true;
   uint64_t seed = 1234;
-  // false: batches carry inputs and cameras only (unlabelled 2D for semi-supervision),
-  // even when the set has 3D.
-  bool with_3d = true;
 };
 
 struct Batch {

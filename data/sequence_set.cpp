@@ -159,7 +159,7 @@ SequenceSet prepare_sequences(const Dataset& dataset, const SplitOptions& split,
   set.num_joints = J;
   set.joints_left = skeleton.joints_left;
   set.joints_right = skeleton.joints_right;
-  const bool with_3d = all_have_3d;  // all or nothing: the packed arrays cannot have holes
+  const bool with_3d = all_have_3d && split.read_3d;  // all or nothing: the packed arrays cannot have holes
   set.inputs_2d.resize(static_cast<size_t>(total * J * 2));
   if (with_3d) {
     set.targets_3d.resize(static_cast<size_t>(total * J * 3));

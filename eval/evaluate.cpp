@@ -73,7 +73,7 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
       throw Error(fmt::format("the trajectory model maps {} to {} joints; expected {} to 1", t.num_joints_in,
                               t.num_joints_out, J));
     const auto outer = model->geometry(), inner = (*trajectory)->geometry();
-    if (inner.past > outer.past || inner.future > outer.future)
+    if (!outer.covers(inner))
       throw Error("the trajectory model sees more past or future frames than the pose model");
     if (set.root_3d.empty()) throw Error("trajectory evaluation needs root positions, but the sequences have none");
   }
@@ -296,8 +296,8 @@ DenseModels load_dense_models(const std::string& checkpoint_path, torch::Device 
     };
     DenseModels out;
     out.pose = load(archive);
-    torch::serialize::InputArchive nested;  // train/checkpoint.h: the trajectory model's keys
-    if (archive.try_read("trajectory", nested)) {
+    torch::serialize::InputArchive nested;
+    if (archive.try_read(models::kTrajectoryArchive, nested)) {
       try {
         out.trajectory = load(nested);
       } catch (const Error& e) {

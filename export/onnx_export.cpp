@@ -98,7 +98,7 @@ OnnxModel export_onnx(models::LiftingModel& model, const OnnxOptions& options, m
     traj_exporter = find_exporter((*trajectory)->config().family());
     const auto outer = model->geometry(), inner = (*trajectory)->geometry();
     if (traj_exporter == nullptr || tj.num_joints_in != joints.num_joints_in || tj.num_joints_out != 1 ||
-        inner.past > outer.past || inner.future > outer.future)
+        !outer.covers(inner))
       throw Error("cannot export the trajectory model: it must be an exportable family mapping the pose model's "
                   "input joints to 1, within the pose model's window");
     traj_src = std::make_unique<ExportSource>(*trajectory);

@@ -25,6 +25,9 @@ struct TemporalGeometry {
   int64_t past = 0;
   int64_t future = 0;
   int64_t receptive_field() const { return past + 1 + future; }
+  // Whether `inner`'s window lies within this one's (no more past, no more future): a model of
+  // `inner`'s geometry can read this one's windows, cropped (crop_window).
+  bool covers(const TemporalGeometry& inner) const { return inner.past <= past && inner.future <= future; }
   // The centre frame of an odd receptive field R: (R - 1) / 2 frames each side.
   static TemporalGeometry centred(int64_t receptive_field) {
     return {(receptive_field - 1) / 2, (receptive_field - 1) / 2};
@@ -78,6 +81,10 @@ torch::Device parse_device(const std::string& name);
 double training_flops_per_frame(const ModelConfig& cfg);
 // Same for the Dense variant on a long sequence (per output frame, amortised).
 double dense_flops_per_frame(const ModelConfig& cfg);
+
+// The nested archive under which a checkpoint holds a trajectory model (the same keys as the
+// pose model's, inside it): written by train/checkpoint.h, read by eval and export.
+inline constexpr const char* kTrajectoryArchive = "trajectory";
 
 // Checkpoint helpers: the model's weights, family, options and joint layout under
 // "model/..." keys of an archive, so either variant can be rebuilt from a checkpoint.

@@ -92,7 +92,7 @@ JointLayout joint_layout(const data::Skeleton& skeleton) {
 
 torch::Tensor crop_window(const torch::Tensor& x, const models::TemporalGeometry& outer,
                           const models::TemporalGeometry& inner, int64_t dim) {
-  LIFTKIT_ASSERT(inner.past <= outer.past && inner.future <= outer.future, "the inner window is wider");
+  LIFTKIT_ASSERT(outer.covers(inner), "the inner window is wider");
   if (inner.past == outer.past && inner.future == outer.future) return x;
   const int64_t drop_front = outer.past - inner.past, drop_back = outer.future - inner.future;
   return x.narrow(dim, drop_front, x.size(dim) - drop_front - drop_back);

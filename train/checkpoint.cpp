@@ -22,7 +22,6 @@ namespace liftkit::train {
 namespace {
 
 constexpr const char* kFormat = "liftkit-checkpoint";
-constexpr const char* kTrajectory = "trajectory";  // the trajectory model's nested archive
 constexpr int64_t kVersion = 1;
 constexpr int64_t kHistoryColumns = 7;
 constexpr int64_t kTrajectoryHistoryColumns = 11;  // + the trajectory and semi-supervised terms
@@ -163,7 +162,7 @@ void write_checkpoint(const std::string& path, models::LiftingModel& model,
   if (trajectory != nullptr) {
     torch::serialize::OutputArchive nested;
     models::write_model(nested, *trajectory);
-    archive.write(kTrajectory, nested);
+    archive.write(models::kTrajectoryArchive, nested);
   }
 
   torch::serialize::OutputArchive optimizer_archive;
@@ -311,18 +310,23 @@ void CheckpointReader::load_model(models::LiftingModel& model) {
 
 bool CheckpointReader::has_trajectory() {
   torch::serialize::InputArchive nested;
-  return archive_.try_read(kTrajectory, nested);
+  return archive_.try_read(models::kTrajectoryArchive, nested);
+}
+
+torch::serialize::InputArchive CheckpointReader::trajectory_archive() {
+  torch::serialize::InputArchive nested;
+  if (!archive_.try_read(models::kTrajectoryArchive, nested))
+    throw Error(path_ + ": the checkpoint has no trajectory model");
+  return nested;
 }
 
 models::ModelConfig CheckpointReader::trajectory_config() {
-  torch::serialize::InputArchive nested;
-  if (!archive_.try_read(kTrajectory, nested)) throw Error(path_ + ": the checkpoint has no trajectory model");
+  torch::serialize::InputArchive nested = trajectory_archive();
   return reading(path_, "trajectory model config", [&] { return models::read_model_config(nested); });
 }
 
 void CheckpointReader::load_trajectory(models::LiftingModel& model) {
-  torch::serialize::InputArchive nested;
-  if (!archive_.try_read(kTrajectory, nested)) throw Error(path_ + ": the checkpoint has no trajectory model");
+  torch::serialize::InputArchive nested = trajectory_archive();
   reading(path_, "trajectory model weights", [&] { models::read_model_weights(nested, model); });
 }
 

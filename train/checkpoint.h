@@ -90,6 +90,7 @@ class CheckpointReader {
   void load_optimizer(torch::optim::Optimizer& optimizer);  // over model's parameters
 
  private:
+  torch::serialize::InputArchive trajectory_archive();  // throws without one
   std::string path_;
   torch::serialize::InputArchive archive_;
 };

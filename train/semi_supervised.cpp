@@ -108,12 +108,13 @@ models::ModelConfig trajectory_model_config(const RunConfig& config, const model
   if (auto problem = models::find_config_problem(cfg))
     throw UsageError(fmt::format("trajectory.{} {}", problem->key, problem->message));
   // The trajectory model reads the pose model's windows: it may see less, never more.
-  models::TemporalGeometry g{0, 0};
+  // (VideoPose3D's geometry: the product of the widths, all past when causal.)
   int64_t span = 1;
   for (int64_t w : o.filter_widths) span *= w;
-  g = o.causal ? models::TemporalGeometry{span - 1, 0} : models::TemporalGeometry::centred(span);
+  const models::TemporalGeometry g =
+      o.causal ? models::TemporalGeometry{span - 1, 0} : models::TemporalGeometry::centred(span);
   const models::TemporalGeometry outer = pose.geometry();
-  if (g.past > outer.past || g.future > outer.future)
+  if (!outer.covers(g))
     throw UsageError(fmt::format("trajectory.filter_widths give {} past and {} future frames, more than the pose "
                                  "model's {} and {}: the trajectory model reads the pose model's windows",
                                  g.past, g.future, outer.past, outer.future));

@@ -27,12 +27,12 @@ data::SplitOptions unlabeled_split_options(const RunConfig& config) {
   s.subjects = config.data.subjects_unlabeled;
   s.subset = 1.0;
   s.require_3d = false;
+  s.read_3d = false;
   return s;
 }
 
 data::ChunkOptions unlabeled_chunk_options(const RunConfig& config, const models::LiftingModelImpl& model) {
   data::ChunkOptions c = chunk_options(config, model);
-  c.with_3d = false;
   c.seed = config.train.seed + 3087;
   return c;
 }

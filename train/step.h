@@ -21,8 +21,8 @@ data::SplitOptions split_options(const RunConfig& config, bool test);
 data::ChunkOptions chunk_options(const RunConfig& config, const models::LiftingModelImpl& model);
 
 // Semi-supervision's unlabelled half: data.subjects_unlabeled's whole sequences, 2D only
-// (their 3D, if any, is not read), chunked as the labelled ones but without targets and
-// shuffled by their own seed (train.seed + 3087: VideoPose3D's 4321 beside its 1234).
+// (their 3D, if any, is not read, so batches carry no targets), chunked as the labelled ones
+// and shuffled by their own seed (train.seed + 3087: VideoPose3D's 4321 beside its 1234).
 data::SplitOptions unlabeled_split_options(const RunConfig& config);
 data::ChunkOptions unlabeled_chunk_options(const RunConfig& config, const models::LiftingModelImpl& model);
 

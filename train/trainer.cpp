@@ -101,6 +101,7 @@ struct SemiState {
   std::unique_ptr<data::EndlessChunkStream> stream;  // unlabelled 2D; null without unlabelled subjects
   data::Batch unlabeled;
   int64_t warmup = 0;
+  std::array<float, 3> start_root{};  // the mean training root: the model's output bias at the start
 };
 
 // One pass of the sampler; the caller has set lr, BN momentum, torch's seed. `resumed`
@@ -503,7 +504,8 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
     semi->dense->to(device);
     semi->warmup = tc.warmup;
     check_root_depths(train_set, source);
-    set_output_bias(semi->extras.trajectory, mean_root(train_set, tc.augment_flip));
+    semi->start_root = mean_root(train_set, tc.augment_flip);
+    set_output_bias(semi->extras.trajectory, semi->start_root);
     for (const auto& p : semi->extras.trajectory->parameters()) parameters.push_back(p);
   }
   torch::optim::Adam optimizer(parameters, torch::optim::AdamOptions(tc.lr).amsgrad(tc.amsgrad));
@@ -591,7 +593,7 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
                        "scores {:.1f} mm on the test subjects{}\n",
                        models::describe(semi->extras.trajectory->config()), semi->extras.trajectory->receptive_field(),
                        models::count_parameters(*semi->extras.trajectory),
-                       mean_root_error_mm(test_set, mean_root(train_set, tc.augment_flip)),
+                       mean_root_error_mm(test_set, semi->start_root),
                        semi->stream ? fmt::format(" | unlabelled {} ({} frames, {} sequences; 2D only) from epoch {}{}{}",
                                                   fmt::join(config.data.subjects_unlabeled, ","),
                                                   unlabeled_set.total_frames(), unlabeled_set.sequences.size(),

@@ -108,7 +108,7 @@ models::ModelConfig import_videopose3d(const std::string& bin_path, const std::s
                               problem->message));
     trajectory = models::make_model(tcfg, models::Variant::Dense);
     const auto outer = model->geometry(), inner = trajectory->geometry();
-    if (inner.past > outer.past || inner.future > outer.future)
+    if (!outer.covers(inner))
       throw Error(fmt::format("{}: model_traj's receptive field ({} frames) is wider than model_pos's ({}); liftkit's "
                               "trajectory model reads the pose model's windows",
                               bin_path, trajectory->receptive_field(), model->receptive_field()));

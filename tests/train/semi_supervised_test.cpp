@@ -215,11 +215,13 @@ TEST(UnlabeledStream, StateRestoresTheStreamExactly) {
   split.subjects = {"S5"};
   split.action_prefixes = {"Walking"};
   split.require_3d = false;
+  split.read_3d = false;  // the synthetic S5 has 3D: not read
   const data::SequenceSet set = data::prepare_sequences(ds, split, "synthetic");
+  EXPECT_FALSE(set.has_3d());
+  EXPECT_TRUE(set.root_3d.empty());
   data::ChunkOptions c;
   c.batch_size = 50;  // 2 x 4 x 2 x 12 = 192 chunks: 4 batches per pass
   c.pad = 1;
-  c.with_3d = false;
   c.seed = 11;
   for (int before : {0, 3, 6}) {
     data::EndlessChunkStream a(set, c);
