@@ -13,6 +13,8 @@
 
 #include "cli/commands.h"
 #include "core/error.h"
+#include "core/atomic_file.h"
+#include "experiments/compare.h"
 #include "experiments/plan.h"
 #include "experiments/runner.h"
 
@@ -100,6 +102,29 @@ void register_experiment_commands(CLI::App& root, CLI::App& /*bench*/, std::vect
   output_dir(report->add_option("--out", report_args->out, "Experiment directory (default: runs/<plan name>)"));
   report->add_option("--set", report_args->sets, "As given to experiment run");
   report->add_option("--seeds", report_args->seeds, "As given to experiment run")->delimiter(',')->check(CLI::NonNegativeNumber);
+  struct CompareArgs {
+    std::string a, b, data, out;
+  };
+  auto compare_args = std::make_shared<CompareArgs>();
+  CLI::App* compare = group->add_subcommand(
+      "compare", "Paired comparison of two models on the same test sequences: B minus A per action and overall, "
+                 "Student t over seeds and a paired bootstrap over sequences");
+  compare->add_option("run_a", compare_args->a,
+                      "A (the baseline): a run directory, an experiment row's directory (seed_<s>/ each), an "
+                      "eval.json or a predictions file")
+      ->required();
+  compare->add_option("run_b", compare_args->b, "B: the same kinds as A")->required();
+  input_file(compare->add_option("--data", compare_args->data,
+                                 "liftkit-pose HDF5 file with the 3D for predictions files that have no targets"));
+  output_file(compare->add_option("--out", compare_args->out, "Also write the tables to this markdown file"));
+  out.push_back(Command{compare, [compare_args] {
+                          const auto a = experiments::load_compare_side(compare_args->a, compare_args->data);
+                          const auto b = experiments::load_compare_side(compare_args->b, compare_args->data);
+                          const std::string text = experiments::compare_sides(a, b);
+                          std::cout << text;
+                          if (!compare_args->out.empty()) core::write_text_atomically(compare_args->out, text);
+                        }});
+
   out.push_back(Command{report, [report_args] {
                           experiments::report_plan(load(*report_args), out_dir(*report_args), std::cout);
                         }});

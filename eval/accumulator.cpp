@@ -7,8 +7,10 @@
 
 namespace liftkit::eval {
 
-void MetricAccumulator::begin_sequence(const std::string& action) {
+void MetricAccumulator::begin_sequence(const std::string& subject, const std::string& action,
+                                       const std::string& camera) {
   current_ = &groups_[data::action_group(action)];
+  sequences_.push_back(SequenceSums{subject, action, camera, {}});
   last_pred_mm_ = torch::Tensor();
   last_target_mm_ = torch::Tensor();
 }
@@ -47,14 +49,21 @@ void MetricAccumulator::add(const torch::Tensor& pred_m, const torch::Tensor& ta
 
   const auto host = torch::stack(sums).cpu();  // one synchronisation per window
   const auto v = host.accessor<double, 1>();
-  current_->frames += W;
-  current_->mpjpe_mm += v[0];
+  GroupSums window;
+  window.frames = W;
+  window.mpjpe_mm = v[0];
   if (full_metrics_) {
-    current_->p_mpjpe_mm += v[1];
-    current_->n_mpjpe_mm += v[2];
-    current_->mpjve_mm += v[3];
-    current_->velocity_frames += velocities;
+    window.p_mpjpe_mm = v[1];
+    window.n_mpjpe_mm = v[2];
+    window.mpjve_mm = v[3];
+    window.velocity_frames = velocities;
   }
+  record(window);
+}
+
+void MetricAccumulator::record(const GroupSums& window) {
+  *current_ += window;
+  sequences_.back().sums += window;
 }
 
 void MetricAccumulator::add_trajectory(const torch::Tensor& pred_pose_m, const torch::Tensor& target_pose_m,
@@ -75,9 +84,11 @@ void MetricAccumulator::add_trajectory(const torch::Tensor& pred_pose_m, const t
           .sum();
   const auto host = torch::stack({root, absolute}).cpu();
   const auto v = host.accessor<double, 1>();
-  current_->root_frames += pred_root_m.size(0);
-  current_->root_mm += v[0];
-  current_->absolute_mm += v[1];
+  GroupSums window;
+  window.root_frames = pred_root_m.size(0);
+  window.root_mm = v[0];
+  window.absolute_mm = v[1];
+  record(window);
 }
 
 }  // namespace liftkit::eval

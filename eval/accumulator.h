@@ -4,6 +4,7 @@
 
 #include <map>
 #include <string>
+#include <vector>
 
 #include <torch/torch.h>
 
@@ -16,9 +17,10 @@ class MetricAccumulator {
   // full_metrics off: MPJPE only (cheap per-epoch validation).
   explicit MetricAccumulator(bool full_metrics = true) : full_metrics_(full_metrics) {}
 
-  // Starts a sequence (one camera of one action); its errors go to the group
-  // data::action_group(action). Velocities are never taken across sequences.
-  void begin_sequence(const std::string& action);
+  // Starts a sequence (one camera of one action of one subject); its errors go to the group
+  // data::action_group(action) and to the sequence's own sums. Velocities are never taken
+  // across sequences.
+  void begin_sequence(const std::string& subject, const std::string& action, const std::string& camera);
 
   // The next W >= 1 frames of the current sequence, in metres, any floating dtype and
   // device; per-frame errors in that dtype, summed in float64, in millimetres. Windows must be
@@ -34,11 +36,15 @@ class MetricAccumulator {
 
   bool full_metrics() const { return full_metrics_; }
   const std::map<std::string, GroupSums>& groups() const { return groups_; }
+  const std::vector<SequenceSums>& sequences() const { return sequences_; }
 
  private:
   bool full_metrics_;
   std::map<std::string, GroupSums> groups_;
-  GroupSums* current_ = nullptr;
+  std::vector<SequenceSums> sequences_;
+  GroupSums* current_ = nullptr;  // the current sequence's group
+
+  void record(const GroupSums& window);  // into the group and the sequence
   torch::Tensor last_pred_mm_, last_target_mm_;  // [1, J, 3], undefined at a sequence start
 };
 

@@ -109,7 +109,7 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
     LIFTKIT_ASSERT(static_cast<int64_t>(seq.inputs.size()) == (T + R - 1) * J * 2,
                    fmt::format("padded inputs of {} floats, expected (T + R - 1) * J * 2 = {}",
                                seq.inputs.size(), (T + R - 1) * J * 2));
-    accumulator.begin_sequence(seq.sequence->action);
+    accumulator.begin_sequence(seq.sequence->subject, seq.sequence->action, seq.sequence->camera);
     // Views of the iterator's buffers: no copies on the CPU.
     const auto inputs = torch::from_blob(seq.inputs.data(), {T + R - 1, J, 2}, torch::kFloat32);
     const auto targets =
@@ -166,6 +166,7 @@ EvalReport evaluate(models::LiftingModel& model, const data::SequenceSet& set,
     }
   }
   report.groups = accumulator.groups();
+  report.sequences = accumulator.sequences();
 
   if (predictions != nullptr) {
     for (const auto& key : record_order) {
@@ -233,6 +234,7 @@ EvalReport evaluate(models::LiftingModel& model, const data::Dataset& dataset,
         continue;
       }
       for (const auto& [group, g] : part.groups) total.groups[group] += g;
+      total.sequences.insert(total.sequences.end(), part.sequences.begin(), part.sequences.end());
     }
   }
   if (!any)

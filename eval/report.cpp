@@ -248,6 +248,15 @@ std::string to_json(const EvalReport& report) {
   j["tta"] = report.tta;
   j["actions"] = std::move(actions);
   j["average"] = with_errors(Json::object(), report.average(), report.trajectory);
+  Json sequences = Json::array();
+  for (const auto& s : report.sequences) {
+    Json entry{{"subject", data::valid_utf8(s.subject)},
+               {"action", data::valid_utf8(s.action)},
+               {"camera", data::valid_utf8(s.camera)},
+               {"frames", s.sums.frames}};
+    sequences.push_back(with_errors(std::move(entry), means(s.sums, report.full_metrics), report.trajectory));
+  }
+  j["sequences"] = std::move(sequences);
   return dump(j, 2) + "\n";
 }
 

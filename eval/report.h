@@ -48,6 +48,13 @@ struct Errors {
   double absolute_mm = 0.0;  // absolute MPJPE of pose + trajectory in the camera frame; NaN without
 };
 
+// One evaluated sequence (one camera of one action of one subject) and its error sums: what
+// a paired bootstrap over test sequences resamples (experiments/stats.h).
+struct SequenceSums {
+  std::string subject, action, camera;
+  GroupSums sums;
+};
+
 struct EvalReport {
   std::string model_name;        // family and receptive field, e.g. "videopose3d-27f"
   int64_t parameters = 0;
@@ -56,6 +63,7 @@ struct EvalReport {
   bool full_metrics = true;      // false: only MPJPE was computed
   bool trajectory = false;       // a trajectory model was evaluated too (root and absolute errors)
   std::map<std::string, GroupSums> groups;  // by action group
+  std::vector<SequenceSums> sequences;      // in evaluation order; their sums add up to `groups`
 
   // Human3.6M's 15 groups in the order papers tabulate them (those present), then any
   // other groups by name.
@@ -89,7 +97,9 @@ std::vector<std::string> non_finite_metrics(const EvalReport& report);
 // {"model": ..., "parameters": N, "receptive_field": R, "tta": bool,
 //  "actions": {"<group>": {"frames": n, "mpjpe": mm, "p_mpjpe": mm, "n_mpjpe": mm,
 //  "mpjve": mm}}, "average": {"mpjpe": ..., "p_mpjpe": ..., "n_mpjpe": ..., "mpjve": ...}};
-// with a trajectory model each also has "root" and "abs_mpjpe" (mm) after "mpjve".
+// with a trajectory model each also has "root" and "abs_mpjpe" (mm) after "mpjve"; then
+// "sequences": [{"subject", "action", "camera", "frames", "mpjpe", ...}], each sequence's
+// means in evaluation order.
 // Groups in group_order(); values not computed are null; keys in the order shown, indented
 // by two spaces per level. Ends with a newline.
 std::string to_json(const EvalReport& report);

@@ -18,6 +18,7 @@
 #include "core/error.h"
 #include "data/text.h"
 #include "data/h36m.h"
+#include "experiments/compare.h"
 #include "experiments/stats.h"
 #include "train/plot_svg.h"
 
@@ -53,6 +54,18 @@ std::string csv_field(const std::string& s) {
   return out + "\"";
 }
 
+std::string mm(double v) { return std::isfinite(v) ? fmt::format("{:.1f}", v) : "-"; }
+
+// Millions to two decimals as papers print them ("8.56M"); counts too small for that (tiny
+// test models) exactly.
+std::string parameter_count(int64_t n) {
+  return n >= 10000 ? fmt::format("{:.2f}M", static_cast<double>(n) * 1e-6) : std::to_string(n);
+}
+
+const char* plural(int64_t n) { return n == 1 ? "" : "s"; }
+
+}  // namespace
+
 // A markdown table cell shows `s` as it is: '|' would end the cell, markdown's inline
 // syntax (\ ` * _ [ ] < >) would format it, and HTML (<script>, &amp;) would be markup in
 // renderers that pass HTML through. Backslash escapes for the first, character references
@@ -73,18 +86,6 @@ std::string md_cell(const std::string& s) {
   }
   return out;
 }
-
-std::string mm(double v) { return std::isfinite(v) ? fmt::format("{:.1f}", v) : "-"; }
-
-// Millions to two decimals as papers print them ("8.56M"); counts too small for that (tiny
-// test models) exactly.
-std::string parameter_count(int64_t n) {
-  return n >= 10000 ? fmt::format("{:.2f}M", static_cast<double>(n) * 1e-6) : std::to_string(n);
-}
-
-const char* plural(int64_t n) { return n == 1 ? "" : "s"; }
-
-}  // namespace
 
 std::vector<RowRuns> rows_of(const ExperimentResults& results) {
   std::vector<RowRuns> rows;
@@ -133,8 +134,35 @@ void read_eval_json(const std::string& path, RunResult& run) {
     for (const auto& [group, values] : j.at("actions").items())
       run.groups.push_back(GroupResult{group, values.at("frames").get<int64_t>(), errors_of(values)});
     run.average = errors_of(j.at("average"));
+    run.sequences.clear();
+    if (j.contains("sequences"))
+      for (const auto& q : j.at("sequences")) {
+        SequenceResult r{q.at("subject").get<std::string>(), q.at("action").get<std::string>(),
+                         q.at("camera").get<std::string>(), "", q.at("frames").get<int64_t>(), errors_of(q)};
+        r.group = data::action_group(r.action);
+        run.sequences.push_back(std::move(r));
+      }
   } catch (const nlohmann::json::exception& e) {
     throw Error(path + ": not an evaluation written by liftkit eval (" + data::json_error_text(e.what()) + ")");
+  }
+}
+
+void fill_from_report(const eval::EvalReport& report, RunResult& run) {
+  run.model = report.model_name;
+  run.parameters = report.parameters;
+  run.receptive_field = report.receptive_field;
+  run.tta = report.tta;
+  run.groups.clear();
+  for (const auto& group : report.group_order())
+    run.groups.push_back(GroupResult{group, report.groups.at(group).frames, report.group_errors(group)});
+  run.average = report.average();
+  run.sequences.clear();
+  for (const auto& q : report.sequences) {
+    eval::EvalReport one;  // the sequence's means by the report's rules
+    one.full_metrics = report.full_metrics;
+    one.groups["s"] = q.sums;
+    run.sequences.push_back(SequenceResult{q.subject, q.action, q.camera, data::action_group(q.action),
+                                           q.sums.frames, one.group_errors("s")});
   }
 }
 
@@ -280,40 +308,11 @@ std::string results_json(const ExperimentResults& results) {
     }
     j["summary"] = std::move(summary);
   }
-  return j.dump(2, ' ', /*ensure_ascii=*/false, Json::error_handler_t::replace) + "\n";
-}
-
-std::string compare_table(const ExperimentResults& results) {
-  const std::vector<RowRuns> rows = rows_of(results);
-  const auto base = std::find_if(rows.begin(), rows.end(), [&](const RowRuns& r) { return r.name == results.baseline; });
-  LIFTKIT_ASSERT(base != rows.end(), "the baseline is a row of the plan");
-  std::string out = fmt::format(
-      "{}Differences to the baseline \"{}\" (row minus baseline, mm; negative: the row is better), paired by "
-      "seed; 95% confidence intervals from Student's t over the seeds' differences (2 or more seeds). * marks "
-      "an interval that excludes 0.\n\n",
-      results.description.empty() ? "" : md_cell(results.description) + ". ", md_cell(base->label));
-  out += "| Method | Δ Avg MPJPE | 95% CI | Δ Avg P-MPJPE | 95% CI | Seeds | Test |\n";
-  out += "| :--- | ---: | ---: | ---: | ---: | ---: | :--- |\n";
-  for (const RowRuns& r : rows) {
-    if (r.name == base->name) continue;
-    std::vector<std::string> cells{md_cell(r.label)};
-    int n = 0;
-    for (double eval::Errors::*m : {&eval::Errors::mpjpe_mm, &eval::Errors::p_mpjpe_mm}) {
-      std::vector<double> diffs;  // paired by seed: the same seeds in the same order
-      for (const RunResult* a : r.runs)
-        for (const RunResult* b : base->runs)
-          if (a->seed == b->seed && std::isfinite(a->average.*m) && std::isfinite(b->average.*m))
-            diffs.push_back(a->average.*m - b->average.*m);
-      const Interval ci = paired_t_interval(diffs);
-      n = ci.n;
-      cells.push_back(ci.n == 0 ? "-" : fmt::format("{:+.1f}{}", ci.mean, ci.excludes_zero() ? " *" : ""));
-      cells.push_back(ci.n >= 2 ? fmt::format("[{:+.1f}, {:+.1f}]", ci.lo, ci.hi) : "-");
-    }
-    cells.push_back(std::to_string(n));
-    cells.push_back(n >= 2 ? "paired t over seeds" : "one seed: no interval");
-    out += "| " + fmt::format("{}", fmt::join(cells, " | ")) + " |\n";
+  if (!results.baseline.empty()) {
+    j["baseline"] = results.baseline;
+    j["compare"] = compare_json(results);
   }
-  return out;
+  return j.dump(2, ' ', /*ensure_ascii=*/false, Json::error_handler_t::replace) + "\n";
 }
 
 void write_results(const ExperimentResults& results, const std::string& dir) {

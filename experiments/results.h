@@ -17,6 +17,14 @@ struct GroupResult {
   eval::Errors errors;  // mm; NaN where eval.json has null
 };
 
+// One evaluated sequence (a camera of a take), from eval.json's "sequences".
+struct SequenceResult {
+  std::string subject, action, camera;
+  std::string group;    // data::action_group(action)
+  int64_t frames = 0;
+  eval::Errors errors;  // mm; NaN where eval.json has null
+};
+
 struct RunResult {
   std::string name, label, config_path;  // as in the plan (experiments/plan.h)
   bool seeded = false;                   // one seed of a row (a plan with seeds)
@@ -28,6 +36,7 @@ struct RunResult {
   bool tta = true;
   std::vector<GroupResult> groups;  // in eval.json's order (eval::EvalReport::group_order)
   eval::Errors average;             // the headline "Avg": unweighted mean over groups
+  std::vector<SequenceResult> sequences;  // empty for an eval.json written before they were kept
   // From the run's training history (train/checkpoint.h TrainingState::history).
   std::vector<double> train_mm, val_mm;  // per epoch
   double train_seconds = 0;              // sum of the epochs' seconds
@@ -57,6 +66,14 @@ std::vector<RowRuns> rows_of(const ExperimentResults& results);
 // throws liftkit::Error naming the file when it cannot be read or lacks a key.
 void read_eval_json(const std::string& path, RunResult& run);
 
+// Fills the eval.json part of `run` from a report (what read_eval_json reads back from its
+// JSON form, without the rounding to text).
+void fill_from_report(const eval::EvalReport& report, RunResult& run);
+
+// A markdown table cell that shows `s` as it is: '|' and markdown's inline syntax (\ ` * _
+// [ ] < >) backslash-escaped, & < > as character references (renderers pass HTML through).
+std::string md_cell(const std::string& s);
+
 // The median of `values` (mean of the middle two for an even count; 0 when empty).
 double median(std::vector<double> values);
 
@@ -81,12 +98,6 @@ std::string results_csv(const ExperimentResults& results);
 // "receptive_field", "tta", "actions": {group: {"frames", "mpjpe", "p_mpjpe", "n_mpjpe",
 // "mpjve"}}, "average": {...}}]}; values not computed are null.
 std::string results_json(const ExperimentResults& results);
-
-// With a baseline: for every other row, its difference to the baseline in Avg MPJPE and
-// P-MPJPE (row minus baseline, mm), paired by seed, with the 95% Student t interval over
-// seeds (2 or more seeds; the test is named in the table), intervals that exclude 0
-// marked "*".
-std::string compare_table(const ExperimentResults& results);
 
 // Writes mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg (every run's training
 // and validation curves overlaid; with seeds, each row's mean over its seeds) and, with a

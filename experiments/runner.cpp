@@ -14,6 +14,7 @@
 #include "core/error.h"
 #include "eval/evaluate.h"
 #include "eval/report.h"
+#include "experiments/compare.h"
 #include "models/model.h"
 #include "train/checkpoint.h"
 #include "train/trainer.h"

@@ -23,6 +23,7 @@ from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # no
 
 LIFTKIT = None
 SEEDS = [1, 2]
+SHORT = {"Walking": "Walk", "WalkDog": "WalkD.", "WalkTogether": "WalkT."}
 PLAN = """\
 description = "Seeded"
 runs = ["base", "wide"]
@@ -51,6 +52,47 @@ def liftkit(*args):
 
 def weights(path):
     return {k: v for k, v in torch.jit.load(path).state_dict().items() if k.startswith("model/weights.")}
+
+
+def splitmix64(seed, counters):
+    """SplitMix64's output number `counters` from state `seed` (numpy uint64, wrapping)."""
+    with np.errstate(over="ignore"):
+        z = np.uint64(seed) + (counters + np.uint64(1)) * np.uint64(0x9E3779B97F4A7C15)
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+def bootstrap(sequences, resamples=10000, seed=20):
+    """The paired bootstrap of experiments/stats.h, written again in numpy: `sequences` is
+    [(group, frames, difference)] in the baseline's order; returns (Avg, lo, hi, share better)."""
+    groups = sorted({g for g, _, _ in sequences})
+    n = len(sequences)
+    u = (splitmix64(seed, np.arange(resamples * n, dtype=np.uint64)) >> np.uint64(11)).astype(np.float64) * 2.0 ** -53
+    u = u.reshape(resamples, n)
+    stats, point, offset = [], [], 0
+    for g in groups:
+        f = np.array([fr for gg, fr, _ in sequences if gg == g], dtype=np.float64)
+        d = np.array([dd for gg, _, dd in sequences if gg == g])
+        m = len(f)
+        idx = np.minimum((u[:, offset:offset + m] * m).astype(np.int64), m - 1)
+        stats.append((f[idx] * d[idx]).sum(axis=1) / f[idx].sum(axis=1))
+        point.append((f * d).sum() / f.sum())
+        offset += m
+    avg = np.mean(stats, axis=0)
+    lo, hi = np.quantile(avg, [0.025, 0.975])
+    return float(np.mean(point)), float(lo), float(hi), float(np.mean([d < 0 for _, _, d in sequences]))
+
+
+def sequence_diffs(rows, bases, key):
+    """Per sequence, the mean over paired seeds of row minus baseline (eval.json dicts)."""
+    out = []
+    for i, q in enumerate(bases[0]["sequences"]):
+        d = [r["sequences"][i][key] - b["sequences"][i][key] for r, b in zip(rows, bases)]
+        for r in rows:
+            assert (r["sequences"][i]["action"], r["sequences"][i]["camera"]) == (q["action"], q["camera"])
+        out.append((q["action"].split(" ")[0], q["frames"], sum(d) / len(d)))
+    return out
 
 
 def t975(df):
@@ -125,10 +167,30 @@ class ExperimentSeedsTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         with open(os.path.join(self.out, "compare.md")) as f:
             row = [line for line in f.read().splitlines() if line.startswith("| Wide |")][0]
         cells = [c.strip() for c in row.strip("|").split("|")]
+        t_excludes = bool(d.mean() - half > 0 or d.mean() + half < 0)
         self.assertEqual(cells[1].split()[0], f"{d.mean():+.1f}")
-        self.assertEqual(cells[2], f"[{d.mean() - half:+.1f}, {d.mean() + half:+.1f}]")
-        self.assertEqual(cells[5], "2")
-        self.assertEqual(cells[1].endswith("*"), bool(d.mean() - half > 0 or d.mean() + half < 0))
+        self.assertEqual(cells[2], f"[{d.mean() - half:+.1f}, {d.mean() + half:+.1f}]" + (" *" if t_excludes else ""))
+        self.assertEqual(cells[9], "2")
+        # The bootstrap over test sequences, recomputed in numpy from the seeds' eval.json.
+        rows = [self.eval_json("wide", s) for s in SEEDS]
+        bases = [self.eval_json("base", s) for s in SEEDS]
+        compare = results["compare"][0]
+        self.assertEqual(results["baseline"], "base")
+        self.assertEqual(compare["name"], "wide")
+        for key, column in (("mpjpe", 3), ("p_mpjpe", 7)):
+            seqs = sequence_diffs(rows, bases, key)
+            self.assertGreaterEqual(len(seqs), 12)
+            mean, lo, hi, better = bootstrap(seqs)
+            got = compare[key]
+            self.assertEqual(got["sequences"], len(seqs))
+            self.assertAlmostEqual(got["bootstrap"][0], lo, places=9)
+            self.assertAlmostEqual(got["bootstrap"][1], hi, places=9)
+            self.assertAlmostEqual(got["share_better"], better, places=12)
+            self.assertAlmostEqual(got["mean"], mean, places=9)  # the bootstrap's centre is the t mean
+            self.assertEqual(cells[column], f"[{lo:+.1f}, {hi:+.1f}]" + (" *" if lo > 0 or hi < 0 else ""))
+            self.assertEqual(cells[column + 1], f"{100 * better:.0f}%")
+        self.assertEqual(cells[10], str(len(sequence_diffs(rows, bases, "mpjpe"))))
+        self.assertEqual(cells[1].endswith("*"), t_excludes or "*" in cells[3])
 
     def test_shards_then_report_equal_the_whole_plan(self):
         for out, err, code in self.shards:
@@ -144,6 +206,109 @@ class ExperimentSeedsTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
             whole, parts = json.load(a), json.load(b)
         self.assertEqual(strip(whole["runs"]), strip(parts["runs"]))
         self.assertEqual(whole["summary"], parts["summary"])
+
+    # ---- experiment compare ----
+
+    def compare_rows(self, stdout):
+        """{protocol: {action: cells}} from `experiment compare`'s tables."""
+        tables, current = {}, None
+        for line in stdout.splitlines():
+            if line in ("MPJPE", "P-MPJPE"):
+                current = tables.setdefault(line, {})
+            elif current is not None and line.startswith("| ") and not line.startswith("| Action") \
+                    and not line.startswith("| :"):
+                cells = [c.strip() for c in line.strip("|").split("|")]
+                current[cells[0]] = cells
+        return tables
+
+    def write_shifted(self, name, source, shift):
+        """`source`'s eval.json with every error `shift` mm larger."""
+        with open(source) as f:
+            report = json.load(f)
+        for entry in [*report["actions"].values(), report["average"], *report["sequences"]]:
+            for key in ("mpjpe", "p_mpjpe", "n_mpjpe"):
+                entry[key] += shift
+        path = self.path(name)
+        with open(path, "w") as f:
+            json.dump(report, f)
+        return path
+
+    def test_compare_two_rows_by_seed(self):
+        self.assert_exit(self.r, 0)
+        out_md = self.path("compare_rows.md")
+        r = liftkit("experiment", "compare", os.path.join(self.out, "base"), os.path.join(self.out, "wide"),
+                    "--out", out_md)
+        self.assert_exit(r, 0)
+        self.assertIn("2 paired runs (by seed)", r.stdout)
+        with open(out_md) as f:
+            self.assertEqual(f.read(), r.stdout)
+        tables = self.compare_rows(r.stdout)
+        rows = [self.eval_json("wide", s) for s in SEEDS]
+        bases = [self.eval_json("base", s) for s in SEEDS]
+        for protocol, key in (("MPJPE", "mpjpe"), ("P-MPJPE", "p_mpjpe")):
+            seqs = sequence_diffs(rows, bases, key)
+            mean, lo, hi, better = bootstrap(seqs)
+            avg = tables[protocol]["**Avg**"]
+            self.assertEqual(avg[1], str(len(seqs)))
+            self.assertEqual(avg[4], f"{mean:+.1f}")
+            self.assertEqual(avg[6], f"[{lo:+.1f}, {hi:+.1f}]" + (" *" if lo > 0 or hi < 0 else ""))
+            self.assertEqual(avg[7], f"{100 * better:.0f}%")
+            # Per action: the group's frame-weighted difference.
+            for group, values in bases[0]["actions"].items():
+                g = [(f, d) for gg, f, d in seqs if gg == group]
+                expected = sum(f * d for f, d in g) / sum(f for f, _ in g)
+                self.assertEqual(tables[protocol][SHORT[group]][4], f"{expected:+.1f}", (protocol, group))
+
+    def test_compare_identical_and_shifted_models(self):
+        self.assert_exit(self.r, 0)
+        base = os.path.join(self.out, "base", "seed_1", "eval.json")
+        r = liftkit("experiment", "compare", base, base)
+        self.assert_exit(r, 0)
+        for protocol in ("MPJPE", "P-MPJPE"):
+            avg = self.compare_rows(r.stdout)[protocol]["**Avg**"]
+            self.assertEqual(avg[4:8], ["+0.0", "-", "[+0.0, +0.0]", "0%"], r.stdout)
+        r = liftkit("experiment", "compare", base, self.write_shifted("shifted.json", base, 10.0))
+        self.assert_exit(r, 0)
+        for protocol in ("MPJPE", "P-MPJPE"):
+            rows = self.compare_rows(r.stdout)[protocol]
+            self.assertEqual(rows["**Avg**"][4:8], ["+10.0", "-", "[+10.0, +10.0] *", "0%"], r.stdout)
+            for cells in rows.values():
+                self.assertEqual(cells[4], "+10.0")
+
+    def test_compare_a_predictions_file(self):
+        self.assert_exit(self.r, 0)
+        run = os.path.join(self.out, "wide", "seed_2")
+        predictions = self.path("wide2.h5")
+        e = liftkit("eval", "--checkpoint", os.path.join(run, "best.pt"), "--data", self.data, "--subjects", "S9",
+                    "--actions", "Walk", "--save-predictions", predictions)
+        self.assert_exit(e, 0)
+        # The predictions file against the run's own eval.json: the same errors, recomputed.
+        r = liftkit("experiment", "compare", run, predictions)
+        self.assert_exit(r, 0)
+        avg = self.compare_rows(r.stdout)["MPJPE"]["**Avg**"]
+        self.assertIn(avg[4], ("+0.0", "-0.0"), r.stdout)
+        with open(os.path.join(run, "eval.json")) as f:
+            self.assertEqual(avg[2], f"{json.load(f)['average']['mpjpe']:.1f}")
+
+    def test_compare_refuses_what_cannot_be_paired(self):
+        self.assert_exit(self.r, 0)
+        missing = self.path("nothing-here")
+        r = liftkit("experiment", "compare", missing, os.path.join(self.out, "base"))
+        self.assert_exit(r, 1)
+        self.assertIn(missing, r.stderr)
+        with open(os.path.join(self.out, "base", "seed_1", "eval.json")) as f:
+            report = json.load(f)
+        report["sequences"] = report["sequences"][1:]
+        fewer = self.path("fewer.json")
+        with open(fewer, "w") as f:
+            json.dump(report, f)
+        r = liftkit("experiment", "compare", os.path.join(self.out, "base", "seed_1"), fewer)
+        self.assert_exit(r, 1)
+        self.assertIn("cannot be paired over test sequences", r.stderr)
+        # A row directory (two seeds) against one run: no common seed.
+        r = liftkit("experiment", "compare", os.path.join(self.out, "base"), fewer)
+        self.assert_exit(r, 1)
+        self.assertIn("share no seed", r.stderr)
 
     def test_list_shows_every_run_and_its_state(self):
         self.assert_exit(self.list_before, 0)

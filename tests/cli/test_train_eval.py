@@ -351,7 +351,7 @@ class TrainEvalTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         self.assert_exit(self.r["eval_a"], 0)
         report = self.load_json(self.json_a)
         self.assertEqual(list(report),
-                         ["model", "parameters", "receptive_field", "tta", "actions", "average"])
+                         ["model", "parameters", "receptive_field", "tta", "actions", "average", "sequences"])
         self.assertEqual(report["model"], "videopose3d-27f")
         self.assertEqual(report["receptive_field"], 27)
         self.assertIs(report["tta"], True)
@@ -363,6 +363,18 @@ class TrainEvalTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
             for key in METRIC_KEYS:
                 self.assertTrue(math.isfinite(values[key]) and values[key] > 0, (group, key))
         self.assertEqual(list(report["average"]), METRIC_KEYS)
+        # One entry per sequence (camera of a take): 2 takes x 4 cameras per group, frames that
+        # add up to the group's and means whose frame-weighted mean is the group's.
+        self.assertEqual(len(report["sequences"]), len(GROUPS) * 2 * 4)
+        for group, values in report["actions"].items():
+            seqs = [q for q in report["sequences"] if q["action"].split(" ")[0] == group]
+            self.assertEqual(len(seqs), 8, group)
+            for q in seqs:
+                self.assertEqual(list(q), ["subject", "action", "camera", "frames"] + METRIC_KEYS)
+            self.assertEqual(sum(q["frames"] for q in seqs), values["frames"], group)
+            for key in ("mpjpe", "p_mpjpe", "n_mpjpe"):
+                pooled = sum(q[key] * q["frames"] for q in seqs) / values["frames"]
+                self.assertAlmostEqual(pooled, values[key], delta=1e-9 * values[key], msg=(group, key))
 
     def test_eval_average_is_unweighted_mean(self):
         report = self.load_json(self.json_a)
@@ -411,8 +423,14 @@ class TrainEvalTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
             self.assertEqual(list(f["subjects"]), ["S9"])
             actions = f["subjects/S9/actions"]
             self.assertEqual(len(actions), 2 * len(GROUPS))
+            per_sequence = {(q["action"], q["camera"]): q for q in report["sequences"]}
             for name, action in actions.items():
                 p, t = action["predictions_3d"][()], action["targets_3d"][()]
+                for c, camera in enumerate(action.attrs["cameras"]):
+                    camera = camera.decode() if isinstance(camera, bytes) else str(camera)
+                    q = per_sequence[(name, camera)]
+                    mm = 1000.0 * np.linalg.norm(p[c].astype(np.float64) - t[c], axis=-1).mean()
+                    self.assertAlmostEqual(mm, q["mpjpe"], delta=0.01, msg=(name, camera))
                 self.assertEqual(p.shape, (4, FRAMES, 17, 3), name)
                 self.assertEqual(t.shape, p.shape, name)
                 self.assertEqual(len(action.attrs["cameras"]), 4, name)

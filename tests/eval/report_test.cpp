@@ -47,13 +47,13 @@ std::vector<std::string> lines_of(const std::string& text) {
 TEST(Accumulator, GroupsSubActionsAndWeightsByFrames) {
   MetricAccumulator acc;
   const auto [p1, t1] = shifted(10, 10.0, 0, 1);
-  acc.begin_sequence("Walking 1");
+  acc.begin_sequence("S9", "Walking 1", "54138969");
   acc.add(p1, t1);
   const auto [p2, t2] = shifted(30, 20.0, 1, 2);
-  acc.begin_sequence("Walking");
+  acc.begin_sequence("S9", "Walking", "54138969");
   acc.add(p2, t2);
   const auto [p3, t3] = shifted(5, 4.0, 2, 3);
-  acc.begin_sequence("Eating 2");
+  acc.begin_sequence("S9", "Eating 2", "54138969");
   acc.add(p3, t3);
 
   EvalReport report;
@@ -72,6 +72,14 @@ TEST(Accumulator, GroupsSubActionsAndWeightsByFrames) {
   EXPECT_NEAR(report.frame_weighted().mpjpe_mm, (100.0 + 600.0 + 20.0) / 45.0, 1e-4);
   EXPECT_EQ(report.total_frames(), 45);
   EXPECT_THROW(report.group_errors("Posing"), Error);
+  // Each sequence keeps its own sums, in evaluation order.
+  const auto& seqs = acc.sequences();
+  ASSERT_EQ(seqs.size(), 3u);
+  EXPECT_EQ(seqs[1].action, "Walking");
+  EXPECT_EQ(seqs[1].subject, "S9");
+  EXPECT_EQ(seqs[1].sums.frames, 30);
+  EXPECT_NEAR(seqs[1].sums.mpjpe_mm / 30, 20.0, 1e-4);
+  EXPECT_NEAR(seqs[0].sums.mpjpe_mm + seqs[1].sums.mpjpe_mm, report.groups.at("Walking").mpjpe_mm, 1e-9);
 }
 
 TEST(Accumulator, WindowsGiveTheSameSumsAsOneCall) {
@@ -79,9 +87,9 @@ TEST(Accumulator, WindowsGiveTheSameSumsAsOneCall) {
   const auto target = torch::randn({23, 17, 3}) * 0.3;
   const auto pred = target + torch::randn({23, 17, 3}) * 0.02;
   MetricAccumulator whole, windows;
-  whole.begin_sequence("Sitting 1");
+  whole.begin_sequence("S9", "Sitting 1", "54138969");
   whole.add(pred, target);
-  windows.begin_sequence("Sitting 1");
+  windows.begin_sequence("S9", "Sitting 1", "54138969");
   for (int64_t s = 0; s < 23; s += 4) {
     const int64_t w = std::min<int64_t>(4, 23 - s);
     windows.add(pred.narrow(0, s, w), target.narrow(0, s, w));
@@ -101,7 +109,7 @@ TEST(Accumulator, WindowsGiveTheSameSumsAsOneCall) {
 TEST(Accumulator, MpjpeOnlySkipsTheOtherProtocols) {
   MetricAccumulator acc(/*full_metrics=*/false);
   const auto [p, t] = shifted(8, 10.0, 0, 5);
-  acc.begin_sequence("Posing");
+  acc.begin_sequence("S9", "Posing", "54138969");
   acc.add(p, t);
   EvalReport report;
   report.full_metrics = false;
@@ -168,7 +176,7 @@ TEST(Report, AllFifteenShortNamesInOrder) {
   for (const auto& a : actions) {
     MetricAccumulator acc;
     const auto [p, t] = shifted(3, 1.0, 0, 6);
-    acc.begin_sequence(a);
+    acc.begin_sequence("S9", a, "54138969");
     acc.add(p, t);
     for (const auto& [name, sums] : acc.groups()) r.groups[name] = sums;
   }
@@ -243,6 +251,7 @@ TEST(Report, JsonHasTheDocumentedStructure) {
   auto r = sample_report();
   r.groups.erase("Yoga");
   r.groups.erase("Directions");
+  r.sequences.push_back({"S9", "Walking 1", "54138969", r.groups.at("Walking")});
   const std::string expected =
       "{\n"
       "  \"model\": \"videopose3d-27f\",\n"
@@ -270,7 +279,19 @@ TEST(Report, JsonHasTheDocumentedStructure) {
       "    \"p_mpjpe\": 18.0,\n"
       "    \"n_mpjpe\": 23.0,\n"
       "    \"mpjve\": 1.5\n"
-      "  }\n"
+      "  },\n"
+      "  \"sequences\": [\n"
+      "    {\n"
+      "      \"subject\": \"S9\",\n"
+      "      \"action\": \"Walking 1\",\n"
+      "      \"camera\": \"54138969\",\n"
+      "      \"frames\": 100,\n"
+      "      \"mpjpe\": 30.0,\n"
+      "      \"p_mpjpe\": 20.0,\n"
+      "      \"n_mpjpe\": 28.0,\n"
+      "      \"mpjve\": 2.0\n"
+      "    }\n"
+      "  ]\n"
       "}\n";
   EXPECT_EQ(to_json(r), expected);
 }
@@ -306,7 +327,7 @@ TEST(Report, JsonEscapesNamesAndWritesNullForSkippedMetrics) {
   std::ofstream(script) << R"PY(import json, sys
 d = json.load(open(sys.argv[1]))
 a = d["actions"]
-assert list(d) == ["model", "parameters", "receptive_field", "tta", "actions", "average"], list(d)
+assert list(d) == ["model", "parameters", "receptive_field", "tta", "actions", "average", "sequences"], list(d)
 assert d["tta"] is False and d["parameters"] == 8562739 and d["receptive_field"] == 27
 assert list(a) == ["Directions", "Eating", "Walking", 'Odd "name"\\ here', "Yoga"], list(a)
 assert a["Yoga"] == {"frames": 11, "mpjpe": 50.0, "p_mpjpe": None, "n_mpjpe": None, "mpjve": None}

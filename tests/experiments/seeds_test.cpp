@@ -9,7 +9,9 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "data/h36m.h"
 #include "data/text.h"
+#include "experiments/compare.h"
 #include "experiments/plan.h"
 #include "experiments/results.h"
 #include "experiments/stats.h"
@@ -132,14 +134,101 @@ TEST(Seeds, TablesShowMeanAndSpreadAndTheSeedCount) {
 
 TEST(Seeds, CompareGivesPairedDifferencesWithTIntervals) {
   const auto md = lines_of(compare_table(seeded()));
-  ASSERT_EQ(md.size(), 5u);  // caption, blank, header, rule, one row
+  ASSERT_EQ(md.size(), 7u);  // caption, blank, header, rule, one row, blank, why no bootstrap
   EXPECT_NE(md[0].find("Student's t"), std::string::npos);
-  // Better - base: -3, -2, -4 per seed (MPJPE and P-MPJPE alike).
-  EXPECT_EQ(md[4], "| Better | -3.0 * | [-5.5, -0.5] | -3.0 * | [-5.5, -0.5] | 3 | paired t over seeds |");
+  EXPECT_NE(md[2].find("| t 95% CI (seeds) | Bootstrap 95% CI (sequences) |"), std::string::npos) << md[2];
+  // Better - base: -3, -2, -4 per seed (MPJPE and P-MPJPE alike); no per-sequence errors.
+  EXPECT_EQ(md[4], "| Better | -3.0 * | [-5.5, -0.5] * | - | - | -3.0 * | [-5.5, -0.5] * | - | - | 3 | - |");
+  EXPECT_NE(md[6].find("no per-sequence errors"), std::string::npos) << md[6];
   // The baseline against itself would be exactly 0: a row with the baseline's own results.
   ExperimentResults same = seeded();
   for (size_t i = 3; i < 6; ++i) same.runs[i].average = same.runs[i - 3].average;
-  EXPECT_EQ(lines_of(compare_table(same))[4], "| Better | +0.0 | [+0.0, +0.0] | +0.0 | [+0.0, +0.0] | 3 | paired t over seeds |");
+  EXPECT_EQ(lines_of(compare_table(same))[4], "| Better | +0.0 | [+0.0, +0.0] | - | - | +0.0 | [+0.0, +0.0] | - | - | 3 | - |");
+}
+
+TEST(Stats, SplitMix64AndQuantilesByHand) {
+  // SplitMix64 from state 0: the reference generator's first two outputs.
+  EXPECT_EQ(splitmix64(0, 0), 0xE220A8397B1DCDAFULL);
+  EXPECT_EQ(splitmix64(0, 1), 0x6E789E6AA1B965F4ULL);
+  EXPECT_EQ(quantile_sorted({1, 2, 3, 4}, 0.25), 1.75);  // numpy.quantile([1, 2, 3, 4], 0.25)
+  EXPECT_EQ(quantile_sorted({1, 2, 3, 4}, 1.0), 4.0);
+  EXPECT_EQ(quantile_sorted({5}, 0.975), 5.0);
+}
+
+TEST(Stats, BootstrapByHand) {
+  // One group of two one-frame sequences, differences 1 and 3: a resample's mean is 1, 2 or 3
+  // (1/4, 1/2, 1/4), so with 10,000 resamples the 2.5% and 97.5% quantiles are 1 and 3.
+  const BootstrapResult r = paired_bootstrap({{"Walking", 1, 1.0}, {"Walking", 1, 3.0}});
+  EXPECT_EQ(r.average.mean, 2.0);
+  EXPECT_EQ(r.average.lo, 1.0);
+  EXPECT_EQ(r.average.hi, 3.0);
+  EXPECT_EQ(r.share_better, 0.0);
+  EXPECT_EQ(r.resamples, kBootstrapResamples);
+  // Frames weight within a group; groups weigh equally in the Avg: (3 * 1 + 1 * 5) / 4 = 2
+  // for Walking, -1 for Eating, Avg 0.5. Eating's lone sequence is in every resample.
+  const BootstrapResult w =
+      paired_bootstrap({{"Walking", 3, 1.0}, {"Eating", 2, -1.0}, {"Walking", 1, 5.0}}, 2000, 7);
+  EXPECT_DOUBLE_EQ(w.groups.at("Walking").mean, 2.0);
+  EXPECT_EQ(w.groups.at("Eating").lo, -1.0);
+  EXPECT_EQ(w.groups.at("Eating").hi, -1.0);
+  EXPECT_DOUBLE_EQ(w.average.mean, 0.5);
+  EXPECT_DOUBLE_EQ(w.share_better, 1.0 / 3);
+  EXPECT_EQ(w.group_share_better.at("Eating"), 1.0);
+  EXPECT_LE(w.average.lo, 0.0);  // (1 - 1) / 2: both Walking draws the 3-frame sequence
+  EXPECT_GE(w.average.hi, 1.9);  // (5 - 1) / 2 at most
+  // The same draws every time.
+  const BootstrapResult again =
+      paired_bootstrap({{"Walking", 3, 1.0}, {"Eating", 2, -1.0}, {"Walking", 1, 5.0}}, 2000, 7);
+  EXPECT_EQ(again.average.lo, w.average.lo);
+  EXPECT_EQ(again.average.hi, w.average.hi);
+}
+
+// seeded() with four test sequences per run (two groups of two): the row's errors are the
+// baseline's plus `shift` mm in every sequence.
+ExperimentResults with_sequences(double shift) {
+  ExperimentResults r = seeded();
+  for (size_t i = 0; i < r.runs.size(); ++i) {
+    RunResult& run = r.runs[i];
+    const RunResult& base = r.runs[i % 3];
+    run.sequences.clear();
+    int k = 0;
+    for (const char* action : {"Walking 1", "Walking 2", "Eating 1", "Eating 2"}) {
+      const double v = 40.0 + 3.0 * k + static_cast<double>(base.seed) + (i >= 3 ? shift : 0.0);
+      run.sequences.push_back({"S9", action, "54138969", data::action_group(action), 50 + 10 * k, {v, v - 10, v - 5, 1.0}});
+      ++k;
+    }
+  }
+  return r;
+}
+
+TEST(Seeds, BootstrapOfIdenticalAndShiftedModels) {
+  // Identical per-sequence errors: exactly 0, an interval [0, 0] that contains 0, better nowhere.
+  MetricComparison same = compare_metric(pair_runs(rows_of(with_sequences(0.0))[1].runs, rows_of(with_sequences(0.0))[0].runs),
+                                         &eval::Errors::mpjpe_mm);
+  ASSERT_TRUE(same.has_bootstrap) << same.no_bootstrap;
+  EXPECT_EQ(same.bootstrap.average.mean, 0.0);
+  EXPECT_EQ(same.bootstrap.average.lo, 0.0);
+  EXPECT_EQ(same.bootstrap.average.hi, 0.0);
+  EXPECT_FALSE(same.bootstrap.average.excludes_zero());
+  EXPECT_EQ(same.bootstrap.share_better, 0.0);
+  EXPECT_EQ(same.bootstrap.average.n, 4);
+  // Shifted by 10 mm: 10 with an interval of width ~0 that excludes 0.
+  const ExperimentResults shifted = with_sequences(10.0);
+  const auto rows = rows_of(shifted);
+  const MetricComparison c = compare_metric(pair_runs(rows[1].runs, rows[0].runs), &eval::Errors::mpjpe_mm);
+  ASSERT_TRUE(c.has_bootstrap);
+  EXPECT_NEAR(c.bootstrap.average.mean, 10.0, 1e-12);
+  EXPECT_NEAR(c.bootstrap.average.lo, 10.0, 1e-12);
+  EXPECT_NEAR(c.bootstrap.average.hi, 10.0, 1e-12);
+  EXPECT_TRUE(c.bootstrap.average.excludes_zero());
+  const auto md = lines_of(compare_table(shifted));
+  EXPECT_EQ(md[4], "| Better | -3.0 * | [-5.5, -0.5] * | [+10.0, +10.0] * | 0% | -3.0 * | [-5.5, -0.5] * | [+10.0, +10.0] * | 0% | 3 | 4 |");
+  // A sequence the row lacks: no bootstrap, and the table says why.
+  ExperimentResults missing = shifted;
+  missing.runs[4].sequences.pop_back();
+  std::string why;
+  EXPECT_TRUE(sequence_diffs(pair_runs(rows_of(missing)[1].runs, rows_of(missing)[0].runs), &eval::Errors::mpjpe_mm, why).empty());
+  EXPECT_NE(why.find("3 test sequences"), std::string::npos) << why;
 }
 
 }  // namespace
