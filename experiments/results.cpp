@@ -322,10 +322,11 @@ void write_results(const ExperimentResults& results, const std::string& dir) {
                                                                   "P-MPJPE (Protocol #2)"));
   core::write_text_atomically(dir + "/results.csv", results_csv(results));
   core::write_text_atomically(dir + "/results.json", results_json(results));
+  const bool seeded = !results.seeds.empty();
   std::vector<train::LossCurve> curves;
   for (const RowRuns& r : rows_of(results)) {
-    // With seeds, the mean curve over the row's seeds (epochs every seed has).
-    train::LossCurve c{r.label, {}, {}};
+    // With seeds, the mean curve over the row's seeds (epochs every seed has) in a min..max band.
+    train::LossCurve c{r.label, {}, {}, {}, {}, {}, {}};
     size_t epochs = r.runs.front()->train_mm.size();
     for (const RunResult* run : r.runs) epochs = std::min(epochs, run->train_mm.size());
     for (size_t e = 0; e < epochs; ++e) {
@@ -336,10 +337,18 @@ void write_results(const ExperimentResults& results, const std::string& dir) {
       }
       c.train_mm.push_back(mean(t));
       c.val_mm.push_back(mean(v));
+      if (r.runs.size() >= 2) {
+        c.train_lo.push_back(*std::min_element(t.begin(), t.end()));
+        c.train_hi.push_back(*std::max_element(t.begin(), t.end()));
+        c.val_lo.push_back(*std::min_element(v.begin(), v.end()));
+        c.val_hi.push_back(*std::max_element(v.begin(), v.end()));
+      }
     }
     curves.push_back(std::move(c));
   }
-  core::write_text_atomically(dir + "/loss.svg", train::loss_curves_svg(curves));
+  core::write_text_atomically(dir + "/loss.svg",
+                              train::loss_curves_svg(curves, seeded ? "Loss curves: mean over seeds, band min to max"
+                                                                    : "Loss curves"));
   if (!results.baseline.empty()) core::write_text_atomically(dir + "/compare.md", compare_table(results));
 }
 

@@ -100,8 +100,8 @@ std::string results_csv(const ExperimentResults& results);
 std::string results_json(const ExperimentResults& results);
 
 // Writes mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg (every run's training
-// and validation curves overlaid; with seeds, each row's mean over its seeds) and, with a
-// baseline, compare.md into `dir`, each atomically.
+// and validation curves overlaid; with seeds, each row's mean over its seeds in a min..max
+// band) and, with a baseline, compare.md into `dir`, each atomically.
 void write_results(const ExperimentResults& results, const std::string& dir);
 
 }  // namespace liftkit::experiments

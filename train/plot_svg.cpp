@@ -58,12 +58,16 @@ std::vector<double> nice_ticks(double lo, double hi, int target) {
 
 std::string line_plot_svg(const LinePlot& plot) {
   LIFTKIT_ASSERT(!plot.x.empty(), "a plot needs at least one x value");
-  for (const auto& s : plot.series) LIFTKIT_ASSERT(s.y.size() == plot.x.size(), "series length");
+  for (const auto& s : plot.series) {
+    LIFTKIT_ASSERT(s.y.size() == plot.x.size(), "series length");
+    LIFTKIT_ASSERT(s.lo.size() == s.hi.size() && (s.lo.empty() || s.lo.size() == plot.x.size()), "band length");
+  }
 
   double y_lo = INFINITY, y_hi = -INFINITY;
   for (const auto& s : plot.series)
-    for (double v : s.y)
-      if (std::isfinite(v)) y_lo = std::min(y_lo, v), y_hi = std::max(y_hi, v);
+    for (const auto* values : {&s.y, &s.lo, &s.hi})
+      for (double v : *values)
+        if (std::isfinite(v)) y_lo = std::min(y_lo, v), y_hi = std::max(y_hi, v);
   if (!std::isfinite(y_lo)) y_lo = 0, y_hi = 1;  // nothing to draw: an empty frame
   const double x_lo = plot.x.front(), x_hi = plot.x.back();
   std::vector<double> xt = nice_ticks(x_lo, x_hi, 8);
@@ -107,6 +111,25 @@ std::string line_plot_svg(const LinePlot& plot) {
      << "\" text-anchor=\"middle\">" << core::markup_escaped(plot.x_label) << "</text>\n";
   os << "<text transform=\"translate(18 " << num(kTop + ph / 2)
      << ") rotate(-90)\" text-anchor=\"middle\">" << core::markup_escaped(plot.y_label) << "</text>\n";
+  // Bands first, under every line: one polygon per run of finite lo and hi.
+  for (const auto& s : plot.series) {
+    size_t i = 0;
+    while (i < s.lo.size()) {
+      if (!std::isfinite(s.lo[i]) || !std::isfinite(s.hi[i])) {
+        ++i;
+        continue;
+      }
+      size_t end = i;
+      while (end < s.lo.size() && std::isfinite(s.lo[end]) && std::isfinite(s.hi[end])) ++end;
+      std::string points;
+      for (size_t k = i; k < end; ++k) points += num(px(plot.x[k])) + "," + num(py(s.hi[k])) + " ";
+      for (size_t k = end; k-- > i;) points += num(px(plot.x[k])) + "," + num(py(s.lo[k])) + " ";
+      points.pop_back();
+      os << "<polygon class=\"band\" fill=\"" << core::markup_escaped(s.color) << "\" fill-opacity=\"0.15\" "
+         << "stroke=\"none\" points=\"" << points << "\"/>\n";
+      i = end;
+    }
+  }
   // Series: polylines broken at non-finite values, plus a dot per point.
   for (const auto& s : plot.series) {
     const std::string style = "fill=\"none\" stroke=\"" + core::markup_escaped(s.color) + "\" stroke-width=\"2\"" +
@@ -152,8 +175,8 @@ std::string loss_curve_svg(const std::vector<double>& train_mm, const std::vecto
   plot.x_label = "epoch";
   plot.y_label = "MPJPE (mm)";
   for (size_t i = 0; i < train_mm.size(); ++i) plot.x.push_back(static_cast<double>(i + 1));
-  plot.series.push_back(PlotSeries{"train (MPJPE loss)", train_mm, "#1f77b4", true});
-  plot.series.push_back(PlotSeries{"validation MPJPE", val_mm, "#ff7f0e", false});
+  plot.series.push_back(PlotSeries{"train (MPJPE loss)", train_mm, "#1f77b4", true, {}, {}});
+  plot.series.push_back(PlotSeries{"validation MPJPE", val_mm, "#ff7f0e", false, {}, {}});
   static const char* const kExtraColors[] = {"#2ca02c", "#d62728", "#9467bd", "#8c564b"};
   for (size_t i = 0; i < extra.size(); ++i) {
     LIFTKIT_ASSERT(extra[i].y.size() == train_mm.size(), "one value per epoch: " + extra[i].label);
@@ -164,7 +187,7 @@ std::string loss_curve_svg(const std::vector<double>& train_mm, const std::vecto
   return line_plot_svg(plot);
 }
 
-std::string loss_curves_svg(const std::vector<LossCurve>& runs) {
+std::string loss_curves_svg(const std::vector<LossCurve>& runs, const std::string& title) {
   // Matplotlib's "tab10" colours: distinct, and readable on white.
   static const char* const kColors[] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
                                         "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"};
@@ -176,7 +199,7 @@ std::string loss_curves_svg(const std::vector<LossCurve>& runs) {
   }
   LIFTKIT_ASSERT(epochs > 0, "loss curves need at least one epoch");
   LinePlot plot;
-  plot.title = "Loss curves";
+  plot.title = title;
   plot.x_label = "epoch";
   plot.y_label = "MPJPE (mm)";
   // About 7 px per character at 12 px sans-serif, after the 44 px of line sample.
@@ -188,8 +211,11 @@ std::string loss_curves_svg(const std::vector<LossCurve>& runs) {
       y.resize(epochs, NAN);
       return y;
     };
-    plot.series.push_back(PlotSeries{runs[i].label + " train", padded(runs[i].train_mm), color, true});
-    plot.series.push_back(PlotSeries{runs[i].label + " val", padded(runs[i].val_mm), color, false});
+    auto band = [&](const std::vector<double>& y) { return y.empty() ? y : padded(y); };
+    plot.series.push_back(PlotSeries{runs[i].label + " train", padded(runs[i].train_mm), color, true,
+                                     band(runs[i].train_lo), band(runs[i].train_hi)});
+    plot.series.push_back(PlotSeries{runs[i].label + " val", padded(runs[i].val_mm), color, false,
+                                     band(runs[i].val_lo), band(runs[i].val_hi)});
   }
   return line_plot_svg(plot);
 }

@@ -12,6 +12,9 @@ struct PlotSeries {
   std::vector<double> y;   // one value per x; non-finite values leave a gap
   std::string color;       // any SVG colour, e.g. "#1f77b4"
   bool dashed = false;
+  // Optional band around the line (e.g. min..max over seeds): empty, or x.size() values
+  // each; drawn filled in the line's colour, faint, where both ends are finite.
+  std::vector<double> lo, hi;
 };
 
 struct LinePlot {
@@ -39,11 +42,14 @@ struct LossCurve {
   std::string label;              // the run, e.g. "VideoPose3D"
   std::vector<double> train_mm;   // training MPJPE (the loss)
   std::vector<double> val_mm;     // validation MPJPE, as many values as train_mm
+  // Optional bands (several seeds: the mean curves above, min..max here): empty, or as many
+  // values as train_mm.
+  std::vector<double> train_lo, train_hi, val_lo, val_hi;
 };
 
 // Several runs' curves overlaid: one colour per run, training dashed and validation solid,
 // legend entries "<label> train" and "<label> val". Runs may differ in length (x runs to
-// the longest). Needs at least one run with at least one epoch.
-std::string loss_curves_svg(const std::vector<LossCurve>& runs);
+// the longest). Needs at least one run with at least one epoch. `title` heads the plot.
+std::string loss_curves_svg(const std::vector<LossCurve>& runs, const std::string& title = "Loss curves");
 
 }  // namespace liftkit::train

@@ -56,8 +56,8 @@ void write_run_files(const std::string& run_dir, const std::vector<EpochMetrics>
   }
   std::vector<PlotSeries> extra;
   if (any_trajectory(history)) {
-    PlotSeries root{"validation root error (mm)", {}, "", false};
-    PlotSeries projection{"train 2D reprojection (x1000)", {}, "", true};
+    PlotSeries root{"validation root error (mm)", {}, "", false, {}, {}};
+    PlotSeries projection{"train 2D reprojection (x1000)", {}, "", true, {}, {}};
     for (const auto& m : history) {
       root.y.push_back(m.val_trajectory_mm);
       projection.y.push_back(1000.0 * m.train_projection);

@@ -138,6 +138,12 @@ class ExperimentSeedsTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
             self.assertEqual(sorted(os.listdir(os.path.join(self.out, run))), ["seed_1", "seed_2"])
         self.assertIn("== run 4/4 wide seed 2", self.r.stdout)
         self.assertTrue(os.path.exists(os.path.join(self.out, "compare.md")))
+        # loss.svg: each row's mean curves (train, val) over a min..max band of its seeds.
+        with open(os.path.join(self.out, "loss.svg")) as f:
+            svg = f.read()
+        self.assertEqual(svg.count("<polygon"), 4)
+        self.assertEqual(svg.count("<polyline"), 4)
+        self.assertIn("mean over seeds, band min to max", svg)
 
     def test_seeds_differ_and_the_same_seed_reproduces(self):
         self.assert_exit(self.again, 0)

@@ -1,7 +1,10 @@
 // Loss-curve SVG: nice ticks cover the data, and the document has the parts a reader needs.
 #include <gtest/gtest.h>
 
+#include <fmt/format.h>
+
 #include <cmath>
+#include <sstream>
 
 #include "train/plot_svg.h"
 
@@ -56,8 +59,8 @@ TEST(Plot, OneEpochStillDraws) {
 }
 
 TEST(Plot, LossCurvesOverlayOneColourPerRun) {
-  const std::string svg = loss_curves_svg({{"VideoPose3D", {100, 80, 60}, {110, 90, 70}},
-                                           {"+ graph attention", {90, 70}, {95, 75}}});
+  const std::string svg = loss_curves_svg({{"VideoPose3D", {100, 80, 60}, {110, 90, 70}, {}, {}, {}, {}},
+                                           {"+ graph attention", {90, 70}, {95, 75}, {}, {}, {}, {}}});
   for (const char* label : {">VideoPose3D train</text>", ">VideoPose3D val</text>",
                             ">+ graph attention train</text>", ">+ graph attention val</text>"})
     EXPECT_NE(svg.find(label), std::string::npos) << label;
@@ -69,6 +72,45 @@ TEST(Plot, LossCurvesOverlayOneColourPerRun) {
   EXPECT_EQ(count(svg, "fill=\"#ff7f0e\""), 4);  // run 2's dots
   EXPECT_NE(svg.find(">3</text>"), std::string::npos);
   EXPECT_EQ(svg.find("nan"), std::string::npos);
+  EXPECT_EQ(count(svg, "<polygon"), 0);  // no bands without them
+}
+
+// The points="..." of every element named `tag`, in order.
+std::vector<std::string> points_of(const std::string& svg, const std::string& tag) {
+  std::vector<std::string> out;
+  for (size_t at = svg.find("<" + tag); at != std::string::npos; at = svg.find("<" + tag, at + 1)) {
+    const size_t b = svg.find("points=\"", at) + 8;
+    out.push_back(svg.substr(b, svg.find('"', b) - b));
+  }
+  return out;
+}
+
+TEST(Plot, BandsSpanLowToHighUnderTheLines) {
+  // A band whose ends equal the line: its upper edge is the line's points, its lower edge the
+  // same points backwards.
+  LossCurve flat{"run", {100, 80, 60}, {110, 90, 70}, {100, 80, 60}, {100, 80, 60}, {}, {}};
+  const std::string svg = loss_curves_svg({flat}, "Loss curves: mean over seeds");
+  EXPECT_NE(svg.find(">Loss curves: mean over seeds</text>"), std::string::npos);
+  const auto bands = points_of(svg, "polygon"), lines = points_of(svg, "polyline");
+  ASSERT_EQ(bands.size(), 1u);
+  ASSERT_EQ(lines.size(), 2u);
+  std::istringstream line_points(lines[0]);
+  std::vector<std::string> p;
+  for (std::string pt; line_points >> pt;) p.push_back(pt);
+  ASSERT_EQ(p.size(), 3u);
+  EXPECT_EQ(bands[0], fmt::format("{0} {1} {2} {2} {1} {0}", p[0], p[1], p[2]));
+  EXPECT_LT(svg.find("<polygon"), svg.find("<polyline"));  // drawn underneath
+  // A wider band widens the axes: 40..130 must fit (ticks 40 to 140 by 20; 60 to 110 without).
+  LossCurve wide{"run", {100, 80, 60}, {110, 90, 70}, {}, {}, {95, 75, 40}, {130, 95, 75}};
+  const std::string w = loss_curves_svg({wide});
+  EXPECT_NE(w.find(">40</text>"), std::string::npos);
+  EXPECT_NE(w.find(">140</text>"), std::string::npos);
+  const std::string narrow = loss_curves_svg({{"run", {100, 80, 60}, {110, 90, 70}, {}, {}, {}, {}}});
+  EXPECT_EQ(narrow.find(">40</text>"), std::string::npos);
+  EXPECT_EQ(narrow.find(">140</text>"), std::string::npos);
+  // A gap (non-finite end) splits the band.
+  LossCurve gap{"run", {100, 80, 60, 50}, {110, 90, 70, 60}, {}, {}, {100, NAN, 60, 50}, {120, 100, 80, 70}};
+  EXPECT_EQ(points_of(loss_curves_svg({gap}), "polygon").size(), 2u);
 }
 
 }  // namespace
