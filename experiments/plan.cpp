@@ -23,7 +23,7 @@ using train::TomlValue;
 
 const std::vector<std::string> kRootKeys{"description", "runs", "seeds", "baseline"};
 const std::vector<std::string> kSharedKeys{"set"};
-const std::vector<std::string> kRunKeys{"config", "label", "set"};
+const std::vector<std::string> kRunKeys{"config", "label", "set", "sweep"};
 
 [[noreturn]] void fail(const std::string& where, const std::string& what) {
   throw Error(where + ": " + what);
@@ -140,6 +140,69 @@ void check_runs_agree(const Plan& plan) {
   }
 }
 
+
+// One key of a row's sweep: "table.key" and the values it takes, in the plan's order.
+struct SweepKey {
+  std::string key;
+  std::vector<train::TomlValue> values;
+};
+
+// sweep = { "model.channels" = [256, 512], "train.lr" = [1e-3, 5e-4] }
+std::vector<SweepKey> sweep_of(const TomlEntry& e) {
+  const char* example = "sweep = { \"model.channels\" = [256, 512], \"train.lr\" = [1e-3, 5e-4] }";
+  if (e.value.kind != TomlValue::Kind::Table)
+    fail(e.origin, fmt::format("sweep must be an inline table of \"table.key\" = [values], e.g. {}", example));
+  if (e.value.table_keys.empty()) fail(e.origin, fmt::format("sweep is empty; e.g. {}", example));
+  std::vector<SweepKey> out;
+  for (size_t i = 0; i < e.value.table_keys.size(); ++i) {
+    const std::string& key = e.value.table_keys[i];
+    const TomlValue& values = e.value.array[i];
+    const size_t dot = key.find('.');
+    if (dot == std::string::npos || dot == 0 || dot + 1 == key.size() || key.find('.', dot + 1) != std::string::npos)
+      fail(e.origin, fmt::format("sweep key '{}' is not \"table.key\" (e.g. \"model.channels\")", key));
+    if (values.kind != TomlValue::Kind::Array || values.array.empty())
+      fail(e.origin, fmt::format("sweep key '{}' must list its values in a non-empty array, e.g. {}", key, example));
+    for (size_t a = 0; a < values.array.size(); ++a)
+      for (size_t b = 0; b < a; ++b)
+        if (train::format_toml_value(values.array[a]) == train::format_toml_value(values.array[b]))
+          fail(e.origin, fmt::format("sweep key '{}' lists {} twice", key, train::format_toml_value(values.array[a])));
+    out.push_back({key, values.array});
+  }
+  return out;
+}
+
+// A value as a row name shows it: strings without quotes, arrays as 3-3-3, and anything a
+// directory name should not hold as '_'.
+std::string name_text(const TomlValue& v) {
+  const std::string text = v.kind == TomlValue::Kind::String ? v.string : train::format_toml_value(v);
+  std::string out;
+  for (char c : text) {
+    if (c == ' ' || c == '[' || c == ']') continue;
+    if (c == ',') out += '-';
+    else if ((c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '.' || c == '_' ||
+             c == '+' || c == '-')
+      out += c;
+    else
+      out += '_';
+  }
+  return out.empty() ? "_" : out;
+}
+
+// Every combination of the sweep's values: the first key varies slowest.
+std::vector<std::vector<std::pair<std::string, const TomlValue*>>> combinations(const std::vector<SweepKey>& sweep) {
+  std::vector<std::vector<std::pair<std::string, const TomlValue*>>> out{{}};
+  for (const SweepKey& k : sweep) {
+    std::vector<std::vector<std::pair<std::string, const TomlValue*>>> next;
+    for (const auto& partial : out)
+      for (const auto& v : k.values) {
+        next.push_back(partial);
+        next.back().emplace_back(k.key, &v);
+      }
+    out = std::move(next);
+  }
+  return out;
+}
+
 }  // namespace
 
 std::vector<std::pair<std::string, std::string>> flatten_config(const train::RunConfig& config) {
@@ -190,7 +253,7 @@ std::vector<PlanJob> plan_jobs(const Plan& plan) {
 }
 
 Plan load_plan(const std::string& path, const PlanOverrides& overrides) {
-  const train::TomlDocument doc = train::read_toml_file(path);
+  const train::TomlDocument doc = train::read_toml_file(path, /*inline_tables=*/true);
   Plan plan;
   plan.path = path;
   const TomlTable& root = doc.tables.at(0);
@@ -255,18 +318,44 @@ Plan load_plan(const std::string& path, const PlanOverrides& overrides) {
     if (const TomlEntry* e = t.find("set"))
       for (const auto& s : strings_of(*e, "set = [\"model.channels=512\"]"))
         apply_plan_override(config_doc, s, e->origin);
-    for (const auto& s : overrides.sets) train::apply_toml_override(config_doc, s);
-    run.config = train::config_from_toml(config_doc);
-    if (!overrides.data_path.empty()) run.config.data.path = overrides.data_path;
-    plan.runs.push_back(std::move(run));
+    const TomlEntry* sweep_entry = t.find("sweep");
+    const std::vector<SweepKey> sweep = sweep_entry ? sweep_of(*sweep_entry) : std::vector<SweepKey>{};
+    // A sweep: one row per combination, after the row's own `set`, before the command line's.
+    for (const auto& combination : combinations(sweep)) {
+      PlanRun row = run;
+      train::TomlDocument row_doc = config_doc;
+      std::vector<std::string> names_part, labels_part;
+      for (const auto& [key, value] : combination) {
+        apply_plan_override(row_doc, key + "=" + train::format_toml_value(*value), sweep_entry->origin);
+        row.sweep.emplace_back(key, train::format_toml_value(*value));
+        names_part.push_back(key + "=" + name_text(*value));
+        labels_part.push_back(key + "=" + train::format_toml_value(*value));
+      }
+      if (!combination.empty()) {
+        row.name = fmt::format("{}@{}", name, fmt::join(names_part, ","));
+        row.label = fmt::format("{} ({})", run.label, fmt::join(labels_part, ", "));
+        for (const PlanRun& other : plan.runs)
+          if (other.name == row.name)
+            fail(sweep_entry->origin, fmt::format("two rows of the sweep are both named '{}'", row.name));
+      }
+      for (const auto& s : overrides.sets) train::apply_toml_override(row_doc, s);
+      row.config = train::config_from_toml(row_doc);
+      if (!overrides.data_path.empty()) row.config.data.path = overrides.data_path;
+      plan.runs.push_back(std::move(row));
+    }
   }
   check_runs_agree(plan);
   if (const TomlEntry* e = root.find("seeds")) plan.seeds = seeds_of(*e);
   if (!overrides.seeds.empty()) plan.seeds = overrides.seeds;
   if (const TomlEntry* e = root.find("baseline")) {
     plan.baseline = string_of(*e);
-    if (std::find(names.begin(), names.end(), plan.baseline) == names.end())
-      fail(e->origin, fmt::format("baseline '{}' is not one of the runs ({})", plan.baseline, fmt::join(names, ", ")));
+    std::vector<std::string> rows;
+    for (const PlanRun& r : plan.runs) rows.push_back(r.name);
+    if (std::find(rows.begin(), rows.end(), plan.baseline) == rows.end())
+      fail(e->origin, fmt::format("baseline '{}' is not one of the rows ({}){}", plan.baseline, fmt::join(rows, ", "),
+                                  std::find(names.begin(), names.end(), plan.baseline) != names.end()
+                                      ? "; a swept run's rows are named run@key=value,..."
+                                      : ""));
   }
   return plan;
 }

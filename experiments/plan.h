@@ -25,20 +25,29 @@ namespace liftkit::experiments {
 //   config = "videopose3d_27f"      # a shipped name, or a path (relative to the plan first)
 //   label = "VideoPose3D"           # the row's text (default: the run's name)
 //   set = ["model.channels=1024"]   # optional: this run's overrides, applied second
+//   sweep = { "model.channels" = [256, 512], "train.lr" = [1e-3, 5e-4] }
+//                                   # optional: one row per combination (the first key varies
+//                                   # slowest, values in the order given), each applied after
+//                                   # `set`; row "vp3d@model.channels=256,train.lr=0.001",
+//                                   # labelled "VideoPose3D (model.channels=256, train.lr=0.001)"
+//
+// A key a row's family does not have (in `set` or `sweep`) is refused at the plan's line.
 struct PlanRun {
-  std::string name;         // table name and directory: letters, digits, '_' and '-'
+  std::string name;         // row name and directory: the [table]'s name (letters, digits, '_'
+                            // and '-'), with "@key=value,..." for a row of a sweep
   std::string label;        // row text in the tables
   std::string config_path;  // the resolved config file
   std::string origin;       // "plan.toml:12" of its [table]
-  train::RunConfig config;  // config file + shared, run and command-line overrides
+  train::RunConfig config;  // config file + shared, run, sweep and command-line overrides
+  std::vector<std::pair<std::string, std::string>> sweep;  // this row's "table.key" -> TOML value
 };
 
 struct Plan {
   std::string path;          // the plan file
   std::string description;
-  std::vector<PlanRun> runs;  // in the order of `runs`
+  std::vector<PlanRun> runs;  // the rows, in the order of `runs` (a sweep's rows in its order)
   std::vector<uint64_t> seeds;  // empty: one run per row with its config's train.seed
-  std::string baseline;         // a run name, or "" for none
+  std::string baseline;         // a row name, or "" for none
 };
 
 // What the command line adds to every run: --set overrides, applied after the plan's, and

@@ -276,6 +276,11 @@ std::string results_json(const ExperimentResults& results) {
     }
     Json entry{{"name", run.name}, {"label", run.label}};
     if (run.seeded) entry["seed"] = run.seed;
+    if (!run.sweep.empty()) {
+      Json sweep = Json::object();
+      for (const auto& [key, value] : run.sweep) sweep[key] = value;
+      entry["sweep"] = std::move(sweep);
+    }
     entry.update(Json{{"config", run.config_path},
                         {"epochs", run.train_mm.size()},
                         {"train_seconds", run.train_seconds},

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "eval/report.h"
@@ -27,6 +28,7 @@ struct SequenceResult {
 
 struct RunResult {
   std::string name, label, config_path;  // as in the plan (experiments/plan.h)
+  std::vector<std::pair<std::string, std::string>> sweep;  // a sweep's row: "table.key" -> TOML value
   bool seeded = false;                   // one seed of a row (a plan with seeds)
   uint64_t seed = 0;                     // its train.seed
   // From eval.json (eval::to_json).

@@ -61,6 +61,7 @@ RunResult collect(const PlanJob& job, const std::string& run_dir) {
   r.name = run.name;
   r.label = run.label;
   r.config_path = run.config_path;
+  r.sweep = run.sweep;
   r.seeded = job.seeded;
   r.seed = job.seed;
   read_eval_json(run_dir + "/eval.json", r);

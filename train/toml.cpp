@@ -164,7 +164,8 @@ bool is_bare_key(std::string_view s) {
 // toml++'s tree -> our model, rejecting what the model cannot hold.
 class Converter {
  public:
-  explicit Converter(Where where) : where_(std::move(where)) {}
+  explicit Converter(Where where, bool inline_tables = false)
+      : where_(std::move(where)), inline_tables_(inline_tables) {}
 
   TomlDocument document(const toml::table& root) {
     TomlDocument doc;
@@ -207,8 +208,12 @@ class Converter {
         return TomlValue::of_array(std::move(items));
       }
       case toml::node_type::table:
-        if (node.as_table()->is_inline())
-          fail(line, "inline tables ({...}) are not supported; use a [table] header");
+        if (node.as_table()->is_inline()) {
+          if (!inline_tables_ || depth > 0)
+            fail(line, inline_tables_ ? "inline tables hold strings, numbers, booleans and arrays, not tables"
+                                      : "inline tables ({...}) are not supported; use a [table] header");
+          return inline_table(*node.as_table());
+        }
         fail(line, "arrays of tables ([[...]]) are not supported");
       case toml::node_type::date:
       case toml::node_type::time:
@@ -222,6 +227,26 @@ class Converter {
 
  private:
   Where where_;
+  bool inline_tables_;
+
+  // An inline table's keys in file order (toml++ keeps them sorted) and their values.
+  TomlValue inline_table(const toml::table& table) {
+    std::vector<std::pair<toml::source_position, std::string>> keys;
+    for (const auto& [key, node] : table) keys.emplace_back(key.source().begin, std::string(key.str()));
+    std::stable_sort(keys.begin(), keys.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    std::vector<std::string> names;
+    std::vector<TomlValue> values;
+    for (const auto& [position, key] : keys) {
+      const toml::node& item = *table.get(key);
+      if (item.is_table())
+        fail(position.line, fmt::format("'{}' holds a table; an inline table holds strings, numbers, booleans and "
+                                        "arrays (a dotted key needs quotes: \"model.channels\" = [...])",
+                                        key));
+      names.push_back(key);
+      values.push_back(value(item, 1));
+    }
+    return TomlValue::of_table(std::move(names), std::move(values));
+  }
 
   [[noreturn]] void fail(uint32_t line, const std::string& what) const {
     throw Error(where_(line) + ": " + what);
@@ -281,7 +306,7 @@ class Converter {
 
 }  // namespace
 
-TomlDocument parse_toml(const std::string& text, const std::string& source) {
+TomlDocument parse_toml(const std::string& text, const std::string& source, bool inline_tables) {
   const Where where{source};
   check_utf8(text, where);
   check_nesting(text, where);
@@ -293,17 +318,17 @@ TomlDocument parse_toml(const std::string& text, const std::string& source) {
     throw Error(fmt::format("{}:{}: {}{}", where(p.line), p.column, e.description(),
                             quoted_line(text, p.line, p.column)));
   }
-  return Converter(where).document(root);
+  return Converter(where, inline_tables).document(root);
 }
 
-TomlDocument read_toml_file(const std::string& path) {
+TomlDocument read_toml_file(const std::string& path, bool inline_tables) {
   core::require_regular_file(path, "a TOML config file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path + ": cannot open the config file");
   std::ostringstream buffer;
   buffer << in.rdbuf();
   if (in.bad()) throw Error(path + ": cannot read the config file");
-  return parse_toml(buffer.str(), path);
+  return parse_toml(buffer.str(), path, inline_tables);
 }
 
 TomlValue parse_toml_value(const std::string& text, const std::string& origin) {

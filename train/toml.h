@@ -2,7 +2,8 @@
 // keys hold strings, integers, finite floats, booleans and arrays of those (arrays nest up
 // to 64 deep). TOML beyond that (nested or inline tables, dotted keys, arrays of tables,
 // dates and times, inf/nan), text that is not UTF-8 and syntax errors are a liftkit::Error
-// naming the file and line.
+// naming the file and line. Plans (experiments/plan.h) may also hold inline tables
+// (`sweep = { "model.channels" = [256, 512] }`) when the reader is asked to allow them.
 #pragma once
 
 #include <cstdint>
@@ -12,22 +13,24 @@
 namespace liftkit::train {
 
 struct TomlValue {
-  enum class Kind { String, Integer, Float, Boolean, Array };
+  enum class Kind { String, Integer, Float, Boolean, Array, Table };
   Kind kind = Kind::Integer;
   std::string string;
   int64_t integer = 0;
   double floating = 0.0;
   bool boolean = false;
-  std::vector<TomlValue> array;
+  std::vector<TomlValue> array;         // Array: the items; Table: the values of table_keys
+  std::vector<std::string> table_keys;  // Table (an inline table): its keys, in file order
 
   static TomlValue of_string(std::string s);
   static TomlValue of_integer(int64_t v);
   static TomlValue of_float(double v);
   static TomlValue of_boolean(bool v);
   static TomlValue of_array(std::vector<TomlValue> items);
+  static TomlValue of_table(std::vector<std::string> keys, std::vector<TomlValue> values);
 };
 
-// "string", "integer", "float", "boolean", "array".
+// "string", "integer", "float", "boolean", "array", "table".
 const char* kind_name(TomlValue::Kind kind);
 
 struct TomlEntry {
@@ -51,9 +54,11 @@ struct TomlDocument {
 };
 
 // Parses `text`; `source` names the file in errors ("source:line: what was expected").
-TomlDocument parse_toml(const std::string& text, const std::string& source);
+// `inline_tables`: values may be inline tables of the other kinds (not nested), keys in
+// file order; otherwise an inline table is an error.
+TomlDocument parse_toml(const std::string& text, const std::string& source, bool inline_tables = false);
 // Reads and parses a file; throws liftkit::Error when it cannot be read.
-TomlDocument read_toml_file(const std::string& path);
+TomlDocument read_toml_file(const std::string& path, bool inline_tables = false);
 
 // One value with the same grammar as the right-hand side of `key = value`; `origin` names
 // where it came from in errors (e.g. "--set train.epochs=5").

@@ -65,6 +65,14 @@ TomlValue TomlValue::of_array(std::vector<TomlValue> items) {
   return v;
 }
 
+TomlValue TomlValue::of_table(std::vector<std::string> keys, std::vector<TomlValue> values) {
+  TomlValue v;
+  v.kind = Kind::Table;
+  v.table_keys = std::move(keys);
+  v.array = std::move(values);
+  return v;
+}
+
 const char* kind_name(TomlValue::Kind kind) {
   switch (kind) {
     case TomlValue::Kind::String: return "string";
@@ -72,6 +80,7 @@ const char* kind_name(TomlValue::Kind kind) {
     case TomlValue::Kind::Float: return "float";
     case TomlValue::Kind::Boolean: return "boolean";
     case TomlValue::Kind::Array: return "array";
+    case TomlValue::Kind::Table: return "table";
   }
   return "?";
 }
@@ -180,6 +189,13 @@ std::string format_toml_value(const TomlValue& value) {
         out += format_toml_value(value.array[i]);
       }
       return out + "]";
+    }
+    case TomlValue::Kind::Table: {
+      std::string out = "{";
+      for (size_t i = 0; i < value.array.size(); ++i)
+        out += (i ? ", " : " ") + format_toml_value(TomlValue::of_string(value.table_keys[i])) + " = " +
+               format_toml_value(value.array[i]);
+      return out + (value.array.empty() ? "}" : " }");
     }
   }
   return "";

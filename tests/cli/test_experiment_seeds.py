@@ -46,6 +46,21 @@ set = ["model.channels=24"]
 """
 
 
+SWEEP_PLAN = """\
+runs = ["vp"]
+baseline = "vp@model.channels=8,train.lr=0.001"
+
+[shared]
+set = ['data.subjects_train=["S1"]', 'data.subjects_test=["S9"]', 'data.actions=["Walk"]',
+       "train.batch_size=256", "train.epochs=1"]
+
+[vp]
+config = "smoke"
+label = "VP"
+sweep = { "model.channels" = [8, 12], "train.lr" = [1e-3, 2e-3] }
+"""
+
+
 def liftkit(*args):
     return subprocess.run([LIFTKIT, "--threads", "1", *map(str, args)], capture_output=True, text=True, timeout=600)
 
@@ -212,6 +227,37 @@ class ExperimentSeedsTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
             whole, parts = json.load(a), json.load(b)
         self.assertEqual(strip(whole["runs"]), strip(parts["runs"]))
         self.assertEqual(whole["summary"], parts["summary"])
+
+    # ---- sweeps ----
+
+    def test_a_sweep_runs_one_row_per_combination(self):
+        plan = self.path("sweep.toml")
+        with open(plan, "w") as f:
+            f.write(SWEEP_PLAN)
+        out = self.path("sweep")
+        listed = liftkit("experiment", "run", plan, "--data", self.data, "--out", out, "--list")
+        self.assert_exit(listed, 0)
+        names = [f"vp@model.channels={c},train.lr={lr}" for c in (8, 12) for lr in ("0.001", "0.002")]
+        self.assertEqual([line.split()[1] for line in listed.stdout.splitlines()], names)
+        r = liftkit("experiment", "run", plan, "--data", self.data, "--out", out)
+        self.assert_exit(r, 0)
+        self.assertEqual(sorted(os.listdir(out)), sorted(names + ["compare.md", "loss.svg", "mpjpe.md", "p_mpjpe.md",
+                                                                  "results.csv", "results.json"]))
+        with open(os.path.join(out, "results.json")) as f:
+            results = json.load(f)
+        self.assertEqual([run["name"] for run in results["runs"]], names)
+        self.assertEqual(results["runs"][3]["sweep"], {"model.channels": "12", "train.lr": "0.002"})
+        self.assertEqual(results["runs"][1]["label"], "VP (model.channels=8, train.lr=0.002)")
+        for run in results["runs"]:  # each row trained what its name says
+            with open(os.path.join(out, run["name"], "config.toml")) as f:
+                config = f.read()
+            self.assertIn(f"\nchannels = {run['sweep']['model.channels']}  #", config)
+            self.assertIn(f"\nlr = {run['sweep']['train.lr']}\n", config)
+        self.assertEqual(results["runs"][0]["parameters"] < results["runs"][2]["parameters"], True)
+        with open(os.path.join(out, "mpjpe.md")) as f:
+            self.assertIn("| VP (model.channels=12, train.lr=0.001) |", f.read())
+        with open(os.path.join(out, "compare.md")) as f:
+            self.assertEqual(len([line for line in f if line.startswith("| VP (")]), 3)
 
     # ---- experiment compare ----
 

@@ -245,10 +245,91 @@ TEST(Plan, SeedsExpandEveryRowAndABaselineNamesARow) {
            {"seeds = []\n", "plan.toml:1: seeds is empty"},
            {"seeds = [-2]\n", "plan.toml:1: seeds holds -2"},
            {"seeds = \"1,2\"\n", "plan.toml:1: seeds is not an array"},
-           {"baseline = \"z\"\n", "plan.toml:1: baseline 'z' is not one of the runs (x, y)"}}) {
+           {"baseline = \"z\"\n", "plan.toml:1: baseline 'z' is not one of the rows (x, y)"}}) {
     const std::string message = error_of([&] { d.load(prefix + kTwoRuns); });
     EXPECT_NE(message.find(expected), std::string::npos) << message;
   }
+}
+
+const char* kSweep =
+    "runs = [\"x\", \"y\"]\n"
+    "baseline = \"x@model.channels=32,train.lr=0.0005,model.filter_widths=3-3\"\n"
+    "[x]\n"
+    "config = \"a\"\n"
+    "label = \"VP3D\"\n"
+    "set = [\"model.channels=8\", \"train.lr=0.1\"]\n"
+    "sweep = { \"model.channels\" = [16, 32], \"train.lr\" = [1e-3, 5e-4], \"model.filter_widths\" = [[3, 3]] }\n"  // line 7
+    "[y]\n"
+    "config = \"b\"\n";
+
+TEST(Plan, SweepsExpandIntoOneRowPerCombinationInAStableOrder) {
+  PlanDir d;
+  const Plan plan = d.load(kSweep);
+  ASSERT_EQ(plan.runs.size(), 5u);  // 2 x 2 x 1 rows of x, then y
+  const std::vector<std::string> names{"x@model.channels=16,train.lr=0.001,model.filter_widths=3-3",
+                                       "x@model.channels=16,train.lr=0.0005,model.filter_widths=3-3",
+                                       "x@model.channels=32,train.lr=0.001,model.filter_widths=3-3",
+                                       "x@model.channels=32,train.lr=0.0005,model.filter_widths=3-3", "y"};
+  for (size_t i = 0; i < names.size(); ++i) EXPECT_EQ(plan.runs[i].name, names[i]);
+  EXPECT_EQ(plan.runs[1].label, "VP3D (model.channels=16, train.lr=0.0005, model.filter_widths=[3, 3])");
+  // The sweep comes after the row's set: channels and lr are the sweep's.
+  auto value_of = [](const PlanRun& r, const std::string& key) {
+    for (const auto& [k, v] : flatten_config(r.config))
+      if (k == key) return v;
+    return std::string("?");
+  };
+  EXPECT_EQ(value_of(plan.runs[2], "model.channels"), "32");
+  EXPECT_EQ(value_of(plan.runs[3], "model.filter_widths"), "[3, 3]");
+  EXPECT_DOUBLE_EQ(plan.runs[1].config.train.lr, 5e-4);
+  EXPECT_EQ(plan.runs[3].sweep,
+            (std::vector<std::pair<std::string, std::string>>{{"model.channels", "32"}, {"train.lr", "0.0005"},
+                                                             {"model.filter_widths", "[3, 3]"}}));
+  EXPECT_TRUE(plan.runs[4].sweep.empty());
+  // Each row its own directory; with seeds, per seed under it.
+  PlanOverrides o;
+  o.seeds = {1, 2};
+  const auto jobs = plan_jobs(d.load(kSweep, o));
+  ASSERT_EQ(jobs.size(), 10u);
+  EXPECT_EQ(jobs[3].dir, names[1] + "/seed_2");
+  // The command line still comes last.
+  PlanOverrides cli;
+  cli.sets = {"train.lr=0.25"};
+  EXPECT_DOUBLE_EQ(d.load(kSweep, cli).runs[0].config.train.lr, 0.25);
+}
+
+TEST(Plan, SweepMistakesNameTheLine) {
+  PlanDir d;
+  const std::string sweep_line = "sweep = { \"model.channels\" = [16, 32], \"train.lr\" = [1e-3, 5e-4], \"model.filter_widths\" = [[3, 3]] }";
+  auto with = [&](const std::string& replacement) {
+    std::string text = kSweep;
+    return text.replace(text.find(sweep_line), sweep_line.size(), replacement);
+  };
+  for (const auto& [line, expected] : std::vector<std::pair<std::string, std::string>>{
+           // videopose3d has no attention heads: the family's keys are listed.
+           {"sweep = { \"model.heads\" = [2, 4] }", "plan.toml:7 (set model.heads=2): unknown key 'heads' in [model]"},
+           {"sweep = [1, 2]", "plan.toml:7: sweep must be an inline table"},
+           {"sweep = { \"channels\" = [1] }", "plan.toml:7: sweep key 'channels' is not \"table.key\""},
+           {"sweep = { \"model.channels\" = 16 }", "plan.toml:7: sweep key 'model.channels' must list its values"},
+           {"sweep = { \"model.channels\" = [] }", "plan.toml:7: sweep key 'model.channels' must list its values"},
+           {"sweep = { \"model.channels\" = [16, 16] }", "plan.toml:7: sweep key 'model.channels' lists 16 twice"},
+           {"sweep = { model.channels = [16] }", "plan.toml:7: 'model' holds a table"},
+           {"sweep = { \"model.channels\" = [\"wide\"] }", "plan.toml:7 (set model.channels=\"wide\")"},
+           {"sweep = { \"train.epochs\" = [1, 2] }", "share data.*"},
+           {"sweep = {}", "plan.toml:7: sweep is empty"}}) {
+    const std::string message = error_of([&] { d.load(with(line)); });
+    EXPECT_NE(message.find(expected), std::string::npos) << line << "\n" << message;
+  }
+  // The baseline names a row of the sweep, not the swept run.
+  const std::string bad_baseline = error_of([&] {
+    std::string text = kSweep;
+    d.load(text.replace(text.find("baseline = "), std::string("baseline = \"x@model.channels=32,train.lr=0.0005,model.filter_widths=3-3\"").size(),
+                        "baseline = \"x\""));
+  });
+  EXPECT_NE(bad_baseline.find("a swept run's rows are named run@key=value"), std::string::npos) << bad_baseline;
+  // Configs themselves still refuse inline tables.
+  d.write("configs/c.toml", "[model]\nfamily = \"videopose3d\"\nextra = { a = 1 }\n");
+  const std::string config_error = error_of([&] { d.load("runs = [\"x\"]\n[x]\nconfig = \"c\"\n"); });
+  EXPECT_NE(config_error.find("c.toml:3: inline tables ({...}) are not supported"), std::string::npos) << config_error;
 }
 
 }  // namespace

@@ -370,5 +370,36 @@ TEST(Toml, InvalidUtf8IsRefusedAtItsLine) {
   EXPECT_EQ(parse_toml("a = \"" + good + "\"\n", "x.toml").tables[0].find("a")->value.string, good);
 }
 
+// Plans may hold inline tables (experiments/plan.h sweeps): keys in file order, values of the
+// other kinds; a table inside one is still refused at its line, and format_toml_value reads back.
+TEST(Toml, InlineTablesOnlyWhenAsked) {
+  const std::string text = "[x]\nsweep = { \"model.channels\" = [256, 128], \"a.b\" = \"s\", \"train.lr\" = [1e-3] }\n";
+  EXPECT_THROW(parse_toml(text, "x.toml"), Error);
+  const TomlDocument doc = parse_toml(text, "x.toml", /*inline_tables=*/true);
+  const TomlValue& v = doc.find("x")->find("sweep")->value;
+  ASSERT_EQ(v.kind, TomlValue::Kind::Table);
+  EXPECT_EQ(v.table_keys, (std::vector<std::string>{"model.channels", "a.b", "train.lr"}));  // file order
+  ASSERT_EQ(v.array.size(), 3u);
+  EXPECT_EQ(v.array[0].array[1].integer, 128);
+  EXPECT_EQ(std::string(kind_name(v.kind)), "table");
+  const std::string formatted = format_toml_value(v);
+  EXPECT_EQ(formatted, "{ \"model.channels\" = [256, 128], \"a.b\" = \"s\", \"train.lr\" = [0.001] }");
+  const TomlDocument again = parse_toml("[x]\nsweep = " + formatted + "\n", "y.toml", true);
+  EXPECT_EQ(format_toml_value(again.find("x")->find("sweep")->value), formatted);
+  for (const auto& [bad, expected] : std::vector<std::pair<std::string, std::string>>{
+           {"a = { b = { c = 1 } }\n", "x.toml:1: 'b' holds a table"},
+           {"a = { b.c = 1 }\n", "x.toml:1: 'b' holds a table"},
+           {"a = { b = [ { c = 1 } ] }\n", "x.toml:1: inline tables hold strings, numbers, booleans and arrays"},
+           {"a = [ { c = 1 } ]\n", "x.toml:1: inline tables hold"}}) {
+    std::string message;
+    try {
+      parse_toml(bad, "x.toml", true);
+    } catch (const Error& e) {
+      message = e.what();
+    }
+    EXPECT_NE(message.find(expected), std::string::npos) << bad << message;
+  }
+}
+
 }  // namespace
 }  // namespace liftkit::train
