@@ -19,6 +19,7 @@
 #include "data/text.h"
 #include "data/h36m.h"
 #include "experiments/compare.h"
+#include "experiments/report.h"
 #include "experiments/stats.h"
 #include "train/plot_svg.h"
 
@@ -290,7 +291,9 @@ std::string results_json(const ExperimentResults& results) {
                         {"receptive_field", run.receptive_field},
                         {"tta", run.tta},
                         {"actions", std::move(actions)},
-                        {"average", json_of(run.average)}});
+                        {"average", json_of(run.average)},
+                        {"train_mm", run.train_mm},
+                        {"val_mm", run.val_mm}});
     runs.push_back(std::move(entry));
   }
   Json j{{"description", results.description},
@@ -355,6 +358,7 @@ void write_results(const ExperimentResults& results, const std::string& dir) {
                               train::loss_curves_svg(curves, seeded ? "Loss curves: mean over seeds, band min to max"
                                                                     : "Loss curves"));
   if (!results.baseline.empty()) core::write_text_atomically(dir + "/compare.md", compare_table(results));
+  core::write_text_atomically(dir + "/report.html", report_html(results));
 }
 
 }  // namespace liftkit::experiments

@@ -95,15 +95,18 @@ std::string markdown_table(const ExperimentResults& results, double eval::Errors
 // are written exactly (shortest round-trip form); not computed is an empty cell.
 std::string results_csv(const ExperimentResults& results);
 
-// {"description", "plan", "subjects_test", "epochs", "runs": [{"name", "label", "config",
-// "train_seconds", "samples_per_s", then eval.json's keys: "model", "parameters",
+// {"description", "plan", "subjects_test", "epochs", "runs": [{"name", "label", ("seed",
+// "sweep": {key: value},) "config", "train_seconds", "samples_per_s", then eval.json's keys: "model", "parameters",
 // "receptive_field", "tta", "actions": {group: {"frames", "mpjpe", "p_mpjpe", "n_mpjpe",
-// "mpjve"}}, "average": {...}}]}; values not computed are null.
+// "mpjve"}}, "average": {...}, "train_mm": [per epoch], "val_mm": [...]}]}; values not
+// computed are null. With seeds also "seeds" and "summary"; with a baseline "baseline" and
+// "compare" (experiments/compare.h compare_json).
 std::string results_json(const ExperimentResults& results);
 
 // Writes mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg (every run's training
 // and validation curves overlaid; with seeds, each row's mean over its seeds in a min..max
-// band) and, with a baseline, compare.md into `dir`, each atomically.
+// band), report.html (experiments/report.h) and, with a baseline, compare.md into `dir`,
+// each atomically.
 void write_results(const ExperimentResults& results, const std::string& dir);
 
 }  // namespace liftkit::experiments

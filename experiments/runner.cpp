@@ -143,7 +143,7 @@ ExperimentResults report_plan(const Plan& plan, const std::string& out_dir, std:
   ExperimentResults results = collect_results(plan, jobs, done, out_dir);
   write_results(results, out_dir);
   out << markdown_table(results, &eval::Errors::mpjpe_mm, "MPJPE (Protocol #1)");
-  out << fmt::format("wrote {}/mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg{} from {} of {} runs\n",
+  out << fmt::format("wrote {}/mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg, report.html{} from {} of {} runs\n",
                      out_dir, results.baseline.empty() ? "" : ", compare.md", finished, jobs.size());
   return results;
 }
@@ -224,7 +224,7 @@ ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::
   write_results(results, options.out_dir);
   out << "\n" << markdown_table(results, &eval::Errors::mpjpe_mm, "MPJPE (Protocol #1)");
   if (!plan.baseline.empty()) out << "\n" << compare_table(results);
-  out << "wrote " << options.out_dir << "/mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg"
+  out << "wrote " << options.out_dir << "/mpjpe.md, p_mpjpe.md, results.csv, results.json, loss.svg, report.html"
       << (plan.baseline.empty() ? "" : ", compare.md") << "\n";
   return results;
 }

@@ -176,7 +176,7 @@ class ExperimentTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
     def test_files(self):
         self.assertEqual(set(os.listdir(self.out)),
                          {"vp3d", "ga", "mpjpe.md", "p_mpjpe.md", "results.csv", "results.json",
-                          "loss.svg"})
+                          "loss.svg", "report.html"})
         for run, _ in RUNS:
             self.assertEqual(set(os.listdir(os.path.join(self.out, run))),
                              {"config.toml", "metrics.csv", "loss.svg", "last.pt", "best.pt",

@@ -4,10 +4,14 @@
 seeds' weights differ, the same seed reproduces bit for bit, `--seeds` replaces the plan's,
 and mpjpe.md, results.json and compare.md hold what numpy computes from each seed's eval.json.
 
+Also sweeps, `experiment compare` and report.html, opened in headless Chromium
+(tests/chromium_page.py): drawn, silent, and showing the numbers of results.json.
+
 Usage: test_experiment_seeds.py LIFTKIT
-About half a minute on 2 cores. Ends with "N passed, N failed".
+About half a minute on 2 cores. Needs chromium and python3-pil. Ends with "N passed, N failed".
 """
 
+import html.parser
 import json
 import math
 import os
@@ -19,6 +23,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from chromium_page import console_messages, load_page  # noqa: E402
 from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # noqa: E402
 
 LIFTKIT = None
@@ -56,7 +61,7 @@ set = ['data.subjects_train=["S1"]', 'data.subjects_test=["S9"]', 'data.actions=
 
 [vp]
 config = "smoke"
-label = "VP"
+label = "VP </script><!-- &"
 sweep = { "model.channels" = [8, 12], "train.lr" = [1e-3, 2e-3] }
 """
 
@@ -108,6 +113,57 @@ def sequence_diffs(rows, bases, key):
             assert (r["sequences"][i]["action"], r["sequences"][i]["camera"]) == (q["action"], q["camera"])
         out.append((q["action"].split(" ")[0], q["frames"], sum(d) / len(d)))
     return out
+
+
+class Node:
+    def __init__(self, tag, attrs, parent):
+        self.tag, self.attrs, self.parent, self.children, self.parts = tag, dict(attrs), parent, [], []
+
+    def text(self):
+        return "".join(p if isinstance(p, str) else p.text() for p in self.parts)
+
+    def has_class(self, name):
+        return name in (self.attrs.get("class") or "").split()
+
+
+class Dom(html.parser.HTMLParser):
+    """A dumped page as a tree of Nodes; find() walks it."""
+    VOID = {"meta", "link", "br", "hr", "img", "input"}
+
+    def __init__(self, text):
+        super().__init__(convert_charrefs=True)
+        self.root = self.current = Node("#root", {}, None)
+        self.feed(text)
+
+    def handle_starttag(self, tag, attrs):
+        node = Node(tag, attrs, self.current)
+        self.current.children.append(node)
+        self.current.parts.append(node)
+        if tag not in self.VOID:
+            self.current = node
+
+    def handle_endtag(self, tag):
+        node = self.current
+        while node is not self.root and node.tag != tag:
+            node = node.parent
+        if node is not self.root:
+            self.current = node.parent
+
+    def handle_data(self, data):
+        self.current.parts.append(data)
+
+    def find(self, tag, within=None, cls=None, **attrs):
+        """Every `tag` below `within` (or the page) with class `cls` and the attributes given
+        (None: present with any value)."""
+        out, stack = [], [within or self.root]
+        while stack:
+            node = stack.pop()
+            for child in reversed(node.children):
+                stack.append(child)
+            if node.tag == tag and (cls is None or node.has_class(cls)) and all(
+                    k in node.attrs and (v is None or node.attrs[k] == v) for k, v in attrs.items()):
+                out.append(node)
+        return out
 
 
 def t975(df):
@@ -241,13 +297,13 @@ class ExperimentSeedsTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         self.assertEqual([line.split()[1] for line in listed.stdout.splitlines()], names)
         r = liftkit("experiment", "run", plan, "--data", self.data, "--out", out)
         self.assert_exit(r, 0)
-        self.assertEqual(sorted(os.listdir(out)), sorted(names + ["compare.md", "loss.svg", "mpjpe.md", "p_mpjpe.md",
+        self.assertEqual(sorted(os.listdir(out)), sorted(names + ["compare.md", "loss.svg", "mpjpe.md", "p_mpjpe.md", "report.html",
                                                                   "results.csv", "results.json"]))
         with open(os.path.join(out, "results.json")) as f:
             results = json.load(f)
         self.assertEqual([run["name"] for run in results["runs"]], names)
         self.assertEqual(results["runs"][3]["sweep"], {"model.channels": "12", "train.lr": "0.002"})
-        self.assertEqual(results["runs"][1]["label"], "VP (model.channels=8, train.lr=0.002)")
+        self.assertEqual(results["runs"][1]["label"], "VP </script><!-- & (model.channels=8, train.lr=0.002)")
         for run in results["runs"]:  # each row trained what its name says
             with open(os.path.join(out, run["name"], "config.toml")) as f:
                 config = f.read()
@@ -255,9 +311,74 @@ class ExperimentSeedsTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
             self.assertIn(f"\nlr = {run['sweep']['train.lr']}\n", config)
         self.assertEqual(results["runs"][0]["parameters"] < results["runs"][2]["parameters"], True)
         with open(os.path.join(out, "mpjpe.md")) as f:
-            self.assertIn("| VP (model.channels=12, train.lr=0.001) |", f.read())
+            self.assertIn("| VP &lt;/script&gt;&lt;!-- &amp; (model.channels=12, train.lr=0.001) |", f.read())
         with open(os.path.join(out, "compare.md")) as f:
-            self.assertEqual(len([line for line in f if line.startswith("| VP (")]), 3)
+            self.assertEqual(len([line for line in f if line.startswith("| VP &lt;/script&gt;")]), 3)
+        # The report shows the label as text: nothing in it ends the data block or opens a comment.
+        dom, _, err = load_page(os.path.join(out, "report.html"), "", self.tmp.name, "sweep", 1000, 2400)
+        self.assertEqual(console_messages(err), [])
+        page = Dom(dom)
+        rows = page.find("tr", **{"data-row": None})
+        self.assertEqual(len(rows), 2 * 4)  # two tables
+        self.assertEqual(rows[1].children[0].text(), "VP </script><!-- & (model.channels=8, train.lr=0.002)")
+
+    # ---- report.html ----
+
+    def test_report_page_draws_the_results(self):
+        self.assert_exit(self.r, 0)
+        avg = {run: np.array([self.eval_json(run, s)["average"]["mpjpe"] for s in SEEDS]) for run in ("base", "wide")}
+        # Sorted by Avg in the direction that reverses the plan's order (base, wide).
+        descending = avg["base"].mean() < avg["wide"].mean()
+        dom, shot, err = load_page(os.path.join(self.out, "report.html"), "sort=-Avg" if descending else "sort=Avg",
+                                   self.tmp.name, "report", 1000, 2400)
+        self.assertEqual(console_messages(err), [], "the report page must be silent")
+        page = Dom(dom)
+        with open(os.path.join(self.out, "results.json")) as f:
+            results = json.load(f)
+        # Two sortable tables, sorted as the fragment asks.
+        tables = page.find("table", cls="sortable")
+        self.assertEqual([t.attrs["data-metric"] for t in tables], ["mpjpe", "p_mpjpe"])
+        header = [th.text() for th in page.find("th", within=tables[0])]
+        self.assertEqual(header[0], "Method")
+        self.assertEqual(header[-3:], ["Avg", "Seeds", "Parameters"])
+        avg_th = page.find("th", within=tables[0])[header.index("Avg")]
+        self.assertTrue(avg_th.has_class("sorted-desc" if descending else "sorted-asc"), avg_th.attrs)
+        rows = page.find("tr", within=tables[0], **{"data-row": None})
+        self.assertEqual([r.attrs["data-row"] for r in rows], ["wide", "base"])
+        for r in rows:
+            v = avg[r.attrs["data-row"]]
+            self.assertEqual(r.children[header.index("Avg")].text(), f"{v.mean():.1f} \u00b1 {v.std(ddof=1):.1f}")
+            self.assertEqual(r.children[header.index("Seeds")].text(), "2")
+        # The comparison: the difference and both intervals of results.json, drawn.
+        charts = page.find("svg", cls="compare-chart")
+        self.assertEqual([c.attrs["data-metric"] for c in charts], ["mpjpe", "p_mpjpe"])
+        for chart in charts:
+            got = results["compare"][0][chart.attrs["data-metric"]]
+            dots = page.find("circle", within=chart, cls="difference")
+            self.assertEqual(len(dots), 1)
+            self.assertAlmostEqual(float(dots[0].attrs["data-value"]), got["mean"], places=9)
+            for kind in ("t", "bootstrap"):
+                bars = page.find("line", within=chart, cls=kind)
+                self.assertEqual(len(bars), 1, kind)
+                self.assertAlmostEqual(float(bars[0].attrs["data-lo"]), got[kind][0], places=9)
+                self.assertAlmostEqual(float(bars[0].attrs["data-hi"]), got[kind][1], places=9)
+        # Per-action bars: every row in every group and Avg; bar heights ordered as the means.
+        groups = list(self.eval_json("base", 1)["actions"])
+        bars = page.find("rect", cls="bar")
+        self.assertEqual(len(bars), 2 * (len(groups) + 1))
+        for bar in bars:
+            self.assertGreater(float(bar.attrs["height"]), 0)
+        # Loss curves: train and validation per row, each over a band of its two seeds.
+        curves = page.find("svg", cls="loss-curves")[0]
+        self.assertEqual(len(page.find("polyline", within=curves, cls="curve")), 4)
+        self.assertEqual(len(page.find("polygon", within=curves, cls="band")), 4)
+        # Drawn: both rows' colours are on the screen.
+        from PIL import Image
+        with Image.open(shot) as im:
+            colours = im.convert("RGB").getcolors(maxcolors=1 << 20)
+        count = {c: n for n, c in colours}
+        self.assertGreater(count.get((0x1f, 0x77, 0xb4), 0), 200)
+        self.assertGreater(count.get((0xff, 0x7f, 0x0e), 0), 200)
 
     # ---- experiment compare ----
 

@@ -4,13 +4,10 @@
 Usage: test_viewer.py LIFTKIT
 Needs Debian's `chromium` and python3-pil. Ends with "N passed, N failed".
 
-Console errors: Chromium (--enable-logging=stderr --v=0) logs every console message of a web
-page at INFO, whatever its level, as
-  [PID:TID:MMDD/HHMMSS.US:INFO:CONSOLE:LINE] "MESSAGE", source: URL (LINE)
-(older releases: "INFO:CONSOLE(LINE)]"), so stderr cannot tell console.error from console.log.
-The viewer's contract is therefore silence: it writes to the console only with console.error,
-on a parse error, so any console message from a viewer page is a failure. A fixture page that
-calls console.error and throws proves that the detector sees both.
+Console errors (tests/chromium_page.py): the viewer's contract is silence; it writes to the
+console only with console.error, on a parse error, so any console message from a viewer page
+is a failure. A fixture page that calls console.error and throws proves that the detector
+sees both.
 """
 
 import concurrent.futures
@@ -19,8 +16,6 @@ import json
 import math
 import os
 import re
-import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -29,56 +24,24 @@ import unittest
 from PIL import Image
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from chromium_page import CHROMIUM, console_messages, load_page  # noqa: E402
 from suite_runner import ExitCodeAssertions, main_with_paths  # noqa: E402
 
 
+def chromium(page, fragment, out_dir, tag, virtual_time_ms=None):
+    """load_page at the viewer's 800x600."""
+    return load_page(page, fragment, out_dir, tag, WIDTH, HEIGHT, virtual_time_ms)
+
+
 LIFTKIT = None
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 WIDTH, HEIGHT = 800, 600
 BACKGROUND = (0x1d, 0x21, 0x26)  # the page's canvas colour
 # The figure's area of a screenshot: below the file name / counter, above the control bar.
 FIGURE_BOX = (0, 80, WIDTH, HEIGHT - 60)
-CONSOLE_LINE = re.compile(r'^\[[^\]\n]*:CONSOLE(?::\d+|\(\d+\))\] "(.*)$', re.M)
 
 
 def liftkit(*args):
     return subprocess.run([LIFTKIT, *map(str, args)], capture_output=True, text=True, timeout=120)
-
-
-def console_messages(stderr):
-    """The page's console messages in Chromium's stderr (any level; see the module docstring)."""
-    return CONSOLE_LINE.findall(stderr)
-
-
-def chromium(page, fragment, out_dir, tag, virtual_time_ms=None):
-    """Loads file://PAGE#FRAGMENT at 800x600: returns (dom, screenshot path, stderr).
-
-    The screenshot and --dump-dom come after the load event; the viewer draws before it, so
-    only pages that need timers to run get --virtual-time-budget. Under load, a run with
-    virtual time now and then never finishes (seen about 1 in 16 runs, two at a time, without
-    the --disable-* flags below): a run is killed after 45 s and tried once more."""
-    shot = os.path.join(out_dir, tag + ".png")
-    url = "file://" + page + ("#" + fragment if fragment else "")
-    args = [CHROMIUM, "--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-            "--enable-logging=stderr", "--v=0", f"--window-size={WIDTH},{HEIGHT}", "--hide-scrollbars",
-            "--no-first-run", "--disable-extensions", "--disable-component-update", "--disable-background-networking",
-            "--disable-sync", "--disable-default-apps", "--disable-breakpad", "--disable-crash-reporter",
-            "--user-data-dir=" + os.path.join(out_dir, "profile-" + tag), "--screenshot=" + shot, "--dump-dom"]
-    if virtual_time_ms:
-        args.append(f"--virtual-time-budget={virtual_time_ms}")
-    out_path, err_path = os.path.join(out_dir, tag + ".dom"), os.path.join(out_dir, tag + ".stderr")
-    for _ in range(2):
-        # Files, not pipes: Chromium's helper processes may hold a pipe open after it exits.
-        with open(out_path, "w") as out, open(err_path, "w") as err:
-            proc = subprocess.Popen(args + [url], stdout=out, stderr=err, start_new_session=True)
-            try:
-                proc.wait(timeout=45)
-                break
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-    with open(out_path) as out, open(err_path) as err:
-        return out.read(), shot, err.read()
 
 
 # ---- fixtures: BVH text written here ----
