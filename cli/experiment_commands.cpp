@@ -27,6 +27,7 @@ struct ExperimentArgs {
   std::vector<int64_t> seeds;  // --seeds 1,2,3
   std::string shard;           // --shard I/N
   bool list = false;           // --list
+  int nproc = 1;               // --nproc N
 };
 
 // "I/N" with 0 <= I < N.
@@ -65,6 +66,7 @@ void run_experiment(const ExperimentArgs& a) {
   experiments::RunnerOptions options;
   options.out_dir = out_dir(a);
   options.device = a.device;
+  options.nproc = a.nproc;
   if (!a.shard.empty()) std::tie(options.shard_index, options.shard_count) = parse_shard(a.shard);
   experiments::run_plan(plan, options, std::cout);
 }
@@ -92,6 +94,10 @@ void register_experiment_commands(CLI::App& root, CLI::App& /*bench*/, std::vect
   app->add_option("--shard", args->shard,
                   "Run only the runs whose index modulo N is I (I/N, e.g. 0/4: a Slurm array task); writes no tables");
   app->add_flag("--list", args->list, "List every run (row, seed, directory, state) and exit");
+  app->add_option("--nproc", args->nproc,
+                  "Train each run data-parallel in N processes on this machine (as liftkit train --nproc)")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
   out.push_back(Command{app, [args] { run_experiment(*args); }});
 
   auto report_args = std::make_shared<ExperimentArgs>();

@@ -17,6 +17,7 @@
 #include "experiments/compare.h"
 #include "models/model.h"
 #include "train/checkpoint.h"
+#include "train/launcher.h"
 #include "train/trainer.h"
 
 namespace liftkit::experiments {
@@ -94,6 +95,31 @@ ExperimentResults collect_results(const Plan& plan, const std::vector<PlanJob>& 
   }
   if (!baseline_done) results.baseline.clear();  // nothing to compare with yet
   return results;
+}
+
+// --nproc N: `liftkit train` in N local ranks of this binary, on the job's resolved config
+// (written as the run's config.toml, which training writes anyway) or resuming the run.
+void train_data_parallel(const PlanJob& job, const std::string& dir, int64_t done, const RunnerOptions& options,
+                         std::ostream& out) {
+  std::vector<std::string> argv{"liftkit", "train", "--nproc", std::to_string(options.nproc), "--device", options.device};
+  if (done > 0) {
+    argv.insert(argv.end(), {"--resume", dir, "--set", fmt::format("train.epochs={}", job.config.train.epochs)});
+  } else {
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    if (ec) throw Error(dir + ": cannot create the run directory: " + ec.message());
+    core::write_text_atomically(dir + "/config.toml", train::config_to_toml(job.config));
+    argv.insert(argv.end(), {"--config", dir + "/config.toml", "--out", dir});
+  }
+  train::LaunchOptions launch;
+  launch.nproc = options.nproc;
+  launch.argv = argv;
+  out.flush();
+  std::ostringstream err;
+  const int code = train::launch_local_ranks(launch, err);
+  if (code != 0)
+    throw Error(fmt::format("{}: data-parallel training ({} ranks) of run '{}' failed with exit code {}{}", dir,
+                            options.nproc, job.row->name, code, err.str().empty() ? "" : ": " + err.str()));
 }
 
 }  // namespace
@@ -190,7 +216,10 @@ ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::
                              : evaluate ? "trained; evaluating" : "up to date");
     out << repaired.str();
     out.flush();
-    if (train) {
+    if (train && options.nproc > 1) {
+      fs::remove(eval_json, ec);
+      train_data_parallel(job, dir, done, options, out);
+    } else if (train) {
       fs::remove(eval_json, ec);  // stale once the weights change; rewritten below
       train::TrainOptions train_options;
       train_options.run_dir = dir;

@@ -19,6 +19,9 @@ struct RunnerOptions {
   // (another shard may be writing its runs; `experiment report` or an unsharded run writes
   // them). Runs of different shards never share a directory.
   int shard_index = 0, shard_count = 1;
+  // --nproc N: each run trains data-parallel in N local ranks (`liftkit train --nproc N`, a
+  // process each); evaluation stays in this process.
+  int nproc = 1;
 };
 
 // Where a run stands: not started, trained partly (or trained but not evaluated), done

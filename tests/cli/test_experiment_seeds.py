@@ -380,6 +380,18 @@ class ExperimentSeedsTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         self.assertGreater(count.get((0x1f, 0x77, 0xb4), 0), 200)
         self.assertGreater(count.get((0xff, 0x7f, 0x0e), 0), 200)
 
+    def test_runs_may_train_data_parallel(self):
+        plan = self.path("nproc.toml")
+        with open(plan, "w") as f:
+            f.write(SWEEP_PLAN.replace('"train.lr" = [1e-3, 2e-3]', '"train.lr" = [1e-3]'))
+        out = self.path("nproc")
+        r = liftkit("experiment", "run", plan, "--data", self.data, "--out", out, "--nproc", "2")
+        self.assert_exit(r, 0)
+        self.assertEqual(r.stdout.count("| 2 processes (gloo"), 2, r.stdout)  # both rows, two ranks each
+        for name in ("vp@model.channels=8,train.lr=0.001", "vp@model.channels=12,train.lr=0.001"):
+            self.assertTrue(os.path.exists(os.path.join(out, name, "eval.json")), name)
+        self.assertIn("| VP &lt;/script&gt;", open(os.path.join(out, "mpjpe.md")).read())
+
     # ---- experiment compare ----
 
     def compare_rows(self, stdout):
