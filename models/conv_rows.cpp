@@ -1,7 +1,11 @@
 // Channels-last convolutions on rows [N, C] and BatchNorm folding (see layers.h).
 #include "models/layers.h"
 
+#include <ATen/autocast_mode.h>
+
 #include <vector>
+
+#include "models/precision.h"
 
 namespace liftkit::models {
 
@@ -21,7 +25,71 @@ torch::Tensor linear_rows(const torch::Tensor& a, const torch::Tensor& b,
   return bias.defined() ? torch::addmm(bias, a, b.t()) : a.mm(b.t());
 }
 
+using torch::autograd::AutogradContext;
+using torch::autograd::variable_list;
+
+// The dtype autocast would run a matmul of `x` in: its lower precision when autocast is on
+// for x's device and x is float, else x's own.
+torch::ScalarType matmul_dtype(const torch::Tensor& x) {
+  if (x.scalar_type() != torch::kFloat) return x.scalar_type();
+  if (x.device().is_cpu()) return at::autocast::is_cpu_enabled() ? at::autocast::get_autocast_cpu_dtype() : x.scalar_type();
+  return at::autocast::is_enabled() ? at::autocast::get_autocast_gpu_dtype() : x.scalar_type();
+}
+
+// See strided_conv_rows_with_residual. The GEMMs and their layouts are those of autograd's
+// MmBackward for xs.mm(wt.t()): dxs = g.mm(wt), dwt = g.t().mm(xs) (wt.t() is column-major).
+class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidualFn> {
+ public:
+  static variable_list forward(AutogradContext* ctx, const torch::Tensor& x, const torch::Tensor& weight,
+                               int64_t tap) {
+    const int64_t n = x.size(0), c_in = x.size(1), c_out = weight.size(0), w = weight.size(2);
+    const torch::ScalarType dtype = matmul_dtype(x), weight_dtype = matmul_dtype(weight);
+    ScopedFullPrecision no_autocast;  // the casts autocast would make, made here
+    const torch::Tensor xs = x.reshape({n / w, w * c_in}).to(dtype);
+    const torch::Tensor wt = weight.permute({0, 2, 1}).reshape({c_out, w * c_in}).to(weight_dtype);
+    const torch::Tensor conv = xs.mm(wt.t());
+    const torch::Tensor residual = x.view({n / w, w, c_in}).select(1, tap).clone();
+    ctx->save_for_backward({xs, wt});
+    ctx->saved_data["tap"] = tap;
+    ctx->saved_data["w"] = w;
+    ctx->saved_data["x_dtype"] = static_cast<int64_t>(x.scalar_type());
+    ctx->saved_data["weight_dtype"] = static_cast<int64_t>(weight.scalar_type());
+    return {conv, residual};
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor &xs = saved[0], &wt = saved[1];
+    const int64_t tap = ctx->saved_data["tap"].toInt(), w = ctx->saved_data["w"].toInt();
+    const auto x_dtype = static_cast<torch::ScalarType>(ctx->saved_data["x_dtype"].toInt());
+    const auto weight_dtype = static_cast<torch::ScalarType>(ctx->saved_data["weight_dtype"].toInt());
+    const int64_t rows = xs.size(0), c_in = xs.size(1) / w, c_out = wt.size(0);
+    const torch::Tensor& g = grads[0];
+    const torch::Tensor& g_res = grads[1];
+    torch::Tensor dxs, dweight;
+    if (g.defined()) {
+      const torch::Tensor gc = g.to(xs.scalar_type());
+      dxs = gc.mm(wt).to(x_dtype);  // [N/W, W*C_in]
+      dweight = gc.t().mm(xs).view({c_out, w, c_in}).permute({0, 2, 1}).to(weight_dtype);
+    } else {
+      dxs = torch::zeros({rows, w * c_in}, xs.options().dtype(x_dtype));
+    }
+    if (g_res.defined()) dxs.narrow(1, tap * c_in, c_in).add_(g_res);
+    return {dxs.view({rows * w, c_in}), dweight, torch::Tensor()};
+  }
+};
+
 }  // namespace
+
+ConvAndResidual strided_conv_rows_with_residual(const torch::Tensor& x, const torch::Tensor& weight, int64_t tap) {
+  check_conv_args("strided_conv_rows_with_residual", x, weight, torch::Tensor());
+  const int64_t w = weight.size(2);
+  TORCH_CHECK(x.size(0) % w == 0, "strided_conv_rows_with_residual: rows ", x.size(0), " not a multiple of width ", w);
+  TORCH_CHECK(tap >= 0 && tap < w, "strided_conv_rows_with_residual: tap ", tap, " outside 0..", w - 1);
+  TORCH_CHECK(x.is_contiguous(), "strided_conv_rows_with_residual: x must be contiguous");
+  const variable_list out = StridedConvResidualFn::apply(x, weight, tap);
+  return {out[0], out[1]};
+}
 
 torch::Tensor strided_conv_rows(const torch::Tensor& x, const torch::Tensor& weight,
                                 const torch::Tensor& bias) {

@@ -4,6 +4,7 @@
 #include "models/mask_hash.h"
 
 #include <ATen/Parallel.h>
+#include <ATen/record_function.h>
 
 #include <algorithm>
 #include <cmath>
@@ -214,6 +215,7 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
                                const torch::Tensor& weight, const torch::Tensor& bias,
                                torch::Tensor running_mean, torch::Tensor running_var,
                                double momentum, double eps, double p, int64_t seed) {
+    RECORD_FUNCTION("liftkit::bn_relu_dropout", std::vector<c10::IValue>());  // named in bench train --profile
     const torch::Tensor x = x_in.contiguous();
     const int64_t n = x.size(0), c = x.size(1);
     const AllReduceSum* sync = batch_norm_sync();
@@ -275,6 +277,7 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
   }
 
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    RECORD_FUNCTION("liftkit::bn_relu_dropout_backward", std::vector<c10::IValue>());
     const auto saved = ctx->get_saved_variables();
     const torch::Tensor &x = saved[0], &y = saved[1], &weight = saved[2];
     const torch::Tensor &mean = saved[3], &invstd = saved[4];

@@ -107,6 +107,18 @@ torch::Tensor mix_nodes_scaled_affine_relu(const torch::Tensor& m, const torch::
 torch::Tensor strided_conv_rows(const torch::Tensor& x, const torch::Tensor& weight,
                                 const torch::Tensor& bias = {});
 
+// strided_conv_rows(x, weight) and the residual the strided stack adds after it, row `tap`
+// of every group of W rows of x ([N/W, C_in], a copy), in one autograd node: backward adds
+// the residual's gradient into the conv's input gradient in place, where separately
+// autograd would build a zero-filled [N, C_in] scatter for the residual and add it to the
+// conv's. The values and gradients equal the separate ops' bit for bit (the same GEMMs in
+// the same layouts, the same casts as autocast's; tests/models/layers_test.cpp). No bias.
+struct ConvAndResidual {
+  torch::Tensor conv;      // [N/W, C_out]
+  torch::Tensor residual;  // [N/W, C_in]
+};
+ConvAndResidual strided_conv_rows_with_residual(const torch::Tensor& x, const torch::Tensor& weight, int64_t tap);
+
 // A dilated conv over frames of rows grouped as [B, T, R, C_in] (R rows per frame, e.g.
 // joints), as W accumulated GEMMs on views of x instead of one GEMM on gathered taps:
 // out[b, t, r] = bias + sum_k weight[:, :, k] x[b, t + k * dilation, r]. x contiguous;

@@ -132,7 +132,7 @@ torch::Tensor TemporalModelImpl::forward_folded(const torch::Tensor& x) {
 // sequence b, and frames j*w .. j*w + w - 1 of the layer input are consecutive rows.
 torch::Tensor TemporalModelBaseImpl::forward_strided(const torch::Tensor& x, const WideLayerFn& wide_layer) {
   check_input(x);
-  const int64_t b = x.size(0), c = opts_.channels;
+  const int64_t b = x.size(0);
   TORCH_CHECK(x.size(1) == receptive_field_,
               "temporal model (training variant): input must "
               "have exactly R = ",
@@ -146,10 +146,11 @@ torch::Tensor TemporalModelBaseImpl::forward_strided(const torch::Tensor& x, con
     auto& blk = blocks_[i];
     const int64_t w = blk.width;
     frames /= w;
-    // The residual is the centre (causal: last) frame of each group of w input frames.
-    const torch::Tensor res = h.view({h.size(0) / w, w, c}).select(1, w / 2 + blk.strided_shift);
-    torch::Tensor y =
-        wide_layer(strided_conv_rows(h, blk.conv->weight), blk.bn, static_cast<int64_t>(i) + 1, frames);
+    // The residual is the centre (causal: last) frame of each group of w input frames; taken
+    // with the conv, so that its gradient joins the conv's in place.
+    const ConvAndResidual both = strided_conv_rows_with_residual(h, blk.conv->weight, w / 2 + blk.strided_shift);
+    const torch::Tensor& res = both.residual;
+    torch::Tensor y = wide_layer(both.conv, blk.bn, static_cast<int64_t>(i) + 1, frames);
     y = batch_norm_relu_dropout_rows(strided_conv_rows(y, blk.conv_1x1->weight), blk.bn_1x1, p,
                                      train);
     h = y + res;  // [rows / w, C]

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "models/precision.h"
 #include "tests/models/gradcheck.h"
 
 namespace liftkit::models {
@@ -124,6 +125,65 @@ TEST(ChannelsLastConv, GradientsMatchFiniteDifferences) {
   const torch::Tensor bias = torch::randn({5}, opts);
   EXPECT_TRUE(gradcheck([](const auto& in) { return strided_conv_rows(in[0], in[1], in[2]); },
                         {x, weight, bias}));
+}
+
+// The fused conv + residual node against the separate ops it replaces (issue 21): the same
+// values and gradients bit for bit, in fp32 and under bf16 autocast, at odd sizes, with a
+// gradient to both outputs or to one, and finite differences in double.
+TEST(ChannelsLastConv, ConvWithResidualEqualsTheSeparateOps) {
+  struct Case {
+    int64_t rows, c_in, c_out, w, tap;
+  };
+  for (const Case k : {Case{21, 5, 7, 3, 1}, Case{12, 9, 4, 3, 2}, Case{10, 6, 6, 1, 0}, Case{14, 3, 11, 7, 3}}) {
+    for (const bool bf16 : {false, true}) {
+      for (const int grads : {0, 1, 2}) {  // 0: both outputs, 1: conv only, 2: residual only
+        torch::manual_seed(7);
+        const torch::Tensor x0 = torch::randn({k.rows, k.c_in}), w0 = torch::randn({k.c_out, k.c_in, k.w});
+        const torch::Tensor v = torch::randn({k.rows / k.w, k.c_out}), u = torch::randn({k.rows / k.w, k.c_in});
+        auto run = [&](bool fused) {
+          // A bf16 activation as the models have it (h is bf16 under autocast), fp32 weights.
+          torch::Tensor x = (bf16 ? x0.to(torch::kBFloat16) : x0.clone()).requires_grad_();
+          torch::Tensor weight = w0.clone().requires_grad_();
+          torch::Tensor conv, res;
+          {
+            models::ScopedPrecision guard(bf16 ? models::Precision::kBf16 : models::Precision::kFp32, torch::kCPU);
+            if (fused) {
+              const auto both = strided_conv_rows_with_residual(x, weight, k.tap);
+              conv = both.conv;
+              res = both.residual;
+            } else {
+              conv = strided_conv_rows(x, weight);
+              res = x.view({k.rows / k.w, k.w, k.c_in}).select(1, k.tap);
+            }
+          }
+          torch::Tensor loss = torch::zeros({}, torch::kFloat);
+          if (grads != 2) loss = loss + (conv.to(torch::kFloat) * v).sum();
+          if (grads != 1) loss = loss + (res.to(torch::kFloat) * u).sum();
+          loss.backward();
+          return std::vector<torch::Tensor>{conv.detach(), res.detach(), x.grad(),
+                                            weight.grad().defined() ? weight.grad() : torch::zeros_like(weight)};
+        };
+        const auto want = run(false), got = run(true);
+        const char* names[] = {"conv", "residual", "dx", "dweight"};
+        for (size_t i = 0; i < want.size(); ++i) {
+          EXPECT_EQ(got[i].scalar_type(), want[i].scalar_type()) << names[i];
+          EXPECT_TRUE(torch::equal(got[i], want[i]))
+              << names[i] << " rows " << k.rows << " w " << k.w << " bf16 " << bf16 << " grads " << grads
+              << " max diff " << (got[i].to(torch::kFloat) - want[i].to(torch::kFloat)).abs().max().item<float>();
+        }
+        EXPECT_TRUE(got[1].is_contiguous());
+      }
+    }
+  }
+  const auto opts = torch::TensorOptions().dtype(torch::kDouble).requires_grad(true);
+  EXPECT_TRUE(gradcheck(
+      [](const auto& in) {
+        const auto both = strided_conv_rows_with_residual(in[0], in[1], 2);
+        return torch::cat({both.conv, both.residual}, 1);
+      },
+      {torch::randn({15, 4}, opts), torch::randn({5, 4, 3}, opts)}));
+  EXPECT_THROW(strided_conv_rows_with_residual(torch::randn({10, 4}), torch::randn({5, 4, 3}), 1), c10::Error);
+  EXPECT_THROW(strided_conv_rows_with_residual(torch::randn({9, 4}), torch::randn({5, 4, 3}), 3), c10::Error);
 }
 
 TEST(ChannelsLastConv, FoldedBatchNormEqualsEvalBatchNorm) {
