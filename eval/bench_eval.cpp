@@ -71,6 +71,7 @@ BenchEvalResult bench_eval(const models::ModelConfig& cfg, const BenchEvalOption
   if (const auto dir = core::missing_parent_directory(options.profile))  // refused before the runs
     throw UsageError("bench eval: --profile " + options.profile + ": the directory " + *dir + " does not exist");
 
+  if (const std::string w = models::bf16_warning(options.precision, options.device); !w.empty()) out << w << "\n";
   torch::manual_seed(options.seed);
   auto model = models::make_model(cfg, models::Variant::Dense);
   model->to(options.device);

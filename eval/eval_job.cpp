@@ -12,12 +12,16 @@
 #include "data/dataset.h"
 #include "data/predictions.h"
 #include "eval/report.h"
+#include "models/model.h"
+#include "models/precision.h"
 
 namespace liftkit::eval {
 
 void run_eval_job(const EvalJob& job, std::ostream& out, std::ostream& err) {
   const auto dataset = data::read_dataset(job.data);
   const EvalOptions& options = job.options;
+  if (const std::string w = models::bf16_warning(options.precision, models::parse_device(options.device)); !w.empty())
+    err << w << "\n";
   const bool save = !options.save_predictions.empty();
   std::vector<data::PredictionRecord> records;
   const auto report = evaluate_checkpoint(job.checkpoint, dataset, options, job.data, save ? &records : nullptr);

@@ -15,6 +15,22 @@ Precision parse_precision(const std::string& name) {
 
 const char* precision_name(Precision precision) { return precision == Precision::kBf16 ? "bf16" : "fp32"; }
 
+bool cpu_has_fast_bf16() {
+#if defined(__x86_64__) && defined(__GNUC__)
+  return __builtin_cpu_supports("avx512bf16") ||
+         (__builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
+          __builtin_cpu_supports("avx512dq"));
+#else
+  return true;  // other architectures: nothing known to warn about
+#endif
+}
+
+std::string bf16_warning(Precision precision, torch::Device device) {
+  if (precision != Precision::kBf16 || !device.is_cpu() || cpu_has_fast_bf16()) return "";
+  return "warning: bf16 on this CPU runs oneDNN's reference kernels (no AVX-512 BF16 or AVX-512 BW/VL/DQ): "
+         "tens of times slower than fp32 (use train.precision = fp32 / --precision fp32 here)";
+}
+
 ScopedPrecision::ScopedPrecision(Precision precision, torch::Device device)
     : active_(precision == Precision::kBf16), cuda_(!device.is_cpu()) {
   if (!active_) return;

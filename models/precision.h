@@ -14,6 +14,16 @@ enum class Precision { kFp32, kBf16 };
 Precision parse_precision(const std::string& name);
 const char* precision_name(Precision precision);
 
+// Whether oneDNN has fast bf16 matmul kernels on this CPU: AVX-512 BF16, or at least
+// AVX-512 BW + VL + DQ (where it emulates bf16 with a small cost). Without them (AVX2-only
+// CPUs) it falls back to reference loops: measured on a Zen 3 (AVX2) machine,
+// videopose3d_27f trained at 26 samples/s in bf16 against 1,034 in fp32.
+bool cpu_has_fast_bf16();
+
+// A one-line warning when `precision` is bf16 on a CPU `device` without fast bf16 kernels
+// (say what to use instead), else "".
+std::string bf16_warning(Precision precision, torch::Device device);
+
 // For its lifetime on this thread, with kBf16: LibTorch's autocast for `device`'s type (CPU
 // or CUDA) in bfloat16, so mm / addmm / matmul / linear / conv1d cast their inputs to bf16
 // and return bf16; the models' hand-written kernels (fused BN + ReLU + dropout, hash

@@ -98,6 +98,7 @@ InferReport infer(const InferOptions& o, std::ostream& log) {
   // The model first: a bad checkpoint fails before anything is written.
   const models::Precision precision = models::parse_precision(o.precision);
   const torch::Device device = models::parse_device(o.device);
+  if (const std::string w = models::bf16_warning(precision, device); !w.empty()) log << w << "\n";
   eval::DenseModels models = eval::load_dense_models(o.checkpoint, device);
   auto& model = models.pose;
   if (model->config().joints.num_joints_in != 17 || model->config().joints.num_joints_out != 17)

@@ -67,6 +67,7 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
   const torch::Device device = options.device;
   const data::SequenceSet set = data::prepare_sequences(dataset, split_options(config, false), source);
   const models::Precision precision = models::parse_precision(config.train.precision);
+  if (const std::string w = models::bf16_warning(precision, device); !w.empty()) out << w << "\n";
 
   const models::ModelConfig model_cfg = model_config_for(config, dataset);
   // bf16 runs an fp32 lane beside it: the same initial weights, the same batches.

@@ -600,6 +600,8 @@ TrainResult train_locked(const RunConfig& config, const data::Dataset& dataset, 
                                                   tc.warmup + 1, tc.projection_loss ? (tc.linear_projection ? ", linear projection" : ", projection") : "",
                                                   tc.bone_length_loss ? ", bone lengths" : "")
                                     : std::string());
+  if (const std::string w = models::bf16_warning(models::parse_precision(tc.precision), device); !w.empty())
+    out << w << "\n";
   out << fmt::format("run: {} | device {}{} | {} steps of {} per epoch | {}\n", dir, device.str(),
                      group == nullptr ? std::string()
                                       : fmt::format(" | {} processes ({}, {} threads each, {:.2f} MiB of gradients "

@@ -68,6 +68,19 @@ class PrecisionTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         with open(self.path(name + ".json")) as f:
             return json.load(f)
 
+    def test_bf16_on_a_cpu_without_fast_bf16_warns(self):
+        # Read from /proc/cpuinfo here, independently of liftkit's __builtin_cpu_supports.
+        with open("/proc/cpuinfo") as f:
+            flags = set(next(line for line in f if line.startswith("flags")).split(":")[1].split())
+        fast = "avx512_bf16" in flags or {"avx512bw", "avx512vl", "avx512dq"} <= flags
+        warning = "warning: bf16 on this CPU runs oneDNN's reference kernels"
+        for name in ("eval_bf16", "bench_train", "bench_eval"):
+            self.assert_exit(self.r[name], 0)
+            output = self.r[name].stdout + self.r[name].stderr
+            self.assertEqual(warning in output, not fast, (name, sorted(f for f in flags if f.startswith("avx"))))
+        for name in ("eval_fp32", "train"):
+            self.assertNotIn(warning, self.r[name].stdout + self.r[name].stderr, name)
+
     def test_bf16_eval_within_half_a_millimetre_of_fp32(self):
         self.assert_exit(self.r["synth"], 0)
         self.assert_exit(self.r["train"], 0)
