@@ -22,7 +22,8 @@ for config in "${configs[@]}"; do
     gf+=("$(sed -n 's/^achieved: \([0-9.]*\) GFLOP.*/\1/p' "$log")")
     echo "$config train run $i: ${sps[-1]} samples/s, ${gf[-1]} GFLOP/s" >&2
     "$liftkit" bench eval --config "$config" --frames 10000 --repeats 1 --long-frames 0 > "$log"
-    read -r f g < <(sed -n 's/^ *evaluate (+metrics) *\([0-9.]*\) frames\/s *\([0-9.]*\) GFLOP.*/\1 \2/p' "$log")
+    # "evaluate (+metrics)  fp32   8224 frames/s   140.6 GFLOP/s" (the precision column since bf16)
+    read -r f g < <(sed -n 's/^ *evaluate (+metrics) *\(fp32\|bf16\)\? *\([0-9.]*\) frames\/s *\([0-9.]*\) GFLOP.*/\2 \3/p' "$log")
     fps+=("$f") egf+=("$g")
     echo "$config eval run $i: $f frames/s, $g GFLOP/s" >&2
   done
