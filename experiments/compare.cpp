@@ -44,7 +44,8 @@ std::string share_cell(double share) {
 const char* kBootstrapText =
     "Bootstrap: the 95% interval of a paired bootstrap over the test sequences (every sequence through both "
     "models, its differences averaged over the paired seeds; 10,000 resamples, stratified by action group, "
-    "fixed seed). Better on: the share of sequences where the error is lower.";
+    "fixed seed): how much the difference depends on which sequences were tested, for the models as trained, "
+    "not on training randomness (that is t's). Better on: the share of sequences where the error is lower.";
 
 }  // namespace
 
