@@ -19,20 +19,6 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-Errors means(const GroupSums& g, bool full_metrics) {
-  Errors e;
-  const double frames = static_cast<double>(g.frames);
-  e.mpjpe_mm = g.frames > 0 ? g.mpjpe_mm / frames : kNaN;
-  e.p_mpjpe_mm = full_metrics && g.frames > 0 ? g.p_mpjpe_mm / frames : kNaN;
-  e.n_mpjpe_mm = full_metrics && g.frames > 0 ? g.n_mpjpe_mm / frames : kNaN;
-  e.mpjve_mm = full_metrics && g.velocity_frames > 0
-                   ? g.mpjve_mm / static_cast<double>(g.velocity_frames)
-                   : kNaN;
-  const double roots = static_cast<double>(g.root_frames);
-  e.root_mm = g.root_frames > 0 ? g.root_mm / roots : kNaN;
-  e.absolute_mm = g.root_frames > 0 ? g.absolute_mm / roots : kNaN;
-  return e;
-}
 
 // Whether `field` of a group's means is a computed value (not "not computed" NaN), by
 // the same rules as means(): frames, full_metrics, velocity frames.
@@ -123,6 +109,21 @@ std::string dump(const Json& j, int indent) {
 }
 
 }  // namespace
+
+Errors means(const GroupSums& g, bool full_metrics) {
+  Errors e;
+  const double frames = static_cast<double>(g.frames);
+  e.mpjpe_mm = g.frames > 0 ? g.mpjpe_mm / frames : kNaN;
+  e.p_mpjpe_mm = full_metrics && g.frames > 0 ? g.p_mpjpe_mm / frames : kNaN;
+  e.n_mpjpe_mm = full_metrics && g.frames > 0 ? g.n_mpjpe_mm / frames : kNaN;
+  e.mpjve_mm = full_metrics && g.velocity_frames > 0
+                   ? g.mpjve_mm / static_cast<double>(g.velocity_frames)
+                   : kNaN;
+  const double roots = static_cast<double>(g.root_frames);
+  e.root_mm = g.root_frames > 0 ? g.root_mm / roots : kNaN;
+  e.absolute_mm = g.root_frames > 0 ? g.absolute_mm / roots : kNaN;
+  return e;
+}
 
 std::vector<std::string> EvalReport::group_order() const {
   std::vector<std::string> order;

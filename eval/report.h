@@ -55,6 +55,10 @@ struct SequenceSums {
   GroupSums sums;
 };
 
+// The frame-weighted means of `sums` by the report's rules: NaN where not computed
+// (full_metrics off, no frames, no velocities, no trajectory).
+Errors means(const GroupSums& sums, bool full_metrics);
+
 struct EvalReport {
   std::string model_name;        // family and receptive field, e.g. "videopose3d-27f"
   int64_t parameters = 0;

@@ -11,7 +11,7 @@
 
 namespace liftkit::experiments {
 
-std::string report_html(const ExperimentResults& results) {
+std::string report_html(const ExperimentResults& results, const std::string& results_json_text) {
   using Json = nlohmann::ordered_json;
   // The groups any run has: Human3.6M's 15 in the published order, then any others by name.
   const auto types = data::h36m_action_types();
@@ -28,7 +28,7 @@ std::string report_html(const ExperimentResults& results) {
   std::sort(others.begin(), others.end());
   for (const auto& g : others) groups.push_back(Json::array({g, g}));
 
-  const Json page{{"results", Json::parse(results_json(results))}, {"groups", std::move(groups)}};
+  const Json page{{"results", Json::parse(results_json_text)}, {"groups", std::move(groups)}};
   const std::string text = page.dump(-1, ' ', /*ensure_ascii=*/false, Json::error_handler_t::replace);
   std::string escaped;  // '<' only ever occurs inside JSON strings, where \u003c means the same
   escaped.reserve(text.size());

@@ -10,9 +10,10 @@
 
 namespace liftkit::experiments {
 
-// The page: the template with its data block holding {"results": results_json(results),
+// The page: the template with its data block holding {"results": `results_json_text` (what
+// results_json(results) returned: not computed twice, its comparison is a bootstrap),
 // "groups": [[group, short name], ...]} (the groups any run has, in the tables' order), every
 // "<" written as \u003c so that nothing in a label can end the block.
-std::string report_html(const ExperimentResults& results);
+std::string report_html(const ExperimentResults& results, const std::string& results_json_text);
 
 }  // namespace liftkit::experiments

@@ -158,13 +158,9 @@ void fill_from_report(const eval::EvalReport& report, RunResult& run) {
     run.groups.push_back(GroupResult{group, report.groups.at(group).frames, report.group_errors(group)});
   run.average = report.average();
   run.sequences.clear();
-  for (const auto& q : report.sequences) {
-    eval::EvalReport one;  // the sequence's means by the report's rules
-    one.full_metrics = report.full_metrics;
-    one.groups["s"] = q.sums;
+  for (const auto& q : report.sequences)
     run.sequences.push_back(SequenceResult{q.subject, q.action, q.camera, data::action_group(q.action),
-                                           q.sums.frames, one.group_errors("s")});
-  }
+                                           q.sums.frames, eval::means(q.sums, report.full_metrics)});
 }
 
 double median(std::vector<double> values) {
@@ -329,7 +325,8 @@ void write_results(const ExperimentResults& results, const std::string& dir) {
   core::write_text_atomically(dir + "/p_mpjpe.md", markdown_table(results, &eval::Errors::p_mpjpe_mm,
                                                                   "P-MPJPE (Protocol #2)"));
   core::write_text_atomically(dir + "/results.csv", results_csv(results));
-  core::write_text_atomically(dir + "/results.json", results_json(results));
+  const std::string json = results_json(results);
+  core::write_text_atomically(dir + "/results.json", json);
   const bool seeded = !results.seeds.empty();
   std::vector<train::LossCurve> curves;
   for (const RowRuns& r : rows_of(results)) {
@@ -358,7 +355,7 @@ void write_results(const ExperimentResults& results, const std::string& dir) {
                               train::loss_curves_svg(curves, seeded ? "Loss curves: mean over seeds, band min to max"
                                                                     : "Loss curves"));
   if (!results.baseline.empty()) core::write_text_atomically(dir + "/compare.md", compare_table(results));
-  core::write_text_atomically(dir + "/report.html", report_html(results));
+  core::write_text_atomically(dir + "/report.html", report_html(results, json));
 }
 
 }  // namespace liftkit::experiments
