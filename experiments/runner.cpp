@@ -216,11 +216,10 @@ ExperimentResults run_plan(const Plan& plan, const RunnerOptions& options, std::
                              : evaluate ? "trained; evaluating" : "up to date");
     out << repaired.str();
     out.flush();
+    if (train) fs::remove(eval_json, ec);  // stale once the weights change; rewritten below
     if (train && options.nproc > 1) {
-      fs::remove(eval_json, ec);
       train_data_parallel(job, dir, done, options, out);
     } else if (train) {
-      fs::remove(eval_json, ec);  // stale once the weights change; rewritten below
       train::TrainOptions train_options;
       train_options.run_dir = dir;
       train_options.resume = done > 0;
