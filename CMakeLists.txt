@@ -85,6 +85,20 @@ function(liftkit_use_torch target)
   endif()
 endfunction()
 
+# A page that travels inside the binary: `source` (a file of the calling directory) as
+# `inline constexpr const char* name` in namespace `ns` of the generated header `header`
+# (under build/generated, on target's include path); CMake reconfigures when it changes.
+function(liftkit_embed_text target source header ns name)
+  set(generated ${CMAKE_BINARY_DIR}/generated)
+  target_include_directories(${target} PRIVATE ${generated})
+  file(RELATIVE_PATH shown ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/${source})
+  file(READ ${CMAKE_CURRENT_SOURCE_DIR}/${source} LIFTKIT_EMBEDDED_TEXT)
+  file(CONFIGURE OUTPUT ${generated}/${header}
+       CONTENT "// Generated from ${shown} by liftkit_embed_text (CMakeLists.txt).\n#pragma once\nnamespace ${ns} {\ninline constexpr const char* ${name} = R\"LIFTKITHTML(@LIFTKIT_EMBEDDED_TEXT@)LIFTKITHTML\";\n}\n"
+       @ONLY)
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${source})
+endfunction()
+
 add_subdirectory(core)
 add_subdirectory(data)
 add_subdirectory(models)

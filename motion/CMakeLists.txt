@@ -19,12 +19,5 @@ target_link_libraries(liftkit_infer
   PRIVATE liftkit_warnings fmt::fmt)
 liftkit_use_torch(liftkit_infer)
 
-set(generated ${CMAKE_BINARY_DIR}/generated)
-target_include_directories(liftkit_motion PRIVATE ${generated})
-
-# The viewer page (motion/viewer/viewer.html) travels inside the binary.
-file(READ ${CMAKE_CURRENT_SOURCE_DIR}/viewer/viewer.html LIFTKIT_VIEWER_TEMPLATE)
-file(CONFIGURE OUTPUT ${generated}/motion/viewer_template.h
-     CONTENT "// Generated from motion/viewer/viewer.html by motion/CMakeLists.txt.\n#pragma once\nnamespace liftkit::motion {\ninline constexpr const char* kViewerTemplate = R\"LIFTKITHTML(@LIFTKIT_VIEWER_TEMPLATE@)LIFTKITHTML\";\n}\n"
-     @ONLY)
-set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/viewer/viewer.html)
+# The viewer page travels inside the binary.
+liftkit_embed_text(liftkit_motion viewer/viewer.html motion/viewer_template.h liftkit::motion kViewerTemplate)
