@@ -29,16 +29,19 @@ from suite_runner import ClassTempDir, ExitCodeAssertions, main_with_paths  # no
 LIFTKIT = None
 SEEDS = [1, 2]
 SHORT = {"Walking": "Walk", "WalkDog": "WalkD.", "WalkTogether": "WalkT."}
+# Both plans' [shared]: one epoch of tiny models on S1, tested on S9's walks.
+SHARED = """\
+[shared]
+set = ['data.subjects_train=["S1"]', 'data.subjects_test=["S9"]', 'data.actions=["Walk"]',
+       "train.batch_size=256", "train.epochs=1"]
+"""
 PLAN = """\
 description = "Seeded"
 runs = ["base", "wide"]
 seeds = [1, 2]
 baseline = "base"
 
-[shared]
-set = ['data.subjects_train=["S1"]', 'data.subjects_test=["S9"]', 'data.actions=["Walk"]',
-       "train.batch_size=256", "train.epochs=1"]
-
+""" + SHARED + """
 [base]
 config = "smoke"
 label = "Base"
@@ -55,10 +58,7 @@ SWEEP_PLAN = """\
 runs = ["vp"]
 baseline = "vp@model.channels=8,train.lr=0.001"
 
-[shared]
-set = ['data.subjects_train=["S1"]', 'data.subjects_test=["S9"]', 'data.actions=["Walk"]',
-       "train.batch_size=256", "train.epochs=1"]
-
+""" + SHARED + """
 [vp]
 config = "smoke"
 label = "VP </script><!-- &"
