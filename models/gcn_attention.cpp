@@ -105,6 +105,12 @@ torch::Tensor graph_conv(const torch::Tensor& x, const torch::Tensor& weight, co
                          const torch::Tensor& self_weight, const torch::Tensor& modulation,
                          bool attention_softmax) {
   const torch::Tensor z = torch::matmul(x, weight.t());  // [F, J, C_out]
+  // CPU: logits, softmax and mixing per graph in one node (bf16 z is mixed in float32, as
+  // graph_conv_mixing computes the logits); other devices: the same arithmetic in ATen ops.
+  if (torch::Tensor out = graph_conv_fused(z, intrinsic, a, adjacency, negative_slope, attention_softmax, modulation,
+                                           self_weight);
+      out.defined())
+    return out;
   return mix_nodes_scaled(graph_conv_mixing(z, intrinsic, a, adjacency, negative_slope, attention_softmax), z,
                           modulation, self_weight);
 }

@@ -89,6 +89,22 @@ torch::Tensor mix_nodes(const torch::Tensor& m, const torch::Tensor& x);
 torch::Tensor mix_nodes_scaled(const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
                                const torch::Tensor& self_weight);
 
+// GCNAttention's whole graph conv after the projection z = x W, as one node with its own
+// backward: M = softmax_j(Atten + IntrinA + A) (each term undefined = off; Atten from
+// e_ij = LeakyReLU(a_l . z_i + a_r . z_j), a = [a_l, a_r] [2C], or its row softmax with
+// attention_softmax), then mix_nodes_scaled(M, z, node_scale, self_weight). Equal to
+// graph_conv_mixing followed by mix_nodes_scaled (tests/models), but per graph, in one
+// pass over z and the output: the backward carries the gradient of M through both
+// softmaxes and the LeakyReLU to the scores and adds their share of grad z in the same
+// pass, where autograd writes an [N, V, C] outer product and adds it to the mixing's. It
+// saves M [N, V, V] and z only. The parameter gradients are summed per chunk of graphs in
+// chunk order (independent of the thread count). z: [N, V, C]; IntrinA, A: [V, V].
+// Returns an undefined tensor where the kernel does not apply (not on the CPU, or a type
+// other than float / bf16 / double): callers compose the ATen ops then.
+torch::Tensor graph_conv_fused(const torch::Tensor& z, const torch::Tensor& intrinsic, const torch::Tensor& a,
+                               const torch::Tensor& adjacency, double negative_slope, bool attention_softmax,
+                               const torch::Tensor& node_scale, const torch::Tensor& self_weight);
+
 // Inference only (no autograd; refused when an operand requires grad): the graph conv
 // and the inference-mode BatchNorm and ReLU that follow it, in one pass over the output:
 // relu(mix_nodes_scaled(m, x, node_scale, self_weight) * scale + shift), with scale and

@@ -5,6 +5,8 @@
 #include <ATen/Parallel.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstring>
 #include <optional>
 #include <vector>
 
@@ -37,89 +39,94 @@ __attribute__((always_inline)) inline T dot(const T* a, const T* b, int64_t c) {
 // With bn_a (inference only): then out_i = relu(out_i * bn_a_i + bn_b_i), bn_a/bn_b [V, C]
 // (bn_stride = C) or [C] (bn_stride = 0).
 template <typename T>
+__attribute__((always_inline)) inline void scaled_forward_graph(const T* mn, const T* xn, const T* s, const T* g,
+                                                                const T* bn_a, const T* bn_b, int64_t bn_stride,
+                                                                T* on, T* y, int64_t v, int64_t c) {
+  const T* yn = xn;
+  if (s) {
+    for (int64_t k = 0; k < v * c; ++k) y[k] = s[k] * xn[k];
+    yn = y;
+  }
+  for (int64_t i = 0; i < v; ++i) {
+    T* o = on + i * c;
+    const T* xi = xn + i * c;
+    if (g) {
+      for (int64_t k = 0; k < c; ++k) o[k] = g[k] * xi[k];
+    } else {
+      for (int64_t k = 0; k < c; ++k) o[k] = T(0);
+    }
+    for (int64_t j = 0; j < v; ++j) {
+      const T w = mn[i * v + j];
+      const T* yj = yn + j * c;
+      for (int64_t k = 0; k < c; ++k) o[k] += w * yj[k];
+    }
+    if (bn_a) {
+      const T* ai = bn_a + i * bn_stride;
+      const T* bi = bn_b + i * bn_stride;
+      for (int64_t k = 0; k < c; ++k) o[k] = std::max(o[k] * ai[k] + bi[k], T(0));
+    }
+  }
+}
+
+template <typename T>
 __attribute__((always_inline)) inline void scaled_forward(const T* m, int64_t m_stride, const T* x, const T* s,
                                                           const T* g, const T* bn_a, const T* bn_b,
                                                           int64_t bn_stride, T* out, T* y, int64_t n0, int64_t n1,
                                                           int64_t v, int64_t c) {
-  for (int64_t n = n0; n < n1; ++n) {
-    const T* mn = m + n * m_stride;
-    const T* xn = x + n * v * c;
-    T* on = out + n * v * c;
-    const T* yn = xn;
-    if (s) {
-      for (int64_t k = 0; k < v * c; ++k) y[k] = s[k] * xn[k];
-      yn = y;
-    }
-    for (int64_t i = 0; i < v; ++i) {
-      T* o = on + i * c;
-      const T* xi = xn + i * c;
-      if (g) {
-        for (int64_t k = 0; k < c; ++k) o[k] = g[k] * xi[k];
-      } else {
-        for (int64_t k = 0; k < c; ++k) o[k] = T(0);
-      }
-      for (int64_t j = 0; j < v; ++j) {
-        const T w = mn[i * v + j];
-        const T* yj = yn + j * c;
-        for (int64_t k = 0; k < c; ++k) o[k] += w * yj[k];
-      }
-      if (bn_a) {
-        const T* ai = bn_a + i * bn_stride;
-        const T* bi = bn_b + i * bn_stride;
-        for (int64_t k = 0; k < c; ++k) o[k] = std::max(o[k] * ai[k] + bi[k], T(0));
-      }
-    }
-  }
+  for (int64_t n = n0; n < n1; ++n)
+    scaled_forward_graph(m + n * m_stride, x + n * v * c, s, g, bn_a, bn_b, bn_stride, out + n * v * c, y, v, c);
 }
 
 // Its backward for graphs n0..n1, with h = M^T grad (scratch [V, C]):
 // grad_x_j = s_j * h_j + g * grad_j; grad_M_ij = grad_i . y_j; and, summed into this chunk's
 // accumulators, grad_s_j += h_j * x_j ([V, C]) and grad_g += sum_i grad_i * x_i ([C]).
 template <typename T>
+__attribute__((always_inline)) inline void scaled_backward_graph(const T* mn, const T* xn, const T* s, const T* g,
+                                                                 const T* gn, T* gxn, T* gmn, T* gs_acc, T* gg_acc,
+                                                                 T* y, T* h, int64_t v, int64_t c) {
+  const T* yn = xn;
+  if (s) {
+    for (int64_t k = 0; k < v * c; ++k) y[k] = s[k] * xn[k];
+    yn = y;
+  }
+  T* hn = s ? h : gxn;  // without a scale, grad_x is h itself
+  for (int64_t k = 0; k < v * c; ++k) hn[k] = T(0);
+  for (int64_t i = 0; i < v; ++i) {
+    const T* gi = gn + i * c;
+    for (int64_t j = 0; j < v; ++j) {
+      const T w = mn[i * v + j];
+      T* hj = hn + j * c;
+      for (int64_t k = 0; k < c; ++k) hj[k] += w * gi[k];
+      gmn[i * v + j] = dot(gi, yn + j * c, c);
+    }
+  }
+  if (s) {
+    for (int64_t k = 0; k < v * c; ++k) {
+      gxn[k] = s[k] * h[k];
+      gs_acc[k] += h[k] * xn[k];
+    }
+  }
+  if (g) {
+    for (int64_t i = 0; i < v; ++i) {
+      const T* gi = gn + i * c;
+      const T* xi = xn + i * c;
+      T* gxi = gxn + i * c;
+      for (int64_t k = 0; k < c; ++k) {
+        gxi[k] += g[k] * gi[k];
+        gg_acc[k] += gi[k] * xi[k];
+      }
+    }
+  }
+}
+
+template <typename T>
 __attribute__((always_inline)) inline void scaled_backward(const T* m, int64_t m_stride, const T* x, const T* s,
                                                            const T* g, const T* grad, T* gx, T* gm, T* gs_acc,
                                                            T* gg_acc, T* y, T* h, int64_t n0, int64_t n1,
                                                            int64_t v, int64_t c) {
-  for (int64_t n = n0; n < n1; ++n) {
-    const T* mn = m + n * m_stride;
-    const T* xn = x + n * v * c;
-    const T* gn = grad + n * v * c;
-    T* gxn = gx + n * v * c;
-    T* gmn = gm + n * v * v;
-    const T* yn = xn;
-    if (s) {
-      for (int64_t k = 0; k < v * c; ++k) y[k] = s[k] * xn[k];
-      yn = y;
-    }
-    T* hn = s ? h : gxn;  // without a scale, grad_x is h itself
-    for (int64_t k = 0; k < v * c; ++k) hn[k] = T(0);
-    for (int64_t i = 0; i < v; ++i) {
-      const T* gi = gn + i * c;
-      for (int64_t j = 0; j < v; ++j) {
-        const T w = mn[i * v + j];
-        T* hj = hn + j * c;
-        for (int64_t k = 0; k < c; ++k) hj[k] += w * gi[k];
-        gmn[i * v + j] = dot(gi, yn + j * c, c);
-      }
-    }
-    if (s) {
-      for (int64_t k = 0; k < v * c; ++k) {
-        gxn[k] = s[k] * h[k];
-        gs_acc[k] += h[k] * xn[k];
-      }
-    }
-    if (g) {
-      for (int64_t i = 0; i < v; ++i) {
-        const T* gi = gn + i * c;
-        const T* xi = xn + i * c;
-        T* gxi = gxn + i * c;
-        for (int64_t k = 0; k < c; ++k) {
-          gxi[k] += g[k] * gi[k];
-          gg_acc[k] += gi[k] * xi[k];
-        }
-      }
-    }
-  }
+  for (int64_t n = n0; n < n1; ++n)
+    scaled_backward_graph(m + n * m_stride, x + n * v * c, s, g, grad + n * v * c, gx + n * v * c, gm + n * v * v,
+                          gs_acc, gg_acc, y, h, v, c);
 }
 
 LIFTKIT_SIMD_CLONES void scaled_forward_f(const float* m, int64_t ms, const float* x, const float* s, const float* g,
@@ -229,6 +236,274 @@ struct MixNodesScaledFn : public torch::autograd::Function<MixNodesScaledFn> {
   }
 };
 
+// ---- The whole graph conv after z = x W (graph_conv_fused) ----------------------------
+// Per graph: the logits Atten + IntrinA + A and their softmax M, then the mixing above; the
+// backward goes from the mixing's gradient of M through both softmaxes and the LeakyReLU
+// to the scores, whose gradient joins grad_z in the same pass (autograd would write it as
+// an [N, V, C] outer product and add it to the mixing's).
+
+// Graph conv terms; null pointers are terms that are off.
+template <typename T>
+struct GraphTerms {
+  const T* al = nullptr;    // a[0:C]: the receiving joint's half of the attention vector
+  const T* ar = nullptr;    // a[C:2C]: the sending joint's
+  const T* intr = nullptr;  // IntrinA [V, V]
+  const T* adj = nullptr;   // A [V, V]
+  T slope = T(0.2);         // LeakyReLU's negative slope
+  bool att_softmax = true;  // Atten = softmax_j(e), else the raw scores e
+};
+
+// exp(x) for x <= 0 (a softmax's x - max) to ~2 ulp, in arithmetic that GCC vectorises, where
+// a call to std::exp per element would not be (the forward's three softmaxes took longer
+// than the mixing): Cody-Waite reduction to r in [-ln2/2, ln2/2] and Cephes' expf
+// polynomial, 2^n from the exponent bits. Below -87 (exp < 1.7e-38) it returns exp(-87).
+__attribute__((always_inline)) inline float exp_nonpositive(float x) {
+  x = std::max(x, -87.0f);
+  constexpr float kRound = 12582912.0f;  // 1.5 * 2^23: adding it rounds to an integer
+  const float n = (x * 1.44269504088896341f + kRound) - kRound;
+  const float r = (x - n * 0.693359375f) - n * -2.12194440e-4f;
+  float p = 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  p = p * (r * r) + r + 1.0f;
+  const int32_t bits = (static_cast<int32_t>(n) + 127) * (1 << 23);
+  float scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return p * scale;
+}
+__attribute__((always_inline)) inline double exp_nonpositive(double x) { return std::exp(x); }  // tests
+
+template <typename T>
+__attribute__((always_inline)) inline void softmax_row(T* r, int64_t v) {
+  T mx = r[0];
+  for (int64_t j = 1; j < v; ++j) mx = std::max(mx, r[j]);
+  for (int64_t j = 0; j < v; ++j) r[j] = exp_nonpositive(r[j] - mx);
+  T sum = T(0);
+  for (int64_t j = 0; j < v; ++j) sum += r[j];
+  const T inv = T(1) / sum;
+  for (int64_t j = 0; j < v; ++j) r[j] *= inv;
+}
+
+// The attention term of one graph: sl/sr [V] the scores' halves, att [V, V] = LeakyReLU(e)
+// or its row softmax.
+template <typename T>
+__attribute__((always_inline)) inline void attention_term(const GraphTerms<T>& t, const T* zn, T* sl, T* sr, T* att,
+                                                          int64_t v, int64_t c) {
+  for (int64_t i = 0; i < v; ++i) {
+    sl[i] = dot(t.al, zn + i * c, c);
+    sr[i] = dot(t.ar, zn + i * c, c);
+  }
+  for (int64_t i = 0; i < v; ++i) {
+    T* ai = att + i * v;
+    for (int64_t j = 0; j < v; ++j) {
+      const T e = sl[i] + sr[j];
+      ai[j] = e > T(0) ? e : t.slope * e;
+    }
+    if (t.att_softmax) softmax_row(ai, v);
+  }
+}
+
+// M [V, V] of one graph (sl, sr, att: scratch).
+template <typename T>
+__attribute__((always_inline)) inline void graph_mixing_matrix(const GraphTerms<T>& t, const T* zn, T* mn, T* sl,
+                                                               T* sr, T* att, int64_t v, int64_t c) {
+  if (t.al) attention_term(t, zn, sl, sr, att, v, c);
+  for (int64_t k = 0; k < v * v; ++k) {
+    T l = t.al ? att[k] : T(0);  // the order of graph_conv_mixing's additions
+    if (t.intr) l += t.intr[k];
+    if (t.adj) l += t.adj[k];
+    mn[k] = l;
+  }
+  for (int64_t i = 0; i < v; ++i) softmax_row(mn + i * v, v);
+}
+
+template <typename T>
+__attribute__((always_inline)) inline void graph_conv_forward(const GraphTerms<T>& t, const T* z, const T* s,
+                                                              const T* g, T* m, T* out, T* scratch, int64_t n0,
+                                                              int64_t n1, int64_t v, int64_t c) {
+  T *sl = scratch, *sr = sl + v, *att = sr + v, *y = att + v * v;
+  for (int64_t n = n0; n < n1; ++n) {
+    const T* zn = z + n * v * c;
+    T* mn = m + n * v * v;
+    graph_mixing_matrix(t, zn, mn, sl, sr, att, v, c);
+    scaled_forward_graph<T>(mn, zn, s, g, nullptr, nullptr, 0, out + n * v * c, y, v, c);
+  }
+}
+
+// Backward for graphs n0..n1; the parameter gradients are summed into this chunk's
+// accumulators: gs [V, C], gg [C], gi [V, V] (IntrinA), ga [2C].
+template <typename T>
+__attribute__((always_inline)) inline void graph_conv_backward(const GraphTerms<T>& t, const T* z, const T* s,
+                                                               const T* g, const T* m, const T* grad, T* gz,
+                                                               T* gs, T* gg, T* gi, T* ga, T* scratch, int64_t n0,
+                                                               int64_t n1, int64_t v, int64_t c) {
+  T *sl = scratch, *sr = sl + v, *att = sr + v, *gm = att + v * v, *gsr = gm + v * v, *y = gsr + v, *h = y + v * c;
+  for (int64_t n = n0; n < n1; ++n) {
+    const T* zn = z + n * v * c;
+    const T* mn = m + n * v * v;
+    T* gzn = gz + n * v * c;
+    scaled_backward_graph<T>(mn, zn, s, g, grad + n * v * c, gzn, gm, gs, gg, y, h, v, c);
+    // Through M = softmax(logits): dlogits = M * (dM - rowsum(M * dM)), in place in gm.
+    for (int64_t i = 0; i < v; ++i) {
+      const T* mi = mn + i * v;
+      T* gi_row = gm + i * v;
+      T dotp = T(0);
+      for (int64_t j = 0; j < v; ++j) dotp += mi[j] * gi_row[j];
+      for (int64_t j = 0; j < v; ++j) gi_row[j] = mi[j] * (gi_row[j] - dotp);
+    }
+    if (t.intr)
+      for (int64_t k = 0; k < v * v; ++k) gi[k] += gm[k];
+    if (!t.al) continue;
+    attention_term(t, zn, sl, sr, att, v, c);
+    for (int64_t j = 0; j < v; ++j) gsr[j] = T(0);
+    for (int64_t i = 0; i < v; ++i) {
+      T* gr = gm + i * v;  // d logits = d Atten; then d e
+      if (t.att_softmax) {
+        const T* ai = att + i * v;
+        T dotp = T(0);
+        for (int64_t j = 0; j < v; ++j) dotp += ai[j] * gr[j];
+        for (int64_t j = 0; j < v; ++j) gr[j] = ai[j] * (gr[j] - dotp);
+      }
+      T gsl = T(0);
+      for (int64_t j = 0; j < v; ++j) {
+        const T e = sl[i] + sr[j];
+        const T ge = e > T(0) ? gr[j] : gr[j] * t.slope;  // LeakyReLU
+        gsl += ge;
+        gsr[j] += ge;
+      }
+      sl[i] = gsl;  // the score's value is not needed again: its gradient in its place
+    }
+    // grad z_i += gsl_i a_l + gsr_i a_r; grad a_l += gsl_i z_i, grad a_r += gsr_i z_i.
+    for (int64_t i = 0; i < v; ++i) {
+      const T* zi = zn + i * c;
+      T* gzi = gzn + i * c;
+      const T gl = sl[i], gr = gsr[i];
+      for (int64_t k = 0; k < c; ++k) {
+        gzi[k] += gl * t.al[k] + gr * t.ar[k];
+        ga[k] += gl * zi[k];
+        ga[c + k] += gr * zi[k];
+      }
+    }
+  }
+}
+
+// Scratch per task: forward 2V + V^2 + VC, backward 3V + 2V^2 + 2VC.
+int64_t graph_scratch(int64_t v, int64_t c) { return 3 * v + 2 * v * v + 2 * v * c; }
+
+LIFTKIT_SIMD_CLONES void graph_conv_forward_f(const GraphTerms<float>& t, const float* z, const float* s,
+                                              const float* g, float* m, float* out, float* scratch, int64_t n0,
+                                              int64_t n1, int64_t v, int64_t c) {
+  graph_conv_forward<float>(t, z, s, g, m, out, scratch, n0, n1, v, c);
+}
+LIFTKIT_SIMD_CLONES void graph_conv_backward_f(const GraphTerms<float>& t, const float* z, const float* s,
+                                               const float* g, const float* m, const float* grad, float* gz,
+                                               float* gs, float* gg, float* gi, float* ga, float* scratch,
+                                               int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  graph_conv_backward<float>(t, z, s, g, m, grad, gz, gs, gg, gi, ga, scratch, n0, n1, v, c);
+}
+void graph_conv_forward_any(const GraphTerms<float>& t, const float* z, const float* s, const float* g, float* m,
+                            float* out, float* scratch, int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  graph_conv_forward_f(t, z, s, g, m, out, scratch, n0, n1, v, c);
+}
+void graph_conv_forward_any(const GraphTerms<double>& t, const double* z, const double* s, const double* g,
+                            double* m, double* out, double* scratch, int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  graph_conv_forward<double>(t, z, s, g, m, out, scratch, n0, n1, v, c);
+}
+void graph_conv_backward_any(const GraphTerms<float>& t, const float* z, const float* s, const float* g,
+                             const float* m, const float* grad, float* gz, float* gs, float* gg, float* gi,
+                             float* ga, float* scratch, int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  graph_conv_backward_f(t, z, s, g, m, grad, gz, gs, gg, gi, ga, scratch, n0, n1, v, c);
+}
+void graph_conv_backward_any(const GraphTerms<double>& t, const double* z, const double* s, const double* g,
+                             const double* m, const double* grad, double* gz, double* gs, double* gg, double* gi,
+                             double* ga, double* scratch, int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  graph_conv_backward<double>(t, z, s, g, m, grad, gz, gs, gg, gi, ga, scratch, n0, n1, v, c);
+}
+
+template <typename T>
+const T* optional_ptr(const torch::Tensor& t) {
+  return t.numel() > 0 ? t.data_ptr<T>() : nullptr;
+}
+
+template <typename T>
+GraphTerms<T> graph_terms(const torch::Tensor& intrinsic, const torch::Tensor& a, const torch::Tensor& adjacency,
+                          double slope, bool att_softmax, int64_t c) {
+  GraphTerms<T> t;
+  if (a.numel() > 0) {
+    t.al = a.data_ptr<T>();
+    t.ar = t.al + c;
+  }
+  t.intr = optional_ptr<T>(intrinsic);
+  t.adj = optional_ptr<T>(adjacency);
+  t.slope = static_cast<T>(slope);
+  t.att_softmax = att_softmax;
+  return t;
+}
+
+struct GraphConvFn : public torch::autograd::Function<GraphConvFn> {
+  // Absent terms are empty [0] tensors (autograd's inputs may not be undefined).
+  static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& z, const torch::Tensor& intrinsic,
+                               const torch::Tensor& a, const torch::Tensor& adjacency, const torch::Tensor& s,
+                               const torch::Tensor& g, double slope, bool att_softmax) {
+    const int64_t n = z.size(0), v = z.size(1), c = z.size(2);
+    torch::Tensor out = torch::empty_like(z), m = torch::empty({n, v, v}, z.options());
+    AT_DISPATCH_FLOATING_TYPES(z.scalar_type(), "graph_conv_fused", [&] {
+      const GraphTerms<scalar_t> t = graph_terms<scalar_t>(intrinsic, a, adjacency, slope, att_softmax, c);
+      const scalar_t* zp = z.data_ptr<scalar_t>();
+      const scalar_t *sp = optional_ptr<scalar_t>(s), *gp = optional_ptr<scalar_t>(g);
+      scalar_t *mp = m.data_ptr<scalar_t>(), *op = out.data_ptr<scalar_t>();
+      at::parallel_for(0, n, grain(v, c), [&](int64_t n0, int64_t n1) {
+        std::vector<scalar_t> scratch(static_cast<size_t>(graph_scratch(v, c)));
+        graph_conv_forward_any(t, zp, sp, gp, mp, op, scratch.data(), n0, n1, v, c);
+      });
+    });
+    ctx->save_for_backward({z, intrinsic, a, adjacency, s, g, m});
+    ctx->saved_data["slope"] = slope;
+    ctx->saved_data["att_softmax"] = att_softmax;
+    return out;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor &z = saved[0], &intrinsic = saved[1], &a = saved[2], &adjacency = saved[3];
+    const torch::Tensor &s = saved[4], &g = saved[5], &m = saved[6];
+    const double slope = ctx->saved_data["slope"].toDouble();
+    const bool att_softmax = ctx->saved_data["att_softmax"].toBool();
+    const torch::Tensor grad = grads[0].contiguous();
+    const int64_t n = z.size(0), v = z.size(1), c = z.size(2);
+    const int64_t chunks = reduction_chunks(n), per_chunk = (n + chunks - 1) / chunks;
+    const auto opts = z.options();
+    torch::Tensor gz = torch::empty_like(z);
+    // One accumulator per chunk and parameter, added in chunk order (thread-count independent).
+    torch::Tensor gs = torch::zeros({s.numel() > 0 ? chunks : 0, v, c}, opts);
+    torch::Tensor gg = torch::zeros({g.numel() > 0 ? chunks : 0, c}, opts);
+    torch::Tensor gi = torch::zeros({intrinsic.numel() > 0 ? chunks : 0, v, v}, opts);
+    torch::Tensor ga = torch::zeros({a.numel() > 0 ? chunks : 0, 2 * c}, opts);
+    AT_DISPATCH_FLOATING_TYPES(z.scalar_type(), "graph_conv_fused_backward", [&] {
+      const GraphTerms<scalar_t> t = graph_terms<scalar_t>(intrinsic, a, adjacency, slope, att_softmax, c);
+      const scalar_t *zp = z.data_ptr<scalar_t>(), *mp = m.data_ptr<scalar_t>(), *dp = grad.data_ptr<scalar_t>();
+      const scalar_t *sp = optional_ptr<scalar_t>(s), *gp = optional_ptr<scalar_t>(g);
+      scalar_t* gzp = gz.data_ptr<scalar_t>();
+      auto acc = [](torch::Tensor& t, int64_t k, int64_t size) {
+        return t.numel() > 0 ? t.data_ptr<scalar_t>() + k * size : nullptr;
+      };
+      at::parallel_for(0, chunks, 1, [&](int64_t k0, int64_t k1) {
+        std::vector<scalar_t> scratch(static_cast<size_t>(graph_scratch(v, c)));
+        for (int64_t k = k0; k < k1; ++k) {
+          const int64_t n0 = std::min(n, k * per_chunk), n1 = std::min(n, n0 + per_chunk);
+          graph_conv_backward_any(t, zp, sp, gp, mp, dp, gzp, acc(gs, k, v * c), acc(gg, k, c), acc(gi, k, v * v),
+                                  acc(ga, k, 2 * c), scratch.data(), n0, n1, v, c);
+        }
+      });
+    });
+    auto total = [](const torch::Tensor& t) { return t.numel() > 0 ? t.sum(0) : torch::Tensor(); };
+    return {gz, total(gi), total(ga), torch::Tensor(), total(gs), total(gg), torch::Tensor(), torch::Tensor()};
+  }
+};
+
 void check_mix_args(const char* what, const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
                     const torch::Tensor& self_weight) {
   TORCH_CHECK(x.dim() == 3, what, ": x must be [N, V, C], got ", x.sizes());
@@ -311,6 +586,24 @@ torch::Tensor mix_nodes_scaled_affine_relu(const torch::Tensor& m, const torch::
     return run_scaled_forward(as(m), as(x), as(node_scale), as(self_weight), as(scale), as(shift));
   }
   return torch::relu(mix_checked(m, x, node_scale, self_weight) * scale + shift);
+}
+
+torch::Tensor graph_conv_fused(const torch::Tensor& z, const torch::Tensor& intrinsic, const torch::Tensor& a,
+                               const torch::Tensor& adjacency, double negative_slope, bool attention_softmax,
+                               const torch::Tensor& node_scale, const torch::Tensor& self_weight) {
+  TORCH_CHECK(z.dim() == 3, "graph_conv_fused: z must be [N, V, C], got ", z.sizes());
+  const int64_t v = z.size(1), c = z.size(2);
+  check_mix_args("graph_conv_fused", torch::empty({v, v}), z, node_scale, self_weight);
+  for (const torch::Tensor* t : {&intrinsic, &adjacency})
+    TORCH_CHECK(!t->defined() || (t->dim() == 2 && t->size(0) == v && t->size(1) == v),
+                "graph_conv_fused: IntrinA and A must be [", v, ", ", v, "], got ", t->sizes());
+  TORCH_CHECK(!a.defined() || (a.dim() == 1 && a.size(0) == 2 * c), "graph_conv_fused: a must be [", 2 * c,
+              "], got ", a.sizes());
+  const auto type = kernel_type({z, intrinsic, a, adjacency, node_scale, self_weight});
+  if (!type) return {};
+  auto as = [&](const torch::Tensor& t) { return kernel_operand(t, z, *type); };
+  return GraphConvFn::apply(as(z), as(intrinsic), as(a), as(adjacency), as(node_scale), as(self_weight),
+                            negative_slope, attention_softmax);
 }
 
 }  // namespace liftkit::models

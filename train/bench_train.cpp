@@ -11,6 +11,8 @@
 #include <sstream>
 #include <vector>
 
+#include <sys/resource.h>
+
 #include <torch/csrc/autograd/profiler_legacy.h>
 
 #include "core/atomic_file.h"
@@ -26,6 +28,14 @@
 namespace liftkit::train {
 
 namespace {
+
+// Minor page faults of this process so far (every thread's): a page touched for the first
+// time since it was mapped, which the kernel zero-fills.
+int64_t minor_page_faults() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<int64_t>(u.ru_minflt);
+}
 
 // One precision's model, optimizer and per-step readings.
 struct Lane {
@@ -126,7 +136,9 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
   std::unique_ptr<torch::autograd::profiler::RecordProfile> profiler;
   data::Batch batch;
   std::vector<double> sampler_ms;
+  int64_t faults_before = 0;
   for (int64_t i = 0; i < options.warmup + options.batches; ++i) {
+    if (i == options.warmup) faults_before = minor_page_faults();
     if (i == options.warmup && !options.profile.empty())
       profiler = std::make_unique<torch::autograd::profiler::RecordProfile>(trace);
     const auto t0 = Clock::now();
@@ -159,6 +171,7 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
     }
   }
 
+  const int64_t timed_faults = minor_page_faults() - faults_before;
   if (profiler) {
     profiler.reset();  // writes the trace into `trace`
     core::write_text_atomically(options.profile, trace.str());
@@ -167,6 +180,7 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
   const double flops = models::training_flops_per_frame(model_cfg);
   BenchTrainReport report;
   report.result = summarise(lanes.back(), sampler_ms, config.train.batch_size, flops);
+  report.page_faults_per_step = static_cast<double>(timed_faults) / static_cast<double>(options.batches);
   if (semi) {
     report.supervised = summarise(lanes[0], sampler_ms, config.train.batch_size, flops);
     report.supervised_trajectory = summarise(lanes[1], sampler_ms, config.train.batch_size, flops);
@@ -216,6 +230,8 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
     print(report.result, "");
   }
   out << fmt::format("peak memory (VmHWM): {:.0f} MiB\n", report.result.peak_rss_mib);
+  out << fmt::format("page faults per timed step: {:.0f} (4 KiB pages mapped afresh: {:.1f} MiB)\n",
+                     report.page_faults_per_step, report.page_faults_per_step * 4.0 / 1024.0);
   if (!options.profile.empty())
     out << fmt::format("profile of the timed steps: {} (Chrome trace; the timings above include the "
                        "profiler's cost)\n",

@@ -44,6 +44,9 @@ struct BenchTrainReport {
   BenchTrainResult result;                // the config's precision
   std::optional<BenchTrainResult> fp32;   // bf16 runs only: the fp32 steps beside it
   double speedup = 1;                     // result.samples_per_s / fp32->samples_per_s
+  // Minor page faults of the process per timed step (every lane's): memory the allocator
+  // mapped afresh instead of reusing; ~0 when freed blocks are kept for the next step.
+  double page_faults_per_step = 0;
   // Semi-supervised configs (data.subjects_unlabeled): result is the semi-supervised step;
   // beside it, interleaved on the same batches, the supervised step (pose only, and pose +
   // trajectory) and the semi-supervised step without its projection and bone-length terms.

@@ -382,6 +382,143 @@ TEST(Gradients, FrameFieldAttentionBlock) {
   EXPECT_TRUE(testing::gradcheck(attention_only, {x, a}));
 }
 
+// graph_conv_fused against the ATen ops it replaces on the CPU: graph_conv_mixing's logits and
+// softmaxes, then matmul(M, s * z) + g * z. Absent terms are undefined.
+struct GraphTermsUnderTest {
+  torch::Tensor intrinsic, a, adjacency, s, g;
+  bool attention_softmax = true;
+};
+torch::Tensor graph_conv_composed(const torch::Tensor& z, const GraphTermsUnderTest& t) {
+  const torch::Tensor m = graph_conv_mixing(z, t.intrinsic, t.a, t.adjacency, 0.2, t.attention_softmax);
+  const torch::Tensor zf = z.to(m.scalar_type());  // bf16 z: mixed in float32, as the kernel
+  torch::Tensor out = torch::matmul(m, t.s.defined() ? zf * t.s.to(zf.scalar_type()) : zf);
+  return t.g.defined() ? out + zf * t.g.to(zf.scalar_type()) : out;
+}
+torch::Tensor graph_conv_kernel(const torch::Tensor& z, const GraphTermsUnderTest& t) {
+  return graph_conv_fused(z, t.intrinsic, t.a, t.adjacency, 0.2, t.attention_softmax, t.s, t.g);
+}
+// Every combination of the six switches (attention, its softmax, IntrinA, A, modulation,
+// self term), skipping "softmax without attention", which is the same as without.
+std::vector<int> graph_variants() {
+  std::vector<int> out;
+  for (int variant = 0; variant < 64; ++variant)
+    if ((variant & 1) || !(variant & 2)) out.push_back(variant);
+  return out;
+}
+GraphTermsUnderTest graph_terms_for(int variant, const std::vector<torch::Tensor>& p) {
+  GraphTermsUnderTest t;
+  if (variant & 1) t.a = p[1];
+  t.attention_softmax = (variant & 2) != 0;
+  if (variant & 4) t.intrinsic = p[0];
+  if (variant & 8) t.adjacency = p[2];
+  if (variant & 16) t.s = p[3];
+  if (variant & 32) t.g = p[4];
+  return t;
+}
+
+TEST(Gradients, GraphConvFusedByFiniteDifferences) {
+  torch::manual_seed(16);
+  const int64_t v = 5, c = 3;
+  const auto dbl = torch::kDouble;
+  auto z = torch::randn({3, v, c}, dbl).requires_grad_();
+  const std::vector<torch::Tensor> p = {(0.5 * torch::randn({v, v}, dbl)).requires_grad_(),
+                                        torch::randn({2 * c}, dbl).requires_grad_(),
+                                        skeleton_adjacency({-1, 0, 1, 0, 3}).to(dbl),
+                                        (1.0 + 0.3 * torch::randn({v, c}, dbl)).requires_grad_(),
+                                        torch::randn({c}, dbl).requires_grad_()};
+  for (int variant : graph_variants()) {
+    const GraphTermsUnderTest t = graph_terms_for(variant, p);
+    std::vector<torch::Tensor> in = {z};
+    for (const torch::Tensor* q : {&t.intrinsic, &t.a, &t.s, &t.g})
+      if (q->defined()) in.push_back(*q);
+    auto f = [&](const std::vector<torch::Tensor>& x) {
+      GraphTermsUnderTest u = t;
+      size_t k = 1;
+      for (torch::Tensor* q : {&u.intrinsic, &u.a, &u.s, &u.g})
+        if (q->defined()) *q = x[k++];
+      return graph_conv_kernel(x[0], u);
+    };
+    EXPECT_TRUE(testing::gradcheck(f, in)) << "variant " << variant;
+  }
+}
+
+TEST(GraphConvFused, EqualsTheComposedOpsInValueAndGradient) {
+  // Odd sizes; N = 70 graphs, more than the backward's 64 chunks, so chunks sum two graphs.
+  torch::manual_seed(17);
+  const int64_t n = 70, v = 17, c = 37;
+  for (const auto type : {torch::kDouble, torch::kFloat}) {
+    const double tol = type == torch::kDouble ? 1e-10 : 2e-5;
+    const auto z0 = torch::randn({n, v, c}, type);
+    const std::vector<torch::Tensor> p0 = {torch::eye(v, type) * 4.0 + 0.5 * torch::randn({v, v}, type),
+                                           torch::randn({2 * c}, type) * 0.3, torch::eye(v, type),
+                                           1.0 + 0.3 * torch::randn({v, c}, type), torch::randn({c}, type)};
+    const auto upstream = torch::randn({n, v, c}, type);
+    for (int variant : graph_variants()) {
+      std::vector<std::vector<torch::Tensor>> grads;
+      std::vector<torch::Tensor> outs;
+      for (int path = 0; path < 2; ++path) {
+        auto z = z0.clone().requires_grad_();
+        std::vector<torch::Tensor> p;
+        for (const auto& q : p0) p.push_back(q.clone().requires_grad_());
+        const GraphTermsUnderTest t = graph_terms_for(variant, p);
+        const torch::Tensor out = path == 0 ? graph_conv_kernel(z, t) : graph_conv_composed(z, t);
+        ASSERT_TRUE(out.defined());
+        (out * upstream).sum().backward();
+        outs.push_back(out.detach());
+        std::vector<torch::Tensor> g = {z.grad()};
+        for (const torch::Tensor* q : {&t.intrinsic, &t.a, &t.s, &t.g})
+          if (q->defined()) g.push_back(q->grad());
+        grads.push_back(g);
+      }
+      EXPECT_TRUE(torch::allclose(outs[0], outs[1], tol, tol)) << "variant " << variant << " " << type;
+      // Gradients relative to their largest entry: the parameters' sum over every graph
+      // and joint pair (a's 70 x 17 x 17 terms), where float rounding grows with the count.
+      for (size_t k = 0; k < grads[0].size(); ++k) {
+        const double scale = grads[1][k].abs().max().item<double>();
+        EXPECT_LE((grads[0][k] - grads[1][k]).abs().max().item<double>(), tol * (1.0 + scale))
+            << "variant " << variant << " " << type << ", gradient " << k << " (0 = z), largest " << scale;
+      }
+    }
+  }
+}
+
+TEST(GraphConvFused, Bf16InputMixesInFloatAndGradientsDoNotDependOnThreads) {
+  torch::manual_seed(18);
+  const int64_t n = 130, v = 17, c = 24;
+  const auto zf = torch::randn({n, v, c});
+  GraphTermsUnderTest t{torch::eye(v) * 4.0, torch::randn({2 * c}) * 0.3, torch::eye(v),
+                        1.0 + 0.3 * torch::randn({v, c}), torch::randn({c}), true};
+  // bf16 z (what a bf16 matmul hands on): the result is float32 and equals the composition
+  // on the same bf16 values, gradients included (they reach z through the cast, in bf16).
+  auto zb = zf.to(torch::kBFloat16).requires_grad_();
+  auto zb_ref = zb.detach().clone().requires_grad_();
+  const torch::Tensor got = graph_conv_kernel(zb, t), want = graph_conv_composed(zb_ref, t);
+  EXPECT_EQ(got.scalar_type(), torch::kFloat);
+  EXPECT_TRUE(torch::allclose(got, want, 2e-5, 2e-5));
+  got.sum().backward();
+  want.sum().backward();
+  EXPECT_EQ(zb.grad().scalar_type(), torch::kBFloat16);
+  EXPECT_TRUE(torch::allclose(zb.grad().to(torch::kFloat), zb_ref.grad().to(torch::kFloat), 1e-2, 1e-2));
+  // The parameter gradients are summed per chunk of graphs in chunk order: 1 and 2 threads
+  // give the same bits.
+  const int threads = at::get_num_threads();
+  std::vector<torch::Tensor> runs;
+  for (int k : {1, 2}) {
+    at::set_num_threads(k);
+    auto z = zf.clone().requires_grad_();
+    GraphTermsUnderTest u = t;
+    u.intrinsic = t.intrinsic.clone().requires_grad_();
+    u.a = t.a.clone().requires_grad_();
+    u.s = t.s.clone().requires_grad_();
+    u.g = t.g.clone().requires_grad_();
+    (graph_conv_kernel(z, u) * zf).sum().backward();
+    runs.push_back(torch::cat({z.grad().flatten(), u.intrinsic.grad().flatten(), u.a.grad(), u.s.grad().flatten(),
+                               u.g.grad()}));
+  }
+  at::set_num_threads(threads);
+  EXPECT_TRUE(torch::equal(runs[0], runs[1]));
+}
+
 TEST(Gradients, GraphConvolution) {
   torch::manual_seed(15);
   auto x = torch::randn({4, 5, 3}, torch::kDouble).requires_grad_();
