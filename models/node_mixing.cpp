@@ -253,10 +253,10 @@ struct GraphTerms {
   bool att_softmax = true;  // Atten = softmax_j(e), else the raw scores e
 };
 
-// exp(x) for x <= 0 (a softmax's x - max) to ~2 ulp, in arithmetic that GCC vectorises, where
-// a call to std::exp per element would not be (the forward's three softmaxes took longer
-// than the mixing): Cody-Waite reduction to r in [-ln2/2, ln2/2] and Cephes' expf
-// polynomial, 2^n from the exponent bits. Below -87 (exp < 1.7e-38) it returns exp(-87).
+// exp(x) for x <= 0 (a softmax's x - max), in arithmetic that GCC can vectorise, where a
+// call to std::exp per element cannot be: Cody-Waite reduction to r in [-ln2/2, ln2/2],
+// Cephes' expf polynomial, 2^n from the exponent bits. Within 1 ulp of exp (checked in
+// numpy on 2M points of [-87, 0]); below -87 (exp < 1.7e-38) it returns exp(-87).
 __attribute__((always_inline)) inline float exp_nonpositive(float x) {
   x = std::max(x, -87.0f);
   constexpr float kRound = 12582912.0f;  // 1.5 * 2^23: adding it rounds to an integer
