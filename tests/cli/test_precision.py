@@ -112,6 +112,14 @@ class PrecisionTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         ratio = re.search(r"^bf16 / fp32 samples/s: ([\d.]+)x", r.stdout, re.M)
         self.assertTrue(fp32 and bf16 and ratio, r.stdout)
         self.assertAlmostEqual(float(ratio.group(1)), int(bf16.group(1)) / int(fp32.group(1)), delta=0.02)
+        # The minor page faults of the timed steps (getrusage), per step and in MiB: no more
+        # than the process's peak memory, which they would all be if nothing were reused.
+        faults = re.search(r"^page faults per timed step: (\d+) \(4 KiB pages mapped afresh: ([\d.]+) MiB\)",
+                           r.stdout, re.M)
+        peak = re.search(r"^peak memory \(VmHWM\): (\d+) MiB", r.stdout, re.M)
+        self.assertTrue(faults and peak, r.stdout)
+        self.assertAlmostEqual(float(faults.group(2)), int(faults.group(1)) * 4 / 1024, delta=0.06)
+        self.assertLess(int(faults.group(1)) * 4 / 1024, int(peak.group(1)))
 
     # --profile: a Chrome trace (a JSON list of complete events) with one scope per timed
     # step and precision, holding the step's GEMMs; an unwritable path is an error naming it.
