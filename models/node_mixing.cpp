@@ -287,6 +287,14 @@ __attribute__((always_inline)) inline void softmax_row(T* r, int64_t v) {
   for (int64_t j = 0; j < v; ++j) r[j] *= inv;
 }
 
+// The gradient through a row softmax p, in place in g: g = p * (g - sum_j p_j g_j).
+template <typename T>
+__attribute__((always_inline)) inline void softmax_row_backward(const T* p, T* g, int64_t v) {
+  T dotp = T(0);
+  for (int64_t j = 0; j < v; ++j) dotp += p[j] * g[j];
+  for (int64_t j = 0; j < v; ++j) g[j] = p[j] * (g[j] - dotp);
+}
+
 // The attention term of one graph: sl/sr [V] the scores' halves, att [V, V] = LeakyReLU(e)
 // or its row softmax.
 template <typename T>
@@ -346,14 +354,8 @@ __attribute__((always_inline)) inline void graph_conv_backward(const GraphTerms<
     const T* mn = m + n * v * v;
     T* gzn = gz + n * v * c;
     scaled_backward_graph<T>(mn, zn, s, g, grad + n * v * c, gzn, gm, gs, gg, y, h, v, c);
-    // Through M = softmax(logits): dlogits = M * (dM - rowsum(M * dM)), in place in gm.
-    for (int64_t i = 0; i < v; ++i) {
-      const T* mi = mn + i * v;
-      T* gi_row = gm + i * v;
-      T dotp = T(0);
-      for (int64_t j = 0; j < v; ++j) dotp += mi[j] * gi_row[j];
-      for (int64_t j = 0; j < v; ++j) gi_row[j] = mi[j] * (gi_row[j] - dotp);
-    }
+    // Through M = softmax(logits), in place in gm: dM -> d logits.
+    for (int64_t i = 0; i < v; ++i) softmax_row_backward(mn + i * v, gm + i * v, v);
     if (t.intr)
       for (int64_t k = 0; k < v * v; ++k) gi[k] += gm[k];
     if (!t.al) continue;
@@ -361,12 +363,7 @@ __attribute__((always_inline)) inline void graph_conv_backward(const GraphTerms<
     for (int64_t j = 0; j < v; ++j) gsr[j] = T(0);
     for (int64_t i = 0; i < v; ++i) {
       T* gr = gm + i * v;  // d logits = d Atten; then d e
-      if (t.att_softmax) {
-        const T* ai = att + i * v;
-        T dotp = T(0);
-        for (int64_t j = 0; j < v; ++j) dotp += ai[j] * gr[j];
-        for (int64_t j = 0; j < v; ++j) gr[j] = ai[j] * (gr[j] - dotp);
-      }
+      if (t.att_softmax) softmax_row_backward(att + i * v, gr, v);
       T gsl = T(0);
       for (int64_t j = 0; j < v; ++j) {
         const T e = sl[i] + sr[j];
