@@ -501,17 +501,24 @@ struct GraphConvFn : public torch::autograd::Function<GraphConvFn> {
   }
 };
 
-void check_mix_args(const char* what, const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
-                    const torch::Tensor& self_weight) {
+// x [N, V, C] and the optional per-node scale [V, C] and self weight [C].
+void check_nodes_and_terms(const char* what, const torch::Tensor& x, const torch::Tensor& node_scale,
+                           const torch::Tensor& self_weight) {
   TORCH_CHECK(x.dim() == 3, what, ": x must be [N, V, C], got ", x.sizes());
-  const int64_t n = x.size(0), v = x.size(1), c = x.size(2);
-  TORCH_CHECK((m.dim() == 2 && m.size(0) == v && m.size(1) == v) ||
-                  (m.dim() == 3 && m.size(0) == n && m.size(1) == v && m.size(2) == v),
-              what, ": m must be [", v, ", ", v, "] or [", n, ", ", v, ", ", v, "], got ", m.sizes());
+  const int64_t v = x.size(1), c = x.size(2);
   TORCH_CHECK(!node_scale.defined() || (node_scale.dim() == 2 && node_scale.size(0) == v && node_scale.size(1) == c),
               what, ": node_scale must be [", v, ", ", c, "], got ", node_scale.sizes());
   TORCH_CHECK(!self_weight.defined() || (self_weight.dim() == 1 && self_weight.size(0) == c), what,
               ": self_weight must be [", c, "], got ", self_weight.sizes());
+}
+
+void check_mix_args(const char* what, const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& node_scale,
+                    const torch::Tensor& self_weight) {
+  check_nodes_and_terms(what, x, node_scale, self_weight);
+  const int64_t n = x.size(0), v = x.size(1);
+  TORCH_CHECK((m.dim() == 2 && m.size(0) == v && m.size(1) == v) ||
+                  (m.dim() == 3 && m.size(0) == n && m.size(1) == v && m.size(2) == v),
+              what, ": m must be [", v, ", ", v, "] or [", n, ", ", v, ", ", v, "], got ", m.sizes());
 }
 
 // The kernel takes every operand on the CPU, and all double (tests) or all float32 / bf16.
@@ -588,9 +595,8 @@ torch::Tensor mix_nodes_scaled_affine_relu(const torch::Tensor& m, const torch::
 torch::Tensor graph_conv_fused(const torch::Tensor& z, const torch::Tensor& intrinsic, const torch::Tensor& a,
                                const torch::Tensor& adjacency, double negative_slope, bool attention_softmax,
                                const torch::Tensor& node_scale, const torch::Tensor& self_weight) {
-  TORCH_CHECK(z.dim() == 3, "graph_conv_fused: z must be [N, V, C], got ", z.sizes());
+  check_nodes_and_terms("graph_conv_fused", z, node_scale, self_weight);
   const int64_t v = z.size(1), c = z.size(2);
-  check_mix_args("graph_conv_fused", torch::empty({v, v}), z, node_scale, self_weight);
   for (const torch::Tensor* t : {&intrinsic, &adjacency})
     TORCH_CHECK(!t->defined() || (t->dim() == 2 && t->size(0) == v && t->size(1) == v),
                 "graph_conv_fused: IntrinA and A must be [", v, ", ", v, "], got ", t->sizes());
