@@ -72,14 +72,26 @@ target_compile_options(liftkit_warnings INTERFACE -Wall -Wextra $<$<BOOL:${LIFTK
 add_library(liftkit_include INTERFACE)
 target_include_directories(liftkit_include INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 
+# ATen's at::parallel_for is a header template: compiled without OpenMP, it runs every
+# liftkit kernel that uses it (fused BN, the graph mixing, dropout, Adam) on one thread
+# whatever --threads says. So torch targets compile with -fopenmp and share libtorch's
+# libgomp thread pool (the one OpenBLAS uses). GCC only: clang's OpenMP is libomp, a second
+# runtime in a process whose libtorch runs on libgomp; clang builds (the sanitizer and fuzz
+# build) keep the kernels serial, with the same chunking and so the same results.
+add_library(liftkit_openmp INTERFACE)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  find_package(OpenMP REQUIRED COMPONENTS CXX)
+  target_link_libraries(liftkit_openmp INTERFACE OpenMP::OpenMP_CXX)
+endif()
+
 # One precompiled <torch/torch.h>, built once and reused by every torch target.
 add_library(liftkit_torch_pch OBJECT cli/pch.cpp)
-target_link_libraries(liftkit_torch_pch PUBLIC torch fmt::fmt liftkit_include liftkit_warnings)
+target_link_libraries(liftkit_torch_pch PUBLIC torch liftkit_openmp fmt::fmt liftkit_include liftkit_warnings)
 if(LIFTKIT_USE_PCH)
   target_precompile_headers(liftkit_torch_pch PRIVATE <torch/torch.h>)
 endif()
 function(liftkit_use_torch target)
-  target_link_libraries(${target} PUBLIC torch)
+  target_link_libraries(${target} PUBLIC torch liftkit_openmp)
   if(LIFTKIT_USE_PCH)
     target_precompile_headers(${target} REUSE_FROM liftkit_torch_pch)
   endif()

@@ -336,6 +336,18 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
 
 }  // namespace
 
+int kernel_threads() {
+  // One iteration per thread, each recording which thread ran it (the kernels' chunks go
+  // to threads the same way).
+  const int64_t n = at::get_num_threads();
+  std::vector<int> ran(static_cast<size_t>(n), -1);
+  at::parallel_for(0, n, 1, [&](int64_t b, int64_t e) {
+    for (int64_t i = b; i < e; ++i) ran[static_cast<size_t>(i)] = at::get_thread_num();
+  });
+  std::sort(ran.begin(), ran.end());
+  return static_cast<int>(std::unique(ran.begin(), ran.end()) - ran.begin());
+}
+
 torch::Tensor batch_norm_relu_dropout_rows(const torch::Tensor& x, torch::nn::BatchNorm1d& bn,
                                            double p, bool training) {
   check_p(p);

@@ -10,6 +10,13 @@
 
 namespace liftkit::models {
 
+// ---- Threads ----------------------------------------------------------------------
+// The kernels below split their work with at::parallel_for, which is a header template:
+// it only runs in parallel where the code that calls it was compiled with OpenMP
+// (CMakeLists.txt, liftkit_openmp). How many of at::get_num_threads() threads those
+// kernels actually use: that count in a GCC build, 1 in one without OpenMP (clang's).
+int kernel_threads();
+
 // ---- Dropout ----------------------------------------------------------------------
 // The keep mask is a hash of (seed, flat element index): no RNG state per element, so a
 // [9216, 1024] dropout takes ~7 ms on 2 cores against ~87 ms for torch::dropout (measured),

@@ -20,6 +20,7 @@
 #include "core/error.h"
 #include "core/paths.h"
 #include "data/sampler.h"
+#include "models/layers.h"
 #include "models/precision.h"
 #include "train/semi_supervised.h"
 #include "train/step.h"
@@ -192,9 +193,10 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
 
   out << fmt::format("model: {}, receptive field {}, {} parameters\n", models::describe(model_cfg),
                      model->receptive_field(), models::count_parameters(*model));
-  out << fmt::format("data: {} ({} training frames); batch {} output frames; device {}; {} threads\n",
-                     source, set.total_frames(), config.train.batch_size, device.str(),
-                     at::get_num_threads());
+  out << fmt::format("data: {} ({} training frames); batch {} output frames; device {}; {} threads ({} in liftkit's "
+                     "kernels)\n",
+                     source, set.total_frames(), config.train.batch_size, device.str(), at::get_num_threads(),
+                     models::kernel_threads());
   out << fmt::format("steps: {} warm-up + {} timed{}\n", options.warmup, options.batches,
                      report.fp32 ? " per precision, fp32 and bf16 interleaved on the same batches" : "");
   auto print = [&](const BenchTrainResult& r, const char* prefix) {

@@ -204,6 +204,24 @@ TEST(ChannelsLastConv, FoldedBatchNormEqualsEvalBatchNorm) {
   EXPECT_TRUE(torch::allclose(got, want, 1e-4, 1e-5));
 }
 
+// at::parallel_for splits work only in code compiled with OpenMP. Without it (until the
+// liftkit_openmp flags in CMakeLists.txt) every liftkit kernel ran on one thread whatever
+// --threads said; a GCC build must spread them over the threads it is given.
+TEST(KernelThreads, KernelsUseTheThreadsTheyAreGiven) {
+  const int threads = at::get_num_threads();
+  at::set_num_threads(2);
+  const int with_two = kernel_threads();
+  at::set_num_threads(1);
+  const int with_one = kernel_threads();
+  at::set_num_threads(threads);
+#if defined(__GNUC__) && !defined(__clang__)
+  EXPECT_EQ(with_two, 2);
+#else
+  EXPECT_EQ(with_two, 1);  // clang builds (sanitizers, fuzzing) keep the kernels serial
+#endif
+  EXPECT_EQ(with_one, 1);
+}
+
 // The fused rows BN against BatchNorm1d + relu + the same dropout mask.
 TEST(FusedBatchNorm, MatchesBatchNorm1dReluDropout) {
   for (double p : {0.0, 0.3}) {
