@@ -3,6 +3,8 @@
 
 #include <ATen/autocast_mode.h>
 
+#include <cstdlib>
+#include <string>
 #include <vector>
 
 #include "models/precision.h"
@@ -19,14 +21,74 @@ void check_conv_args(const char* what, const torch::Tensor& x, const torch::Tens
               ": bias must be [", weight.size(0), "], got ", bias.sizes());
 }
 
-// a @ b^T, plus bias broadcast over rows when defined.
-torch::Tensor linear_rows(const torch::Tensor& a, const torch::Tensor& b,
-                          const torch::Tensor& bias) {
-  return bias.defined() ? torch::addmm(bias, a, b.t()) : a.mm(b.t());
-}
-
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
+
+// x [M, K] @ w^T (w [N, K]) through oneDNN: x's rows as the pixels of a channels-last
+// [1, K, 1, M] image and w as a 1x1 kernel. The output is channels-last too, so the result
+// is a view of it: no copies either side.
+torch::Tensor onednn_mm_t(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias) {
+  const int64_t m = x.size(0), k = x.size(1), n = w.size(0);
+  const torch::Tensor y = at::conv2d(x.view({1, 1, m, k}).permute({0, 3, 1, 2}), w.view({n, k, 1, 1}), bias);
+  return y.permute({0, 2, 3, 1}).reshape({m, n});
+}
+
+// The weight gradient g^T x ([N, K]) of onednn_mm_t(x, w): oneDNN's 1x1 convolution
+// backward-weights on the same views where K <= 1024, where it measured 313-324 GFLOP/s
+// against OpenBLAS's 133-212 (K = 102 and 1024); for the K = 3072 layers oneDNN measured
+// 115-242 and OpenBLAS 217-218, so those stay with ATen's mm. A fixed rule, not a timing
+// taken at run time, so that a build gives the same bits on every run.
+torch::Tensor onednn_grad_weight(const torch::Tensor& g, const torch::Tensor& x, const torch::Tensor& w) {
+  const int64_t m = x.size(0), k = x.size(1), n = g.size(1);
+  if (k > 1024) return g.t().mm(x);
+  const auto grads = at::convolution_backward(g.view({1, 1, m, n}).permute({0, 3, 1, 2}),
+                                              x.view({1, 1, m, k}).permute({0, 3, 1, 2}), w.view({n, k, 1, 1}),
+                                              c10::nullopt, {1, 1}, {0, 0}, {1, 1}, false, {0, 0}, 1,
+                                              {false, true, false});
+  return std::get<1>(grads).reshape({n, k});
+}
+
+// rows_matmul's node: forward and the input gradient through oneDNN, the weight gradient
+// as onednn_grad_weight chooses.
+class OnednnRowsMatmulFn : public torch::autograd::Function<OnednnRowsMatmulFn> {
+ public:
+  static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x, const torch::Tensor& w,
+                               const torch::Tensor& bias) {
+    // bias: empty ([0]) when absent (autograd's inputs may not be undefined).
+    ctx->save_for_backward({x, w});
+    ctx->saved_data["bias"] = bias.numel() > 0;
+    return onednn_mm_t(x, w, bias.numel() > 0 ? bias : torch::Tensor());
+  }
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor &x = saved[0], &w = saved[1];
+    const torch::Tensor g = grads[0].contiguous();
+    torch::Tensor dx, dw, db;
+    if (ctx->needs_input_grad(0)) dx = onednn_mm_t(g, w.t().contiguous(), {});
+    if (ctx->needs_input_grad(1)) dw = onednn_grad_weight(g, x, w);
+    if (ctx->saved_data["bias"].toBool() && ctx->needs_input_grad(2)) db = g.sum(0);
+    return {dx, dw, db};
+  }
+};
+
+// How training's fp32 GEMMs run on the CPU (rows_matmul): oneDNN where the CPU has AVX-512
+// (measured there: 380-446 GFLOP/s on these layers' shapes against OpenBLAS's 206-223),
+// OpenBLAS elsewhere (on an AVX2 Zen 3 both libraries ran at 135-173). LIFTKIT_CPU_GEMM=
+// openblas|onednn overrides the choice (for comparing the two on one machine).
+bool onednn_for_fp32() {
+  static const bool use = [] {
+    const char* env = std::getenv("LIFTKIT_CPU_GEMM");
+    if (env != nullptr && std::string(env) == "openblas") return false;
+    if (!at::hasMKLDNN()) return false;
+    if (env != nullptr && std::string(env) == "onednn") return true;
+#if defined(__x86_64__) && defined(__GNUC__)
+    return __builtin_cpu_supports("avx512f") != 0;
+#else
+    return false;
+#endif
+  }();
+  return use;
+}
 
 // The dtype autocast would run a matmul of `x` in: its lower precision when autocast is on
 // for x's device and x is float, else x's own.
@@ -47,7 +109,10 @@ class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidu
     ScopedFullPrecision no_autocast;  // the casts autocast would make, made here
     const torch::Tensor xs = x.reshape({n / w, w * c_in}).to(dtype);
     const torch::Tensor wt = weight.permute({0, 2, 1}).reshape({c_out, w * c_in}).to(weight_dtype);
-    const torch::Tensor conv = xs.mm(wt.t());
+    const bool onednn = dtype == torch::kFloat && weight_dtype == torch::kFloat && x.device().is_cpu() &&
+                        onednn_for_fp32();
+    const torch::Tensor conv = onednn ? onednn_mm_t(xs, wt, {}) : xs.mm(wt.t());
+    ctx->saved_data["onednn"] = onednn;
     const torch::Tensor residual = x.view({n / w, w, c_in}).select(1, tap).clone();
     ctx->save_for_backward({xs, wt});
     ctx->saved_data["tap"] = tap;
@@ -69,8 +134,12 @@ class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidu
     torch::Tensor dxs, dweight;
     if (g.defined()) {
       const torch::Tensor gc = g.to(xs.scalar_type());
-      dxs = gc.mm(wt).to(x_dtype);  // [N/W, W*C_in]
-      dweight = gc.t().mm(xs).view({c_out, w, c_in}).permute({0, 2, 1}).to(weight_dtype);
+      dxs = (ctx->saved_data["onednn"].toBool() ? onednn_mm_t(gc.contiguous(), wt.t().contiguous(), {}) : gc.mm(wt))
+                .to(x_dtype);  // [N/W, W*C_in]
+      dweight = (ctx->saved_data["onednn"].toBool() ? onednn_grad_weight(gc.contiguous(), xs, wt) : gc.t().mm(xs))
+                    .view({c_out, w, c_in})
+                    .permute({0, 2, 1})
+                    .to(weight_dtype);
     } else {
       dxs = torch::zeros({rows, w * c_in}, xs.options().dtype(x_dtype));
     }
@@ -91,6 +160,21 @@ ConvAndResidual strided_conv_rows_with_residual(const torch::Tensor& x, const to
   return {out[0], out[1]};
 }
 
+torch::Tensor detail::rows_matmul_onednn(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias) {
+  return OnednnRowsMatmulFn::apply(x.contiguous(), w.contiguous(),
+                                   bias.defined() ? bias : torch::empty({0}, x.options()));
+}
+
+torch::Tensor rows_matmul(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias) {
+  TORCH_CHECK(x.dim() == 2 && w.dim() == 2 && w.size(1) == x.size(1), "rows_matmul: x [M, K] and w [N, K] expected, got ",
+              x.sizes(), " and ", w.sizes());
+  if (x.device().is_cpu() && x.scalar_type() == torch::kFloat && w.scalar_type() == torch::kFloat &&
+      (!bias.defined() || bias.scalar_type() == torch::kFloat) && matmul_dtype(x) == torch::kFloat &&
+      onednn_for_fp32())
+    return detail::rows_matmul_onednn(x, w, bias);
+  return bias.defined() ? torch::addmm(bias, x, w.t()) : x.mm(w.t());
+}
+
 torch::Tensor strided_conv_rows(const torch::Tensor& x, const torch::Tensor& weight,
                                 const torch::Tensor& bias) {
   check_conv_args("strided_conv_rows", x, weight, bias);
@@ -99,7 +183,7 @@ torch::Tensor strided_conv_rows(const torch::Tensor& x, const torch::Tensor& wei
   // Row r of the reshaped x holds frames r*W .. r*W+W-1, tap-major: [W, C_in].
   const torch::Tensor xs = x.reshape({n / w, w * c_in});  // [N/W, W*C_in]
   const torch::Tensor wt = weight.permute({0, 2, 1}).reshape({c_out, w * c_in});
-  return linear_rows(xs, wt, bias);  // [N/W, C_out]
+  return rows_matmul(xs, wt, bias);  // [N/W, C_out]
 }
 
 torch::Tensor dilated_conv_rows(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,

@@ -124,6 +124,17 @@ torch::Tensor mix_nodes_scaled_affine_relu(const torch::Tensor& m, const torch::
 // A sequence batch [B, T, C] flattened to rows [B*T, C]. Weights stay in Conv1d layout
 // [C_out, C_in, W] so that both model variants share parameter names and shapes.
 
+// x [M, K] @ w^T (w [N, K]) + bias ([N] or undefined), differentiable: the training
+// models' matmuls. fp32 on a CPU with AVX-512 runs the forward and the input gradient
+// through oneDNN (as a 1x1 convolution on channels-last views, no copies), where it is
+// about twice as fast as OpenBLAS; everything else (bf16 autocast, CUDA, AVX2 CPUs) is
+// ATen's mm. LIFTKIT_CPU_GEMM=openblas|onednn overrides the CPU choice.
+torch::Tensor rows_matmul(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias = {});
+namespace detail {
+// rows_matmul's oneDNN route whatever the CPU (float CPU tensors; for tests).
+torch::Tensor rows_matmul_onednn(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias = {});
+}  // namespace detail
+
 // Conv with stride == kernel width W: a free reshape to [N/W, W*C_in] and one matmul.
 // x: [N, C_in] contiguous, N % W == 0; weight: [C_out, C_in, W]; bias: [C_out] or
 // undefined. Returns [N/W, C_out].

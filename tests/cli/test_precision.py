@@ -134,10 +134,12 @@ class PrecisionTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
             if e.get("name") in ("fp32 step", "bf16 step"):
                 steps.setdefault(e["name"], []).append(e)
         self.assertEqual({k: len(v) for k, v in steps.items()}, {"fp32 step": 3, "bf16 step": 3})
-        # Each step scope contains its matrix products (forward and backward).
+        # Each step scope contains its matrix products (forward and backward): ATen's mm, or
+        # on an AVX-512 CPU in fp32 oneDNN's 1x1 convolutions (models::rows_matmul).
+        products = ("aten::mm", "aten::addmm", "aten::convolution", "aten::convolution_backward")
         for name, scopes in steps.items():
             for s in scopes:
-                inside = [e for e in events if e.get("name") == "aten::mm" and e.get("tid") == s["tid"]
+                inside = [e for e in events if e.get("name") in products and e.get("tid") == s["tid"]
                           and s["ts"] <= e["ts"] <= s["ts"] + s["dur"]]
                 self.assertGreaterEqual(len(inside), 5, name)
         self.assertEqual([n for n in os.listdir(self.tmp.name) if n.startswith("trace.json.")], [])

@@ -4,6 +4,10 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <cmath>
+#include <tuple>
+#include <vector>
+
 #include "models/precision.h"
 #include "tests/models/gradcheck.h"
 
@@ -81,6 +85,39 @@ TEST(Dropout, RejectsBadProbability) {
 // rows [B*T, C] -> [B, C, T] for comparison with ATen's conv1d.
 torch::Tensor to_channels_first(const torch::Tensor& rows, int64_t b) {
   return rows.reshape({b, -1, rows.size(1)}).permute({0, 2, 1});
+}
+
+// rows_matmul's oneDNN route (1x1 convolutions on channels-last views) against ATen's mm,
+// values and every gradient, at odd sizes, with and without bias; K = 1030 takes the
+// weight gradient's mm branch, K <= 1024 oneDNN's backward-weights.
+TEST(RowsMatmul, OnednnRouteEqualsMmInValueAndGradient) {
+  torch::manual_seed(21);
+  for (const auto& [m, k, n] : std::vector<std::tuple<int64_t, int64_t, int64_t>>{{37, 19, 23}, {301, 102, 70}, {130, 1030, 17}}) {
+    for (bool with_bias : {false, true}) {
+      SCOPED_TRACE(::testing::Message() << m << "x" << k << "x" << n << (with_bias ? " with bias" : ""));
+      const torch::Tensor x0 = torch::randn({m, k}), w0 = torch::randn({n, k}) / std::sqrt(double(k)), b0 = torch::randn({n});
+      const torch::Tensor g = torch::randn({m, n});
+      auto x = x0.clone().requires_grad_(), w = w0.clone().requires_grad_(), b = b0.clone().requires_grad_();
+      auto xr = x0.clone().requires_grad_(), wr = w0.clone().requires_grad_(), br = b0.clone().requires_grad_();
+      const torch::Tensor got = detail::rows_matmul_onednn(x, w, with_bias ? b : torch::Tensor());
+      const torch::Tensor want = with_bias ? torch::addmm(br, xr, wr.t()) : xr.mm(wr.t());
+      ASSERT_EQ(got.sizes(), want.sizes());
+      EXPECT_TRUE(got.is_contiguous());
+      EXPECT_TRUE(torch::allclose(got, want, 1e-4, 1e-4));
+      (got * g).sum().backward();
+      (want * g).sum().backward();
+      auto close = [](const torch::Tensor& a, const torch::Tensor& r) {  // relative to the largest entry
+        return (a - r).abs().max().item<double>() <= 1e-5 * std::max(1.0, r.abs().max().item<double>());
+      };
+      EXPECT_TRUE(close(x.grad(), xr.grad()));
+      EXPECT_TRUE(close(w.grad(), wr.grad()));
+      if (with_bias) {
+        EXPECT_TRUE(close(b.grad(), br.grad()));
+      }
+      // The route rows_matmul takes on this CPU gives the same values too.
+      EXPECT_TRUE(torch::allclose(rows_matmul(x0, w0, with_bias ? b0 : torch::Tensor()), want.detach(), 1e-4, 1e-4));
+    }
+  }
 }
 
 TEST(ChannelsLastConv, StridedMatchesConv1d) {
