@@ -50,10 +50,12 @@ std::pair<const CLI::App*, std::string> unknown_subcommand(const CLI::App& app, 
 }  // namespace
 
 int main(int argc, char** argv) {
-  // Keep freed activation blocks (tens of MB each) in the heap for the next training step
-  // instead of returning them to the kernel: a fresh mmap of a [9216, 1024] float block
-  // costs ~60 ms of page faults, a reused one < 1 ms.
-  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  // Keep freed activation blocks (tens to hundreds of MB each) in the heap for the next
+  // training step instead of returning them to the kernel: a fresh mmap of a [9216, 1024]
+  // float block costs ~60 ms of page faults, a reused one < 1 ms. glibc mmaps every block
+  // above M_MMAP_THRESHOLD, which it caps at 32 MiB (a larger value is refused), so mmap is
+  // switched off instead (M_MMAP_MAX 0) and the heap is never trimmed.
+  mallopt(M_MMAP_MAX, 0);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
   CLI::App app{"liftkit: train, evaluate and export 3D human pose lifting models"};
   app.require_subcommand(1);
