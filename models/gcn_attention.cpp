@@ -104,7 +104,8 @@ torch::Tensor graph_conv(const torch::Tensor& x, const torch::Tensor& weight, co
                          const torch::Tensor& a, const torch::Tensor& adjacency, double negative_slope,
                          const torch::Tensor& self_weight, const torch::Tensor& modulation,
                          bool attention_softmax) {
-  const torch::Tensor z = torch::matmul(x, weight.t());  // [F, J, C_out]
+  // [F, J, C_out]; rows_matmul: oneDNN in fp32 on AVX-512 CPUs (layers.h)
+  const torch::Tensor z = rows_matmul(x.reshape({-1, x.size(-1)}), weight).view({x.size(0), x.size(1), -1});
   // CPU: logits, softmax and mixing per graph in one node (bf16 z is mixed in float32, as
   // graph_conv_mixing computes the logits); other devices: the same arithmetic in ATen ops.
   if (torch::Tensor out = graph_conv_fused(z, intrinsic, a, adjacency, negative_slope, attention_softmax, modulation,
@@ -132,7 +133,8 @@ torch::Tensor GraphConvImpl::forward_affine_relu(const torch::Tensor& x, const t
                                                  const torch::Tensor& shift) {
   TORCH_CHECK(x.dim() == 3 && x.size(1) == joints_ && x.size(2) == weight.size(1), "graph conv: expected [F, ",
               joints_, ", ", weight.size(1), "], got ", x.sizes());
-  const torch::Tensor z = torch::matmul(x, weight.t());  // [F, J, C_out]
+  // [F, J, C_out]; rows_matmul: oneDNN in fp32 on AVX-512 CPUs (layers.h)
+  const torch::Tensor z = rows_matmul(x.reshape({-1, x.size(-1)}), weight).view({x.size(0), x.size(1), -1});
   return mix_nodes_scaled_affine_relu(mixing(z), z, modulation, self_weight, scale, shift);
 }
 
