@@ -48,6 +48,11 @@ torch::Tensor onednn_grad_weight(const torch::Tensor& g, const torch::Tensor& x,
   return std::get<1>(grads).reshape({n, k});
 }
 
+// The input gradient g w ([M, K]) of onednn_mm_t(x, w): a 1x1 convolution with w^T.
+torch::Tensor onednn_grad_input(const torch::Tensor& g, const torch::Tensor& w) {
+  return onednn_mm_t(g.contiguous(), w.t().contiguous(), {});
+}
+
 // rows_matmul's node: forward and the input gradient through oneDNN, the weight gradient
 // as onednn_grad_weight chooses.
 class OnednnRowsMatmulFn : public torch::autograd::Function<OnednnRowsMatmulFn> {
@@ -64,7 +69,7 @@ class OnednnRowsMatmulFn : public torch::autograd::Function<OnednnRowsMatmulFn> 
     const torch::Tensor &x = saved[0], &w = saved[1];
     const torch::Tensor g = grads[0].contiguous();
     torch::Tensor dx, dw, db;
-    if (ctx->needs_input_grad(0)) dx = onednn_mm_t(g, w.t().contiguous(), {});
+    if (ctx->needs_input_grad(0)) dx = onednn_grad_input(g, w);
     if (ctx->needs_input_grad(1)) dw = onednn_grad_weight(g, x, w);
     if (ctx->saved_data["bias"].toBool() && ctx->needs_input_grad(2)) db = g.sum(0);
     return {dx, dw, db};
@@ -98,6 +103,13 @@ torch::ScalarType matmul_dtype(const torch::Tensor& x) {
   return at::autocast::is_enabled() ? at::autocast::get_autocast_gpu_dtype() : x.scalar_type();
 }
 
+// Whether a matmul of `x` that runs in x_dtype, with a weight in w_dtype, takes the oneDNN
+// route: fp32 both, on the CPU, where onednn_for_fp32 says so.
+bool takes_onednn(const torch::Tensor& x, torch::ScalarType x_dtype, torch::ScalarType w_dtype) {
+  return x.device().is_cpu() && x_dtype == torch::kFloat && w_dtype == torch::kFloat && onednn_for_fp32();
+}
+
+
 // See strided_conv_rows_with_residual. The GEMMs and their layouts are those of autograd's
 // MmBackward for xs.mm(wt.t()): dxs = g.mm(wt), dwt = g.t().mm(xs) (wt.t() is column-major).
 class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidualFn> {
@@ -109,8 +121,7 @@ class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidu
     ScopedFullPrecision no_autocast;  // the casts autocast would make, made here
     const torch::Tensor xs = x.reshape({n / w, w * c_in}).to(dtype);
     const torch::Tensor wt = weight.permute({0, 2, 1}).reshape({c_out, w * c_in}).to(weight_dtype);
-    const bool onednn = dtype == torch::kFloat && weight_dtype == torch::kFloat && x.device().is_cpu() &&
-                        onednn_for_fp32();
+    const bool onednn = takes_onednn(x, dtype, weight_dtype);
     const torch::Tensor conv = onednn ? onednn_mm_t(xs, wt, {}) : xs.mm(wt.t());
     ctx->saved_data["onednn"] = onednn;
     const torch::Tensor residual = x.view({n / w, w, c_in}).select(1, tap).clone();
@@ -134,7 +145,7 @@ class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidu
     torch::Tensor dxs, dweight;
     if (g.defined()) {
       const torch::Tensor gc = g.to(xs.scalar_type());
-      dxs = (ctx->saved_data["onednn"].toBool() ? onednn_mm_t(gc.contiguous(), wt.t().contiguous(), {}) : gc.mm(wt))
+      dxs = (ctx->saved_data["onednn"].toBool() ? onednn_grad_input(gc, wt) : gc.mm(wt))
                 .to(x_dtype);  // [N/W, W*C_in]
       dweight = (ctx->saved_data["onednn"].toBool() ? onednn_grad_weight(gc.contiguous(), xs, wt) : gc.t().mm(xs))
                     .view({c_out, w, c_in})
@@ -168,9 +179,7 @@ torch::Tensor detail::rows_matmul_onednn(const torch::Tensor& x, const torch::Te
 torch::Tensor rows_matmul(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias) {
   TORCH_CHECK(x.dim() == 2 && w.dim() == 2 && w.size(1) == x.size(1), "rows_matmul: x [M, K] and w [N, K] expected, got ",
               x.sizes(), " and ", w.sizes());
-  if (x.device().is_cpu() && x.scalar_type() == torch::kFloat && w.scalar_type() == torch::kFloat &&
-      (!bias.defined() || bias.scalar_type() == torch::kFloat) && matmul_dtype(x) == torch::kFloat &&
-      onednn_for_fp32())
+  if (takes_onednn(x, matmul_dtype(x), matmul_dtype(w)) && (!bias.defined() || bias.scalar_type() == torch::kFloat))
     return detail::rows_matmul_onednn(x, w, bias);
   return bias.defined() ? torch::addmm(bias, x, w.t()) : x.mm(w.t());
 }

@@ -28,6 +28,12 @@ torch::Tensor conv_bn_relu_dropout_rows(const torch::Tensor& x, torch::nn::Conv1
   return torch::relu(strided_conv_rows(x, fold_scale(conv->weight, a.scale), a.shift));
 }
 
+// z = x W^T per node: x [F, J, C_in] -> [F, J, C_out], through rows_matmul (oneDNN in
+// fp32 on AVX-512 CPUs, layers.h).
+torch::Tensor project_nodes(const torch::Tensor& x, const torch::Tensor& weight) {
+  return rows_matmul(x.reshape({-1, x.size(-1)}), weight).view({x.size(0), x.size(1), -1});
+}
+
 }  // namespace
 
 std::vector<GcnBlockSpec> gcn_blocks(const GcnAttentionOptions& o) {
@@ -104,8 +110,7 @@ torch::Tensor graph_conv(const torch::Tensor& x, const torch::Tensor& weight, co
                          const torch::Tensor& a, const torch::Tensor& adjacency, double negative_slope,
                          const torch::Tensor& self_weight, const torch::Tensor& modulation,
                          bool attention_softmax) {
-  // [F, J, C_out]; rows_matmul: oneDNN in fp32 on AVX-512 CPUs (layers.h)
-  const torch::Tensor z = rows_matmul(x.reshape({-1, x.size(-1)}), weight).view({x.size(0), x.size(1), -1});
+  const torch::Tensor z = project_nodes(x, weight);
   // CPU: logits, softmax and mixing per graph in one node (bf16 z is mixed in float32, as
   // graph_conv_mixing computes the logits); other devices: the same arithmetic in ATen ops.
   if (torch::Tensor out = graph_conv_fused(z, intrinsic, a, adjacency, negative_slope, attention_softmax, modulation,
@@ -133,8 +138,7 @@ torch::Tensor GraphConvImpl::forward_affine_relu(const torch::Tensor& x, const t
                                                  const torch::Tensor& shift) {
   TORCH_CHECK(x.dim() == 3 && x.size(1) == joints_ && x.size(2) == weight.size(1), "graph conv: expected [F, ",
               joints_, ", ", weight.size(1), "], got ", x.sizes());
-  // [F, J, C_out]; rows_matmul: oneDNN in fp32 on AVX-512 CPUs (layers.h)
-  const torch::Tensor z = rows_matmul(x.reshape({-1, x.size(-1)}), weight).view({x.size(0), x.size(1), -1});
+  const torch::Tensor z = project_nodes(x, weight);
   return mix_nodes_scaled_affine_relu(mixing(z), z, modulation, self_weight, scale, shift);
 }
 

@@ -5,7 +5,7 @@
 #include <malloc.h>
 
 int main(int argc, char** argv) {
-  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_MMAP_MAX, 0);  // as cli/main.cpp: glibc refuses a threshold above 32 MiB
   mallopt(M_TRIM_THRESHOLD, -1);
   ::testing::InitGoogleTest(&argc, argv);
   return RUN_ALL_TESTS();
