@@ -54,9 +54,11 @@ int main(int argc, char** argv) {
   // training step instead of returning them to the kernel: a fresh mmap of a [9216, 1024]
   // float block costs ~60 ms of page faults, a reused one < 1 ms. glibc mmaps every block
   // above M_MMAP_THRESHOLD, which it caps at 32 MiB (a larger value is refused), so mmap is
-  // switched off instead (M_MMAP_MAX 0) and the heap is never trimmed.
+  // switched off instead (M_MMAP_MAX 0) and the heap is never trimmed (-1: a threshold of
+  // 1 GiB still let videopose3d_243f, 3.5 GB at its peak, hand 0.4-1.3 GB back and fault it
+  // in again on every step).
   mallopt(M_MMAP_MAX, 0);
-  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, -1);
   CLI::App app{"liftkit: train, evaluate and export 3D human pose lifting models"};
   app.require_subcommand(1);
   app.set_help_all_flag("--help-all", "Show help for every subcommand");

@@ -34,13 +34,12 @@ torch::Tensor onednn_mm_t(const torch::Tensor& x, const torch::Tensor& w, const 
 }
 
 // The weight gradient g^T x ([N, K]) of onednn_mm_t(x, w): oneDNN's 1x1 convolution
-// backward-weights on the same views where K <= 1024, where it measured 313-324 GFLOP/s
-// against OpenBLAS's 133-212 (K = 102 and 1024); for the K = 3072 layers oneDNN measured
-// 115-242 and OpenBLAS 217-218, so those stay with ATen's mm. A fixed rule, not a timing
-// taken at run time, so that a build gives the same bits on every run.
+// backward-weights on the same views. Measured on these layers' shapes (python3-torch, the
+// same libraries, page faults ruled out): 286-329 GFLOP/s against OpenBLAS's 166-221, K = 102
+// to 3072. (An earlier rule kept K = 3072 on OpenBLAS; its measurement had counted the page
+// faults of a 38 MB output allocated afresh on every call.)
 torch::Tensor onednn_grad_weight(const torch::Tensor& g, const torch::Tensor& x, const torch::Tensor& w) {
   const int64_t m = x.size(0), k = x.size(1), n = g.size(1);
-  if (k > 1024) return g.t().mm(x);
   const auto grads = at::convolution_backward(g.view({1, 1, m, n}).permute({0, 3, 1, 2}),
                                               x.view({1, 1, m, k}).permute({0, 3, 1, 2}), w.view({n, k, 1, 1}),
                                               c10::nullopt, {1, 1}, {0, 0}, {1, 1}, false, {0, 0}, 1,
