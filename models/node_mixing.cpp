@@ -374,15 +374,17 @@ __attribute__((always_inline)) inline void graph_conv_backward(const GraphTerms<
       sl[i] = gsl;  // the score's value is not needed again: its gradient in its place
     }
     // grad z_i += gsl_i a_l + gsr_i a_r; grad a_l += gsl_i z_i, grad a_r += gsr_i z_i.
+    // One loop per output: GCC left the single loop over all three scalar ("complicated
+    // access pattern"), a quarter of this backward's time at 512 channels.
+    const T *al = t.al, *ar = t.ar;
+    T *gal = ga, *gar = ga + c;
     for (int64_t i = 0; i < v; ++i) {
       const T* zi = zn + i * c;
       T* gzi = gzn + i * c;
       const T gl = sl[i], gr = gsr[i];
-      for (int64_t k = 0; k < c; ++k) {
-        gzi[k] += gl * t.al[k] + gr * t.ar[k];
-        ga[k] += gl * zi[k];
-        ga[c + k] += gr * zi[k];
-      }
+      for (int64_t k = 0; k < c; ++k) gzi[k] += gl * al[k] + gr * ar[k];
+      for (int64_t k = 0; k < c; ++k) gal[k] += gl * zi[k];
+      for (int64_t k = 0; k < c; ++k) gar[k] += gr * zi[k];
     }
   }
 }
