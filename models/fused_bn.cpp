@@ -57,17 +57,16 @@ void for_rows(int64_t n, const Body& body) {
 // Per-row kernels over x [N, C] of storage type S (float, double or bf16 bits), computed in
 // T = Compute<S>; the float and bf16 versions are cloned for AVX-512/AVX2.
 template <typename S>
-__attribute__((always_inline)) inline void col_sum(const S* x, int64_t r0, int64_t r1, int64_t c,
-                                                   const double* mean, double* acc) {
+__attribute__((always_inline)) inline void col_sum(const S* x, int64_t r0, int64_t r1, int64_t c, double* acc) {
+  // acc[j] += x_rj, acc[C + j] += x_rj^2: the mean and the variance E[x^2] - mean^2 from one
+  // read of x. In double, each square of a float is exact and the cancellation costs
+  // ~1e-16 (mean / std)^2 of the variance: nothing a float BN could see.
   for (int64_t r = r0; r < r1; ++r) {
     const S* xr = x + r * c;
-    if (mean == nullptr) {
-      for (int64_t j = 0; j < c; ++j) acc[j] += static_cast<double>(load(xr[j]));
-    } else {
-      for (int64_t j = 0; j < c; ++j) {
-        const double d = static_cast<double>(load(xr[j])) - mean[j];
-        acc[j] += d * d;
-      }
+    for (int64_t j = 0; j < c; ++j) {
+      const double d = static_cast<double>(load(xr[j]));
+      acc[j] += d;
+      acc[c + j] += d * d;
     }
   }
 }
@@ -133,8 +132,8 @@ __attribute__((always_inline)) inline void bn_backward_input(
 // The cloned instances: float (`_f`) and bf16 bits (`_bf`), whose parameters are float.
 #define LIFTKIT_BN_KERNELS(SUFFIX, S)                                                              \
   LIFTKIT_SIMD_CLONES void col_sum##SUFFIX(const S* x, int64_t r0, int64_t r1, int64_t c,          \
-                                           const double* mean, double* acc) {                      \
-    col_sum<S>(x, r0, r1, c, mean, acc);                                                           \
+                                           double* acc) {                                          \
+    col_sum<S>(x, r0, r1, c, acc);                                                                 \
   }                                                                                                \
   LIFTKIT_SIMD_CLONES void bn_forward##SUFFIX(const S* x, S* y, int64_t r0, int64_t r1, int64_t c, \
                                               const float* a, const float* b, bool mask,           \
@@ -227,23 +226,21 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       using S = decltype(tag);
       using T = Compute<S>;
       const S* xp = data_as<S>(x);
-      std::vector<double> m = reduce_columns(n, c, 1, [&](int64_t r0, int64_t r1, double* acc) {
-        run_col_sum<S>(xp, r0, r1, c, static_cast<const double*>(nullptr), acc);
+      std::vector<double> sums = reduce_columns(n, c, 2, [&](int64_t r0, int64_t r1, double* acc) {
+        run_col_sum<S>(xp, r0, r1, c, acc);
       });
-      // train.sync_bn: the statistics of every rank's rows together (two all-reduces: the
-      // variance is taken about the global mean, as one process would).
+      // train.sync_bn: the sums of every rank's rows together, in one all-reduce.
       if (sync) {
-        m.push_back(static_cast<double>(n));
-        all_reduce_sum_doubles(*sync, m);
-        rows = static_cast<int64_t>(std::llround(m.back()));
-        m.pop_back();
+        sums.push_back(static_cast<double>(n));
+        all_reduce_sum_doubles(*sync, sums);
+        rows = static_cast<int64_t>(std::llround(sums.back()));
+        sums.pop_back();
       }
-      for (auto& v : m) v /= static_cast<double>(rows);
-      std::vector<double> v = reduce_columns(n, c, 1, [&](int64_t r0, int64_t r1, double* acc) {
-        run_col_sum<S>(xp, r0, r1, c, static_cast<const double*>(m.data()), acc);
-      });
-      if (sync) all_reduce_sum_doubles(*sync, v);
-      for (auto& e : v) e /= static_cast<double>(rows);  // biased, as BN normalises with
+      std::vector<double> m(static_cast<size_t>(c)), v(static_cast<size_t>(c));
+      for (int64_t j = 0; j < c; ++j) {
+        m[j] = sums[j] / static_cast<double>(rows);
+        v[j] = std::max(0.0, sums[c + j] / static_cast<double>(rows) - m[j] * m[j]);  // biased, as BN normalises with
+      }
       // The [C] vectors in plain loops (about 15 small tensor ops per layer otherwise):
       // mean and invstd (saved for backward) and the affine a, b of y = relu(a x + b).
       const auto vec_options = torch::TensorOptions().dtype(ctype).device(x.device());

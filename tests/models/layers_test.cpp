@@ -295,22 +295,39 @@ TEST(FusedBatchNorm, MatchesBatchNorm1dReluDropout) {
   }
 }
 
+// Without dropout and with it.
 TEST(FusedBatchNorm, GradientMatchesFiniteDifferences) {
-  torch::nn::BatchNorm1d bn(6);
-  bn->to(torch::kDouble);
-  const auto opts = torch::TensorOptions().dtype(torch::kDouble).requires_grad(true);
-  const torch::Tensor x = torch::randn({20, 6}, opts);
-  const torch::Tensor gamma = torch::rand({6}, opts) + 0.5, beta = torch::randn({6}, opts);
-  // The fused op reads bn->weight / bn->bias, so point them at the checked tensors; the
-  // dropout mask is fixed by reseeding torch's generator before each evaluation.
-  EXPECT_TRUE(gradcheck(
-      [&](const std::vector<torch::Tensor>& in) {
-        bn->weight = in[1];
-        bn->bias = in[2];
-        torch::manual_seed(3);
-        return batch_norm_relu_dropout_rows(in[0], bn, 0.3, /*training=*/true);
-      },
-      {x, gamma, beta}));
+  for (double p : {0.0, 0.3}) {
+    torch::nn::BatchNorm1d bn(6);
+    bn->to(torch::kDouble);
+    const auto opts = torch::TensorOptions().dtype(torch::kDouble).requires_grad(true);
+    const torch::Tensor x = torch::randn({20, 6}, opts);
+    const torch::Tensor gamma = torch::rand({6}, opts) + 0.5, beta = torch::randn({6}, opts);
+    // The fused op reads bn->weight / bn->bias, so point them at the checked tensors; the
+    // dropout mask is fixed by reseeding torch's generator before each evaluation.
+    EXPECT_TRUE(gradcheck(
+        [&](const std::vector<torch::Tensor>& in) {
+          bn->weight = in[1];
+          bn->bias = in[2];
+          torch::manual_seed(3);
+          return batch_norm_relu_dropout_rows(in[0], bn, p, /*training=*/true);
+        },
+        {x, gamma, beta}))
+        << "p " << p;
+  }
+}
+
+// The variance comes from one pass (E[x^2] - mean^2 in double): an input whose mean is
+// 4,000 standard deviations away from 0 still normalises as BatchNorm1d's does.
+TEST(FusedBatchNorm, OnePassVarianceHoldsForALargeMean) {
+  torch::manual_seed(5);
+  torch::nn::BatchNorm1d fused(16), ref(16);
+  ref->to(torch::kDouble);  // the reference in double
+  const torch::Tensor x = torch::randn({500, 16}) * 0.25 + 1000;
+  const torch::Tensor y = batch_norm_relu_dropout_rows(x, fused, 0.0, /*training=*/true);
+  const torch::Tensor want = torch::relu(ref(x.to(torch::kDouble)).to(torch::kFloat));
+  EXPECT_TRUE(torch::allclose(y, want, 1e-3, 1e-3)) << (y - want).abs().max().item<float>();
+  EXPECT_TRUE(torch::allclose(fused->running_var, ref->running_var.to(torch::kFloat), 1e-4, 1e-6));
 }
 
 TEST(FusedBatchNorm, EvalModeUsesRunningStatistics) {
