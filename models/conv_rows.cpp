@@ -4,9 +4,11 @@
 #include <ATen/autocast_mode.h>
 
 #include <cstdlib>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "core/error.h"
 #include "models/precision.h"
 
 namespace liftkit::models {
@@ -81,10 +83,9 @@ class OnednnRowsMatmulFn : public torch::autograd::Function<OnednnRowsMatmulFn> 
 // openblas|onednn overrides the choice (for comparing the two on one machine).
 bool onednn_for_fp32() {
   static const bool use = [] {
-    const char* env = std::getenv("LIFTKIT_CPU_GEMM");
-    if (env != nullptr && std::string(env) == "openblas") return false;
-    if (!at::hasMKLDNN()) return false;
-    if (env != nullptr && std::string(env) == "onednn") return true;
+    const std::optional<bool> forced = detail::cpu_gemm_override(std::getenv("LIFTKIT_CPU_GEMM"));
+    if (forced == false || !at::hasMKLDNN()) return false;
+    if (forced == true) return true;
 #if defined(__x86_64__) && defined(__GNUC__)
     return __builtin_cpu_supports("avx512f") != 0;
 #else
@@ -168,6 +169,14 @@ ConvAndResidual strided_conv_rows_with_residual(const torch::Tensor& x, const to
   TORCH_CHECK(x.is_contiguous(), "strided_conv_rows_with_residual: x must be contiguous");
   const variable_list out = StridedConvResidualFn::apply(x, weight, tap);
   return {out[0], out[1]};
+}
+
+std::optional<bool> detail::cpu_gemm_override(const char* value) {
+  if (value == nullptr || *value == '\0') return std::nullopt;
+  const std::string v = value;
+  if (v == "onednn") return true;
+  if (v == "openblas") return false;
+  throw UsageError("LIFTKIT_CPU_GEMM=" + v + ": expected openblas or onednn (or unset: oneDNN on CPUs with AVX-512)");
 }
 
 torch::Tensor detail::rows_matmul_onednn(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias) {

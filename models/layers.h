@@ -3,6 +3,8 @@
 // convolution that runs the training model as plain matrix products, and BN folding.
 #pragma once
 
+#include <optional>
+
 #include <torch/torch.h>
 
 #include <cstdint>
@@ -125,14 +127,17 @@ torch::Tensor mix_nodes_scaled_affine_relu(const torch::Tensor& m, const torch::
 // [C_out, C_in, W] so that both model variants share parameter names and shapes.
 
 // x [M, K] @ w^T (w [N, K]) + bias ([N] or undefined), differentiable: the training
-// models' matmuls. fp32 on a CPU with AVX-512 runs the forward and the input gradient
-// through oneDNN (as a 1x1 convolution on channels-last views, no copies), where it is
-// about twice as fast as OpenBLAS; everything else (bf16 autocast, CUDA, AVX2 CPUs) is
+// models' matmuls. fp32 on a CPU with AVX-512 runs the forward and both gradients
+// through oneDNN (as 1x1 convolutions on channels-last views, no copies), where it is
+// about 1.5-2x as fast as OpenBLAS; everything else (bf16 autocast, CUDA, AVX2 CPUs) is
 // ATen's mm. LIFTKIT_CPU_GEMM=openblas|onednn overrides the CPU choice.
 torch::Tensor rows_matmul(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias = {});
 namespace detail {
 // rows_matmul's oneDNN route whatever the CPU (float CPU tensors; for tests).
 torch::Tensor rows_matmul_onednn(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias = {});
+// LIFTKIT_CPU_GEMM's value: true "onednn", false "openblas", nullopt unset or empty (the
+// CPU decides); any other value throws UsageError naming the variable.
+std::optional<bool> cpu_gemm_override(const char* value);
 }  // namespace detail
 
 // Conv with stride == kernel width W: a free reshape to [N/W, W*C_in] and one matmul.

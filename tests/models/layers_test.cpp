@@ -8,6 +8,7 @@
 #include <tuple>
 #include <vector>
 
+#include "core/error.h"
 #include "models/precision.h"
 #include "tests/models/gradcheck.h"
 
@@ -90,6 +91,23 @@ torch::Tensor to_channels_first(const torch::Tensor& rows, int64_t b) {
 // rows_matmul's oneDNN route (1x1 convolutions on channels-last views) against ATen's mm,
 // values and every gradient, at odd sizes, with and without bias; K = 1030 takes the
 // weight gradient's mm branch, K <= 1024 oneDNN's backward-weights.
+// LIFTKIT_CPU_GEMM: the two names, unset or empty for the CPU's choice, and any other value
+// an error that names the variable (not silently the default).
+TEST(RowsMatmul, CpuGemmOverrideAcceptsTwoNamesAndRejectsTheRest) {
+  EXPECT_EQ(detail::cpu_gemm_override("onednn"), std::optional<bool>(true));
+  EXPECT_EQ(detail::cpu_gemm_override("openblas"), std::optional<bool>(false));
+  EXPECT_EQ(detail::cpu_gemm_override(nullptr), std::nullopt);
+  EXPECT_EQ(detail::cpu_gemm_override(""), std::nullopt);
+  for (const char* bad : {"OpenBLAS", "mkl", "onednn "}) {
+    try {
+      detail::cpu_gemm_override(bad);
+      ADD_FAILURE() << bad << " was accepted";
+    } catch (const UsageError& e) {
+      EXPECT_NE(std::string(e.what()).find("LIFTKIT_CPU_GEMM"), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(RowsMatmul, OnednnRouteEqualsMmInValueAndGradient) {
   torch::manual_seed(21);
   for (const auto& [m, k, n] : std::vector<std::tuple<int64_t, int64_t, int64_t>>{{37, 19, 23}, {301, 102, 70}, {130, 1030, 17}}) {
