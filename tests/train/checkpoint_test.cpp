@@ -83,10 +83,28 @@ TEST(Checkpoint, RoundTripsWeightsOptimizerAndState) {
   EXPECT_EQ(back.history[1].val_mpjpe_mm, 55.0);
   EXPECT_EQ(back.history[1].samples_per_s, 1234.5);
 
-  // The same next step from both: identical only if the Adam moments came back exactly.
+  // Every Adam moment (and step count) back bit for bit.
+  const auto params = model->parameters(), loaded_params = loaded->parameters();
+  ASSERT_EQ(params.size(), loaded_params.size());
+  for (size_t i = 0; i < params.size(); ++i) {
+    const auto& a = static_cast<const torch::optim::AdamParamState&>(
+        *optimizer.state().at(c10::guts::to_string(params[i].unsafeGetTensorImpl())));
+    const auto& b = static_cast<const torch::optim::AdamParamState&>(
+        *loaded_optimizer.state().at(c10::guts::to_string(loaded_params[i].unsafeGetTensorImpl())));
+    EXPECT_EQ(a.step(), b.step()) << "parameter " << i;
+    EXPECT_TRUE(torch::equal(a.exp_avg(), b.exp_avg())) << "parameter " << i;
+    EXPECT_TRUE(torch::equal(a.exp_avg_sq(), b.exp_avg_sq())) << "parameter " << i;
+    EXPECT_TRUE(torch::equal(a.max_exp_avg_sq(), b.max_exp_avg_sq())) << "parameter " << i;
+  }
+  // And the same next step from both. Not compared bit for bit: on AVX-512 CPUs the step's
+  // matmuls are oneDNN's, and under load (ctest -j2) two such steps from the same state have
+  // differed by up to 2e-9 (docs/scaling.md, "Not done yet"); a moment that came back wrong
+  // moves a weight by ~lr = 1e-3.
   step_once(model, optimizer, 11);
   step_once(loaded, loaded_optimizer, 11);
-  EXPECT_TRUE(testing::identical(*model, *loaded));
+  const auto after = model->parameters(), loaded_after = loaded->parameters();
+  for (size_t i = 0; i < after.size(); ++i)
+    EXPECT_LE((after[i] - loaded_after[i]).abs().max().item<double>(), 1e-7) << "parameter " << i;
 }
 
 TEST(Checkpoint, FailedWriteKeepsThePreviousFileAndLeavesNoTemp) {
