@@ -96,15 +96,12 @@ TEST(Checkpoint, RoundTripsWeightsOptimizerAndState) {
     EXPECT_TRUE(torch::equal(a.exp_avg_sq(), b.exp_avg_sq())) << "parameter " << i;
     EXPECT_TRUE(torch::equal(a.max_exp_avg_sq(), b.max_exp_avg_sq())) << "parameter " << i;
   }
-  // And the same next step from both. Not compared bit for bit: on AVX-512 CPUs the step's
-  // matmuls are oneDNN's, and under load (ctest -j2) two such steps from the same state have
-  // differed by up to 2e-9 (docs/scaling.md, "Not done yet"); a moment that came back wrong
-  // moves a weight by ~lr = 1e-3.
+  // And the same next step from both, bit for bit. (This once failed in about 1 run in 6:
+  // the fused BN's bits depended on a buffer's address through FMA contraction, now off
+  // for liftkit's kernels, models/CMakeLists.txt.)
   step_once(model, optimizer, 11);
   step_once(loaded, loaded_optimizer, 11);
-  const auto after = model->parameters(), loaded_after = loaded->parameters();
-  for (size_t i = 0; i < after.size(); ++i)
-    EXPECT_LE((after[i] - loaded_after[i]).abs().max().item<double>(), 1e-7) << "parameter " << i;
+  EXPECT_TRUE(testing::identical(*model, *loaded));
 }
 
 TEST(Checkpoint, FailedWriteKeepsThePreviousFileAndLeavesNoTemp) {
