@@ -26,12 +26,17 @@ void check_conv_args(const char* what, const torch::Tensor& x, const torch::Tens
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
-// x [M, K] @ w^T (w [N, K]) through oneDNN: x's rows as the pixels of a channels-last
-// [1, K, 1, M] image and w as a 1x1 kernel. The output is channels-last too, so the result
-// is a view of it: no copies either side.
+// Rows [M, C] (contiguous) as the pixels of a channels-last [1, C, 1, M] image: a view.
+torch::Tensor as_pixels(const torch::Tensor& rows) {
+  return rows.view({1, 1, rows.size(0), rows.size(1)}).permute({0, 3, 1, 2});
+}
+
+// x [M, K] @ w^T (w [N, K]) through oneDNN: x's rows as pixels (as_pixels) and w as a 1x1
+// kernel. The output is channels-last too, so the result is a view of it: no copies either
+// side.
 torch::Tensor onednn_mm_t(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias) {
   const int64_t m = x.size(0), k = x.size(1), n = w.size(0);
-  const torch::Tensor y = at::conv2d(x.view({1, 1, m, k}).permute({0, 3, 1, 2}), w.view({n, k, 1, 1}), bias);
+  const torch::Tensor y = at::conv2d(as_pixels(x), w.view({n, k, 1, 1}), bias);
   return y.permute({0, 2, 3, 1}).reshape({m, n});
 }
 
@@ -41,11 +46,9 @@ torch::Tensor onednn_mm_t(const torch::Tensor& x, const torch::Tensor& w, const 
 // to 3072. (An earlier rule kept K = 3072 on OpenBLAS; its measurement had counted the page
 // faults of a 38 MB output allocated afresh on every call.)
 torch::Tensor onednn_grad_weight(const torch::Tensor& g, const torch::Tensor& x, const torch::Tensor& w) {
-  const int64_t m = x.size(0), k = x.size(1), n = g.size(1);
-  const auto grads = at::convolution_backward(g.view({1, 1, m, n}).permute({0, 3, 1, 2}),
-                                              x.view({1, 1, m, k}).permute({0, 3, 1, 2}), w.view({n, k, 1, 1}),
-                                              c10::nullopt, {1, 1}, {0, 0}, {1, 1}, false, {0, 0}, 1,
-                                              {false, true, false});
+  const int64_t k = x.size(1), n = g.size(1);
+  const auto grads = at::convolution_backward(as_pixels(g), as_pixels(x), w.view({n, k, 1, 1}), c10::nullopt,
+                                              {1, 1}, {0, 0}, {1, 1}, false, {0, 0}, 1, {false, true, false});
   return std::get<1>(grads).reshape({n, k});
 }
 
@@ -54,8 +57,7 @@ torch::Tensor onednn_grad_input(const torch::Tensor& g, const torch::Tensor& w) 
   return onednn_mm_t(g.contiguous(), w.t().contiguous(), {});
 }
 
-// rows_matmul's node: forward and the input gradient through oneDNN, the weight gradient
-// as onednn_grad_weight chooses.
+// rows_matmul's node: the forward and both gradients through oneDNN.
 class OnednnRowsMatmulFn : public torch::autograd::Function<OnednnRowsMatmulFn> {
  public:
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x, const torch::Tensor& w,
@@ -109,7 +111,6 @@ bool takes_onednn(const torch::Tensor& x, torch::ScalarType x_dtype, torch::Scal
   return x.device().is_cpu() && x_dtype == torch::kFloat && w_dtype == torch::kFloat && onednn_for_fp32();
 }
 
-
 // See strided_conv_rows_with_residual. The GEMMs and their layouts are those of autograd's
 // MmBackward for xs.mm(wt.t()): dxs = g.mm(wt), dwt = g.t().mm(xs) (wt.t() is column-major).
 class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidualFn> {
@@ -145,9 +146,9 @@ class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidu
     torch::Tensor dxs, dweight;
     if (g.defined()) {
       const torch::Tensor gc = g.to(xs.scalar_type());
-      dxs = (ctx->saved_data["onednn"].toBool() ? onednn_grad_input(gc, wt) : gc.mm(wt))
-                .to(x_dtype);  // [N/W, W*C_in]
-      dweight = (ctx->saved_data["onednn"].toBool() ? onednn_grad_weight(gc.contiguous(), xs, wt) : gc.t().mm(xs))
+      const bool onednn = ctx->saved_data["onednn"].toBool();
+      dxs = (onednn ? onednn_grad_input(gc, wt) : gc.mm(wt)).to(x_dtype);  // [N/W, W*C_in]
+      dweight = (onednn ? onednn_grad_weight(gc.contiguous(), xs, wt) : gc.t().mm(xs))
                     .view({c_out, w, c_in})
                     .permute({0, 2, 1})
                     .to(weight_dtype);

@@ -88,9 +88,6 @@ torch::Tensor to_channels_first(const torch::Tensor& rows, int64_t b) {
   return rows.reshape({b, -1, rows.size(1)}).permute({0, 2, 1});
 }
 
-// rows_matmul's oneDNN route (1x1 convolutions on channels-last views) against ATen's mm,
-// values and every gradient, at odd sizes, with and without bias; K = 1030 takes the
-// weight gradient's mm branch, K <= 1024 oneDNN's backward-weights.
 // LIFTKIT_CPU_GEMM: the two names, unset or empty for the CPU's choice, and any other value
 // an error that names the variable (not silently the default).
 TEST(RowsMatmul, CpuGemmOverrideAcceptsTwoNamesAndRejectsTheRest) {
@@ -108,6 +105,8 @@ TEST(RowsMatmul, CpuGemmOverrideAcceptsTwoNamesAndRejectsTheRest) {
   }
 }
 
+// rows_matmul's oneDNN route (1x1 convolutions on channels-last views) against ATen's mm,
+// values and every gradient, at odd sizes (K on both sides of 1024), with and without bias.
 TEST(RowsMatmul, OnednnRouteEqualsMmInValueAndGradient) {
   torch::manual_seed(21);
   for (const auto& [m, k, n] : std::vector<std::tuple<int64_t, int64_t, int64_t>>{{37, 19, 23}, {301, 102, 70}, {130, 1030, 17}}) {
