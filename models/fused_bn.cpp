@@ -1,5 +1,6 @@
-// Fused batch norm + ReLU + dropout over rows [N, C] (see layers.h): one pass forward,
-// one pass backward, batch statistics reduced deterministically.
+// Fused batch norm + ReLU + dropout over rows [N, C] (see layers.h): forward a statistics
+// pass and an output pass over x, backward a sums pass and an input-gradient pass; batch
+// statistics reduced deterministically.
 #include "models/layers.h"
 #include "models/mask_hash.h"
 
