@@ -40,20 +40,39 @@ torch::Tensor onednn_mm_t(const torch::Tensor& x, const torch::Tensor& w, const 
   return y.permute({0, 2, 3, 1}).reshape({m, n});
 }
 
-// The weight gradient g^T x ([N, K]) of onednn_mm_t(x, w): oneDNN's 1x1 convolution
-// backward-weights on the same views. Measured on these layers' shapes (python3-torch, the
-// same libraries, page faults ruled out): 286-329 GFLOP/s against OpenBLAS's 166-221, K = 102
-// to 3072. (An earlier rule kept K = 3072 on OpenBLAS; its measurement had counted the page
-// faults of a 38 MB output allocated afresh on every call.)
+// The weight gradient g^T x ([N, K]) of onednn_mm_t(x, w), in one of two oneDNN forms
+// (detail::grad_weight_as_forward says which):
+// - oneDNN's 1x1 convolution backward-weights on the same channels-last views;
+// - a forward 1x1 convolution that reduces over the rows: x as a plain (NCHW) [1, M, 1, K]
+//   image, its M rows the channels and its K columns the pixels, with g^T [N, M] as the
+//   kernel; the plain output [1, N, 1, K] is dW. It costs a copy of g^T, and saves the
+//   channels-last copy of dW that ATen's backward-weights makes.
+// Measured on these layers' shapes (python3-torch, the same libraries, 2 threads, page faults
+// ruled out): backward-weights 286-329 GFLOP/s against OpenBLAS's 166-221, K = 102 to 3072
+// (an earlier rule kept K = 3072 on OpenBLAS; its measurement had counted the page faults of
+// a 38 MB output allocated afresh on every call); the forward form 1.04-1.48x as fast again
+// where K >= 2048 and N >= 512 (M = 3072, K = 3072, N = 1024: 60.6 -> 50.0 ms), even at
+// K = 1024 and 0.66-0.79x at K = 512 or N = 51.
 torch::Tensor onednn_grad_weight(const torch::Tensor& g, const torch::Tensor& x, const torch::Tensor& w) {
-  const int64_t k = x.size(1), n = g.size(1);
+  const int64_t m = x.size(0), k = x.size(1), n = g.size(1);
+  if (detail::grad_weight_as_forward(m, k, n))
+    return at::conv2d(x.view({1, m, 1, k}), g.t().contiguous().view({n, m, 1, 1})).view({n, k});
   const auto grads = at::convolution_backward(as_pixels(g), as_pixels(x), w.view({n, k, 1, 1}), c10::nullopt,
                                               {1, 1}, {0, 0}, {1, 1}, false, {0, 0}, 1, {false, true, false});
   return std::get<1>(grads).reshape({n, k});
 }
 
-// The input gradient g w ([M, K]) of onednn_mm_t(x, w): a 1x1 convolution with w^T.
+// The input gradient g w ([M, K]) of onednn_mm_t(x, w), in one of two oneDNN forms
+// (detail::grad_input_as_plain says which):
+// - a 1x1 convolution of g's rows (channels-last pixels) with w^T (a copy of w^T);
+// - a 1x1 convolution of w as a plain [1, N, 1, K] image (its N rows the channels, its K
+//   columns the pixels) with g [M, N] as the kernel: the plain output [1, M, 1, K] is dX,
+//   and neither operand is copied. Measured (as above): 1.07-1.64x as fast for M <= 1024
+//   with N >= 1024, and for M <= 512 with N >= 512; 0.9-1.0x for larger M, 0.6x at N = 51.
 torch::Tensor onednn_grad_input(const torch::Tensor& g, const torch::Tensor& w) {
+  const int64_t m = g.size(0), n = w.size(0), k = w.size(1);
+  if (detail::grad_input_as_plain(m, k, n))
+    return at::conv2d(w.view({1, n, 1, k}), g.contiguous().view({m, n, 1, 1})).view({m, k});
   return onednn_mm_t(g.contiguous(), w.t().contiguous(), {});
 }
 
@@ -170,6 +189,16 @@ ConvAndResidual strided_conv_rows_with_residual(const torch::Tensor& x, const to
   TORCH_CHECK(x.is_contiguous(), "strided_conv_rows_with_residual: x must be contiguous");
   const variable_list out = StridedConvResidualFn::apply(x, weight, tap);
   return {out[0], out[1]};
+}
+
+bool detail::grad_weight_as_forward(int64_t m, int64_t k, int64_t n) {
+  (void)m;
+  return k >= 2048 && n >= 512;
+}
+
+bool detail::grad_input_as_plain(int64_t m, int64_t k, int64_t n) {
+  (void)k;
+  return (n >= 1024 && m <= 1024) || (n >= 512 && m <= 512);
 }
 
 std::optional<bool> detail::cpu_gemm_override(const char* value) {

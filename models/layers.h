@@ -144,6 +144,13 @@ torch::Tensor rows_matmul(const torch::Tensor& x, const torch::Tensor& w, const 
 namespace detail {
 // rows_matmul's oneDNN route whatever the CPU (float CPU tensors; for tests).
 torch::Tensor rows_matmul_onednn(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias = {});
+// Which oneDNN form rows_matmul_onednn's gradients take for x [M, K], w [N, K] (a fixed rule
+// from measured shapes, so a build and thread count give the same bits on every run): the
+// weight gradient as a forward convolution over the rows instead of backward-weights, and
+// the input gradient with w as a plain image and g as the kernel instead of g's rows with a
+// copy of w^T. See conv_rows.cpp for the figures.
+bool grad_weight_as_forward(int64_t m, int64_t k, int64_t n);
+bool grad_input_as_plain(int64_t m, int64_t k, int64_t n);
 // LIFTKIT_CPU_GEMM's value: true "onednn", false "openblas", nullopt unset or empty (the
 // CPU decides); any other value throws UsageError naming the variable.
 std::optional<bool> cpu_gemm_override(const char* value);

@@ -106,10 +106,21 @@ TEST(RowsMatmul, CpuGemmOverrideAcceptsTwoNamesAndRejectsTheRest) {
 }
 
 // rows_matmul's oneDNN route (1x1 convolutions on channels-last views) against ATen's mm,
-// values and every gradient, at odd sizes (K on both sides of 1024), with and without bias.
+// values and every gradient, at odd sizes (K on both sides of 1024), with and without bias,
+// and at sizes that take each form of the two gradients (detail::grad_weight_as_forward,
+// detail::grad_input_as_plain) and the other.
 TEST(RowsMatmul, OnednnRouteEqualsMmInValueAndGradient) {
   torch::manual_seed(21);
-  for (const auto& [m, k, n] : std::vector<std::tuple<int64_t, int64_t, int64_t>>{{37, 19, 23}, {301, 102, 70}, {130, 1030, 17}}) {
+  const std::vector<std::tuple<int64_t, int64_t, int64_t>> sizes{
+      {37, 19, 23}, {301, 102, 70}, {130, 1030, 17}, {37, 2050, 513}, {1031, 2048, 1024}, {600, 40, 1030}};
+  int weight_forms[2] = {0, 0}, input_forms[2] = {0, 0};
+  for (const auto& [m, k, n] : sizes) {
+    ++weight_forms[detail::grad_weight_as_forward(m, k, n)];
+    ++input_forms[detail::grad_input_as_plain(m, k, n)];
+  }
+  ASSERT_TRUE(weight_forms[0] > 0 && weight_forms[1] > 0 && input_forms[0] > 0 && input_forms[1] > 0)
+      << "the sizes no longer cover both forms of each gradient";
+  for (const auto& [m, k, n] : sizes) {
     for (bool with_bias : {false, true}) {
       SCOPED_TRACE(::testing::Message() << m << "x" << k << "x" << n << (with_bias ? " with bias" : ""));
       const torch::Tensor x0 = torch::randn({m, k}), w0 = torch::randn({n, k}) / std::sqrt(double(k)), b0 = torch::randn({n});
