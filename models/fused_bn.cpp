@@ -72,18 +72,26 @@ __attribute__((always_inline)) inline void col_sum(const S* x, int64_t r0, int64
   }
 }
 
-// y = relu(x * a + b), then keep-masked and scaled when `mask`.
+// Rows of y (and of g in backward) are x's rows, or in tap order (TapOrder below) chunks of
+// `chunk` features spaced `chunk_stride` apart: feature j of row r at y_r + (j / chunk) *
+// chunk_stride + j % chunk, with y_r = y + r * c. x's layout: chunk = chunk_stride = c.
+
+// y = relu(x * a + b), then keep-masked and scaled when `mask` (x's layout only).
 template <typename S, typename T = Compute<S>>
 __attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t r0, int64_t r1,
                                                       int64_t c, const T* a, const T* b, bool mask,
-                                                      uint64_t seed, uint32_t thr, T scale) {
+                                                      uint64_t seed, uint32_t thr, T scale, int64_t chunk,
+                                                      int64_t chunk_stride) {
   for (int64_t r = r0; r < r1; ++r) {
     const S* xr = x + r * c;
     S* yr = y + r * c;
     if (!mask) {
-      for (int64_t j = 0; j < c; ++j) {
-        const T z = load(xr[j]) * a[j] + b[j];
-        yr[j] = store<S>(z > T(0) ? z : T(0));
+      for (int64_t j0 = 0, q = 0; j0 < c; j0 += chunk, ++q) {
+        S* yq = yr + q * chunk_stride - j0;
+        for (int64_t j = j0; j < j0 + chunk; ++j) {
+          const T z = load(xr[j]) * a[j] + b[j];
+          yq[j] = store<S>(z > T(0) ? z : T(0));
+        }
       }
     } else {
       const uint64_t base = static_cast<uint64_t>(r * c);
@@ -100,29 +108,33 @@ __attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t 
 // element passed ReLU and mask), xhat = (x - mean) * invstd. Without dropout, za/zb (the
 // forward's a, b) give the ReLU's test x * a + b > 0 from x itself, bit for bit the
 // forward's, and y is not read (nor kept): one array fewer per pass. Null: read y.
-//   sums:  acc[j] += gz, acc[C + j] += gz * xhat       (dbeta, dgamma)
+//   sums:  acc[j] += gz, acc_xhat[j] += gz * xhat      (dbeta, dgamma)
 //   input: dx = k * (gz - dbeta / N - xhat * dgamma / N), k = gamma * invstd
 template <typename S, typename T = Compute<S>>
 __attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S* y, const S* g,
                                                             int64_t r0, int64_t r1, int64_t c,
                                                             const T* mean, const T* invstd, T scale,
-                                                            const T* za, const T* zb, double* acc) {
+                                                            const T* za, const T* zb, double* acc,
+                                                            double* acc_xhat, int64_t chunk, int64_t chunk_stride) {
   for (int64_t r = r0; r < r1; ++r) {
-    const S *xr = x + r * c, *gr = g + r * c;
-    if (za) {
-      for (int64_t j = 0; j < c; ++j) {
-        const T xv = load(xr[j]);
-        const T gz = load(gr[j]) * (xv * za[j] + zb[j] > T(0) ? scale : T(0));
-        acc[j] += static_cast<double>(gz);
-        acc[c + j] += static_cast<double>(gz * (xv - mean[j]) * invstd[j]);
+    const S* xr = x + r * c;
+    for (int64_t j0 = 0, q = 0; j0 < c; j0 += chunk, ++q) {
+      const S* gq = g + r * c + q * chunk_stride - j0;
+      if (za) {
+        for (int64_t j = j0; j < j0 + chunk; ++j) {
+          const T xv = load(xr[j]);
+          const T gz = load(gq[j]) * (xv * za[j] + zb[j] > T(0) ? scale : T(0));
+          acc[j] += static_cast<double>(gz);
+          acc_xhat[j] += static_cast<double>(gz * (xv - mean[j]) * invstd[j]);
+        }
+        continue;
       }
-      continue;
-    }
-    const S* yr = y + r * c;
-    for (int64_t j = 0; j < c; ++j) {
-      const T gz = load(gr[j]) * (load(yr[j]) > T(0) ? scale : T(0));
-      acc[j] += static_cast<double>(gz);
-      acc[c + j] += static_cast<double>(gz * (load(xr[j]) - mean[j]) * invstd[j]);
+      const S* yq = y + r * c + q * chunk_stride - j0;
+      for (int64_t j = j0; j < j0 + chunk; ++j) {
+        const T gz = load(gq[j]) * (load(yq[j]) > T(0) ? scale : T(0));
+        acc[j] += static_cast<double>(gz);
+        acc_xhat[j] += static_cast<double>(gz * (load(xr[j]) - mean[j]) * invstd[j]);
+      }
     }
   }
 }
@@ -130,24 +142,28 @@ __attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S*
 template <typename S, typename T = Compute<S>>
 __attribute__((always_inline)) inline void bn_backward_input(
     const S* x, const S* y, const S* g, S* dx, int64_t r0, int64_t r1, int64_t c, const T* mean,
-    const T* invstd, const T* k, const T* dbeta_n, const T* dgamma_n, T scale, const T* za, const T* zb) {
+    const T* invstd, const T* k, const T* dbeta_n, const T* dgamma_n, T scale, const T* za, const T* zb,
+    int64_t chunk, int64_t chunk_stride) {
   for (int64_t r = r0; r < r1; ++r) {
-    const S *xr = x + r * c, *gr = g + r * c;
+    const S* xr = x + r * c;
     S* dxr = dx + r * c;
-    if (za) {
-      for (int64_t j = 0; j < c; ++j) {
-        const T xv = load(xr[j]);
-        const T gz = load(gr[j]) * (xv * za[j] + zb[j] > T(0) ? scale : T(0));
-        const T xhat = (xv - mean[j]) * invstd[j];
+    for (int64_t j0 = 0, q = 0; j0 < c; j0 += chunk, ++q) {
+      const S* gq = g + r * c + q * chunk_stride - j0;
+      if (za) {
+        for (int64_t j = j0; j < j0 + chunk; ++j) {
+          const T xv = load(xr[j]);
+          const T gz = load(gq[j]) * (xv * za[j] + zb[j] > T(0) ? scale : T(0));
+          const T xhat = (xv - mean[j]) * invstd[j];
+          dxr[j] = store<S>(k[j] * (gz - dbeta_n[j] - xhat * dgamma_n[j]));
+        }
+        continue;
+      }
+      const S* yq = y + r * c + q * chunk_stride - j0;
+      for (int64_t j = j0; j < j0 + chunk; ++j) {
+        const T gz = load(gq[j]) * (load(yq[j]) > T(0) ? scale : T(0));
+        const T xhat = (load(xr[j]) - mean[j]) * invstd[j];
         dxr[j] = store<S>(k[j] * (gz - dbeta_n[j] - xhat * dgamma_n[j]));
       }
-      continue;
-    }
-    const S* yr = y + r * c;
-    for (int64_t j = 0; j < c; ++j) {
-      const T gz = load(gr[j]) * (load(yr[j]) > T(0) ? scale : T(0));
-      const T xhat = (load(xr[j]) - mean[j]) * invstd[j];
-      dxr[j] = store<S>(k[j] * (gz - dbeta_n[j] - xhat * dgamma_n[j]));
     }
   }
 }
@@ -160,22 +176,26 @@ __attribute__((always_inline)) inline void bn_backward_input(
   }                                                                                                \
   LIFTKIT_SIMD_CLONES void bn_forward##SUFFIX(const S* x, S* y, int64_t r0, int64_t r1, int64_t c, \
                                               const float* a, const float* b, bool mask,           \
-                                              uint64_t seed, uint32_t thr, float scale) {          \
-    bn_forward<S>(x, y, r0, r1, c, a, b, mask, seed, thr, scale);                                  \
+                                              uint64_t seed, uint32_t thr, float scale,            \
+                                              int64_t chunk, int64_t chunk_stride) {               \
+    bn_forward<S>(x, y, r0, r1, c, a, b, mask, seed, thr, scale, chunk, chunk_stride);             \
   }                                                                                                \
   LIFTKIT_SIMD_CLONES void bn_backward_sums##SUFFIX(const S* x, const S* y, const S* g, int64_t r0, \
                                                     int64_t r1, int64_t c, const float* mean,      \
                                                     const float* invstd, float scale,              \
                                                     const float* za, const float* zb,              \
-                                                    double* acc) {                                 \
-    bn_backward_sums<S>(x, y, g, r0, r1, c, mean, invstd, scale, za, zb, acc);                     \
+                                                    double* acc, double* acc_xhat, int64_t chunk,  \
+                                                    int64_t chunk_stride) {                        \
+    bn_backward_sums<S>(x, y, g, r0, r1, c, mean, invstd, scale, za, zb, acc, acc_xhat, chunk,     \
+                        chunk_stride);                                                             \
   }                                                                                                \
   LIFTKIT_SIMD_CLONES void bn_backward_input##SUFFIX(                                              \
       const S* x, const S* y, const S* g, S* dx, int64_t r0, int64_t r1, int64_t c,                \
       const float* mean, const float* invstd, const float* k, const float* dbeta_n,                \
-      const float* dgamma_n, float scale, const float* za, const float* zb) {                      \
+      const float* dgamma_n, float scale, const float* za, const float* zb, int64_t chunk,          \
+      int64_t chunk_stride) {                                                                      \
     bn_backward_input<S>(x, y, g, dx, r0, r1, c, mean, invstd, k, dbeta_n, dgamma_n, scale, za,    \
-                         zb);                                                                      \
+                         zb, chunk, chunk_stride);                                                 \
   }
 LIFTKIT_BN_KERNELS(_f, float)
 LIFTKIT_BN_KERNELS(_bf, Bf16Bits)
@@ -197,6 +217,25 @@ LIFTKIT_BN_DISPATCH(bn_forward)
 LIFTKIT_BN_DISPATCH(bn_backward_sums)
 LIFTKIT_BN_DISPATCH(bn_backward_input)
 #undef LIFTKIT_BN_DISPATCH
+
+// Where the fused BN writes relu(bn(x)) and reads its gradient: x's own layout, or tap
+// order (batch_norm_relu_rows_taps): x's memory viewed [G, w, P, L] with the middle axes
+// swapped, so that chunk ch = (g w + k) P + p of L elements moves whole to (g P + p) w + k.
+struct TapOrder {
+  int64_t w = 1, parts = 1, chunk = 1;
+  bool active() const { return w > 1 && parts > 1; }
+  int64_t to(int64_t ch) const {
+    const int64_t group = ch / (w * parts), rem = ch % (w * parts);
+    return (group * parts + rem % parts) * w + rem / parts;
+  }
+  // body(r, out) for rows r0..r1 of x [N, C]: the row and the output offset of its first
+  // chunk; its next chunks (C = P L) follow at chunk_stride().
+  template <typename Body>
+  void for_rows(int64_t r0, int64_t r1, int64_t c, const Body& body) const {
+    for (int64_t r = r0; r < r1; ++r) body(r, to(r * (c / chunk)) * chunk);
+  }
+  int64_t chunk_stride() const { return w * chunk; }
+};
 
 // Sums `v` across ranks in place through the installed all-reduce.
 void all_reduce_sum_doubles(const AllReduceSum& sync, std::vector<double>& v) {
@@ -238,10 +277,13 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in,
                                const torch::Tensor& weight, const torch::Tensor& bias,
                                torch::Tensor running_mean, torch::Tensor running_var,
-                               double momentum, double eps, double p, int64_t seed) {
+                               double momentum, double eps, double p, int64_t seed, int64_t tap_w,
+                               int64_t tap_parts, int64_t tap_chunk) {
     RECORD_FUNCTION("liftkit::bn_relu_dropout", std::vector<c10::IValue>());  // named in bench train --profile
     const torch::Tensor x = x_in.contiguous();
     const int64_t n = x.size(0), c = x.size(1);
+    const TapOrder taps{tap_w, tap_parts, tap_chunk};
+    LIFTKIT_ASSERT(!taps.active() || p == 0.0, "tap order is for BN + ReLU without dropout");
     const AllReduceSum* sync = batch_norm_sync();
     int64_t rows = n;  // rows the statistics cover: n, or every rank's with sync
     // bf16 x: y is bf16 too; the statistics and every [C] vector are float.
@@ -289,8 +331,15 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       const uint32_t thr = drop_threshold(p);
       const auto scale = static_cast<T>(1.0 / (1.0 - p));
       for_rows(n, [&](int64_t r0, int64_t r1) {
-        run_bn_forward<S>(xp, yp, r0, r1, c, a.data(), b.data(), p > 0.0, static_cast<uint64_t>(seed), thr,
-                          scale);
+        if (!taps.active()) {
+          run_bn_forward<S>(xp, yp, r0, r1, c, a.data(), b.data(), p > 0.0, static_cast<uint64_t>(seed), thr,
+                            scale, c, c);
+          return;
+        }
+        taps.for_rows(r0, r1, c, [&](int64_t r, int64_t out) {
+          run_bn_forward<S>(xp + r * c, yp + out, 0, 1, c, a.data(), b.data(), false, 0, thr, scale, taps.chunk,
+                            taps.chunk_stride());
+        });
       });
       if (relu_from_x) {  // a and b for the backward's ReLU test (copies: a, b are locals)
         za = torch::from_blob(a.data(), {c}, vec_options).clone();
@@ -302,6 +351,7 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
     ctx->saved_data["p"] = p;
     ctx->saved_data["rows"] = rows;
     ctx->saved_data["sync"] = sync != nullptr;
+    ctx->saved_data["taps"] = std::vector<int64_t>{tap_w, tap_parts, tap_chunk};
     // Undefined tensors hold nothing: y without dropout, a and b with it.
     ctx->save_for_backward({x, relu_from_x ? torch::Tensor() : y, weight, mean, invstd, za, zb});
     return y;
@@ -316,6 +366,8 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
     const int64_t n = x.size(0), c = x.size(1);
     const double p = ctx->saved_data["p"].toDouble();
     const int64_t rows = ctx->saved_data["rows"].toInt();
+    const std::vector<int64_t> tap_args = ctx->saved_data["taps"].toIntVector();
+    const TapOrder taps{tap_args[0], tap_args[1], tap_args[2]};
     // With sync_bn, dx needs the sums of every rank (the parameter gradients stay this
     // rank's: the gradient all-reduce adds them up).
     const AllReduceSum* sync = ctx->saved_data["sync"].toBool() ? batch_norm_sync() : nullptr;
@@ -334,7 +386,14 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       const auto scale = static_cast<T>(1.0 / (1.0 - p));
       const std::vector<double> sums =
           reduce_columns(n, c, 2, [&](int64_t r0, int64_t r1, double* acc) {
-            run_bn_backward_sums<S>(xp, yp, gp, r0, r1, c, mp, ip, scale, zap, zbp, acc);
+            if (!taps.active()) {
+              run_bn_backward_sums<S>(xp, yp, gp, r0, r1, c, mp, ip, scale, zap, zbp, acc, acc + c, c, c);
+              return;
+            }
+            taps.for_rows(r0, r1, c, [&](int64_t r, int64_t out) {
+              run_bn_backward_sums<S>(xp + r * c, yp ? yp + out : nullptr, gp + out, 0, 1, c, mp, ip, scale, zap, zbp,
+                                      acc, acc + c, taps.chunk, taps.chunk_stride());
+            });
           });
       dbeta = to_tensor(sums, 0, c, weight.scalar_type());
       dgamma = to_tensor(sums, c, c, weight.scalar_type());
@@ -352,7 +411,14 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       const T *dbp = dbeta_n.data(), *dgp = dgamma_n.data();
       S* dxp = data_as<S>(dx);
       for_rows(n, [&](int64_t r0, int64_t r1) {
-        run_bn_backward_input<S>(xp, yp, gp, dxp, r0, r1, c, mp, ip, kp, dbp, dgp, scale, zap, zbp);
+        if (!taps.active()) {
+          run_bn_backward_input<S>(xp, yp, gp, dxp, r0, r1, c, mp, ip, kp, dbp, dgp, scale, zap, zbp, c, c);
+          return;
+        }
+        taps.for_rows(r0, r1, c, [&](int64_t r, int64_t out) {
+          run_bn_backward_input<S>(xp + r * c, yp ? yp + out : nullptr, gp + out, dxp + r * c, 0, 1, c, mp, ip, kp,
+                                   dbp, dgp, scale, zap, zbp, taps.chunk, taps.chunk_stride());
+        });
       });
     });
     return {dx,
@@ -363,9 +429,29 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
             torch::Tensor(),
             torch::Tensor(),
             torch::Tensor(),
+            torch::Tensor(),
+            torch::Tensor(),
+            torch::Tensor(),
             torch::Tensor()};
   }
 };
+
+// Whether batch_norm_relu_dropout_rows runs BnReluDropoutFn: training-mode BN with affine
+// parameters and running statistics, on a CPU float/double/bf16 tensor of the BN's type.
+bool fused_bn_applies(const torch::Tensor& x, const torch::nn::BatchNorm1d& bn) {
+  return bn->is_training() && fast_path(x) && bn->options.affine() && bn->options.track_running_stats() &&
+         compute_type(x.scalar_type()) == bn->weight.scalar_type();
+}
+
+torch::Tensor run_fused_bn(const torch::Tensor& x, torch::nn::BatchNorm1d& bn, double p, const TapOrder& taps) {
+  TORCH_CHECK(x.size(0) > 1,
+              "batch_norm_relu_dropout_rows: training-mode batch norm needs "
+              "more than one row");
+  const double factor = count_batch_norm_batch(bn);
+  const uint64_t seed = p > 0.0 ? next_dropout_seed() : 0;
+  return BnReluDropoutFn::apply(x, bn->weight, bn->bias, bn->running_mean, bn->running_var, factor,
+                                bn->options.eps(), p, seed_bits(seed), taps.w, taps.parts, taps.chunk);
+}
 
 }  // namespace
 
@@ -387,18 +473,20 @@ torch::Tensor batch_norm_relu_dropout_rows(const torch::Tensor& x, torch::nn::Ba
   TORCH_CHECK(x.dim() == 2 && x.size(1) == bn->options.num_features(),
               "batch_norm_relu_dropout_rows: x must be [N, ", bn->options.num_features(), "], got ",
               x.sizes());
-  const bool fused = bn->is_training() && fast_path(x) && bn->options.affine() &&
-                     bn->options.track_running_stats() &&
-                     compute_type(x.scalar_type()) == bn->weight.scalar_type();
-  if (!fused) return relu_dropout(batch_norm_rows(x, bn), p, training);
-  TORCH_CHECK(x.size(0) > 1,
-              "batch_norm_relu_dropout_rows: training-mode batch norm needs "
-              "more than one row");
-  const double factor = count_batch_norm_batch(bn);
-  const double p_used = training ? p : 0.0;
-  const uint64_t seed = p_used > 0.0 ? next_dropout_seed() : 0;
-  return BnReluDropoutFn::apply(x, bn->weight, bn->bias, bn->running_mean, bn->running_var, factor,
-                                bn->options.eps(), p_used, seed_bits(seed));
+  if (!fused_bn_applies(x, bn)) return relu_dropout(batch_norm_rows(x, bn), p, training);
+  return run_fused_bn(x, bn, training ? p : 0.0, TapOrder{});
+}
+
+torch::Tensor batch_norm_relu_rows_taps(const torch::Tensor& x, torch::nn::BatchNorm1d& bn, int64_t w,
+                                        int64_t parts, int64_t chunk) {
+  TORCH_CHECK(x.dim() == 2 && x.size(1) == bn->options.num_features(),
+              "batch_norm_relu_rows_taps: x must be [N, ", bn->options.num_features(), "], got ", x.sizes());
+  TORCH_CHECK(w >= 1 && parts >= 1 && chunk >= 1 && x.size(1) % chunk == 0 &&
+                  (x.size(0) * (x.size(1) / chunk)) % (w * parts) == 0,
+              "batch_norm_relu_rows_taps: x ", x.sizes(), " is not groups of [", w, ", ", parts, ", ", chunk, "]");
+  if (!fused_bn_applies(x, bn))
+    return torch::relu(batch_norm_rows(x, bn)).view({-1, w, parts, chunk}).permute({0, 2, 1, 3}).reshape({-1, chunk});
+  return run_fused_bn(x, bn, 0.0, TapOrder{w, parts, chunk}).view({-1, chunk});
 }
 
 }  // namespace liftkit::models

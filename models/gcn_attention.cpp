@@ -200,6 +200,7 @@ torch::Tensor GcnAttentionModelImpl::forward(torch::Tensor x) {
     // Graph conv over the joints of every frame, then BN + ReLU: rows [B*t*J, C_out]
     // (BN per joint: the same memory as rows [B*t, J*C_out]).
     torch::Tensor g;
+    torch::Tensor taps;  // the temporal conv's input: [B, t_out, J, w, C] flattened to rows [B*t_out*J*w, C]
     if (inference) {
       const BatchNormAffine a = batch_norm_affine(gbn);
       g = gconv.forward_affine_relu(h.reshape({b * t, J, s.in}), opts_.joint_norm ? a.scale.view({J, s.out}) : a.scale,
@@ -207,9 +208,13 @@ torch::Tensor GcnAttentionModelImpl::forward(torch::Tensor x) {
               .view({b * t * J, s.out});
     } else {
       g = gconv.forward(h.reshape({b * t, J, s.in}));
-      g = batch_norm_relu_dropout_rows(
-              opts_.joint_norm ? g.reshape({b * t, J * s.out}) : g.reshape({b * t * J, s.out}), gbn, 0.0, train)
-              .view({b * t * J, s.out});
+      g = opts_.joint_norm ? g.reshape({b * t, J * s.out}) : g.reshape({b * t * J, s.out});
+      // The strided variant's taps straight from the BN (tap order: frames [B*t_out, w] of
+      // J rows -> [B*t_out, J, w]), with no permuted copy either way.
+      if (strided && s.width > 1)
+        taps = batch_norm_relu_rows_taps(g, gbn, s.width, J, s.out);
+      else
+        g = batch_norm_relu_dropout_rows(g, gbn, 0.0, train).view({b * t * J, s.out});
     }
     if (inference && !strided && s.width > 1) {
       const BatchNormAffine a = batch_norm_affine(tbn);
@@ -221,13 +226,12 @@ torch::Tensor GcnAttentionModelImpl::forward(torch::Tensor x) {
       continue;
     }
     // Temporal conv: gather the w taps of each output frame as consecutive rows.
-    torch::Tensor taps;  // [B, t_out, J, w, C] flattened to rows [B*t_out*J*w, C]
     int64_t t_out = t;
     if (s.width == 1) {
       taps = g;
     } else if (strided) {
       t_out = t / s.width;
-      taps = g.view({b, t_out, s.width, J, s.out}).permute({0, 1, 3, 2, 4}).reshape({-1, s.out});
+      if (!taps.defined()) taps = g.view({b, t_out, s.width, J, s.out}).permute({0, 1, 3, 2, 4}).reshape({-1, s.out});
     } else {
       t_out = t - (s.width - 1) * s.dilation;
       const torch::Tensor g4 = g.view({b, t, J, s.out});

@@ -50,6 +50,15 @@ torch::Tensor relu_dropout_seeded(const torch::Tensor& x, double p, uint64_t see
 torch::Tensor batch_norm_relu_dropout_rows(const torch::Tensor& x, torch::nn::BatchNorm1d& bn,
                                            double p, bool training);
 
+// relu(bn(x)) as batch_norm_relu_dropout_rows(x, bn, 0, training) computes it, written in
+// tap order for a strided conv over groups of w: the output's memory is relu(bn(x)) viewed
+// [G, w, parts, chunk] with the axes w and parts swapped, [G * parts * w, chunk] (GCNAttention's
+// temporal taps: frames [B * T', w] of [J, C] rows -> [B * T', J, w] rows of C). The fused
+// path writes that order directly and reads its gradient from it (no permuted copy either
+// way); the values are bit for bit the composition's.
+torch::Tensor batch_norm_relu_rows_taps(const torch::Tensor& x, torch::nn::BatchNorm1d& bn, int64_t w,
+                                        int64_t parts, int64_t chunk);
+
 // ---- BatchNorm across data-parallel ranks (train.sync_bn) --------------------------
 // Sums `t` in place over every rank (an all-reduce). The trainer installs one for a
 // data-parallel run with train.sync_bn; training-mode BatchNorm then normalises with the

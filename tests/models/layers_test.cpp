@@ -358,6 +358,61 @@ TEST(FusedBatchNorm, OnePassVarianceHoldsForALargeMean) {
   EXPECT_TRUE(torch::allclose(fused->running_var, ref->running_var.to(torch::kFloat), 1e-4, 1e-6));
 }
 
+// Tap order: the values, running statistics and every gradient are bit for bit those of the
+// fused BN in x's layout followed by the permuted copy, for BN features of one chunk (c = L)
+// and of several (c = P L, GCNAttention's per-joint BN), in float, double and bf16 (whose
+// backward reads y, in tap order too); BN in eval mode takes the composition.
+TEST(FusedBatchNorm, TapOrderEqualsBnThenPermutedCopy) {
+  const int64_t groups = 7, w = 3, parts = 4, chunk = 5;
+  for (const torch::ScalarType type : {torch::kFloat, torch::kDouble, torch::kBFloat16}) {
+    for (const bool per_part : {false, true}) {
+      SCOPED_TRACE(::testing::Message() << c10::toString(type) << (per_part ? " per part" : " per chunk"));
+      const int64_t c = per_part ? parts * chunk : chunk, n = groups * w * parts * chunk / c;
+      const torch::ScalarType param_type = type == torch::kBFloat16 ? torch::kFloat : type;
+      torch::manual_seed(8);
+      torch::nn::BatchNorm1d bn_taps(torch::nn::BatchNorm1dOptions(c).momentum(0.3)), bn_ref(torch::nn::BatchNorm1dOptions(c).momentum(0.3));
+      bn_taps->to(param_type);
+      bn_ref->to(param_type);
+      {
+        torch::NoGradGuard no_grad;
+        bn_taps->weight.uniform_(0.5, 1.5);
+        bn_taps->bias.normal_();
+        bn_ref->weight.copy_(bn_taps->weight);
+        bn_ref->bias.copy_(bn_taps->bias);
+      }
+      const torch::Tensor x0 = (torch::randn({n, c}) * 2 + 0.5).to(type);
+      const torch::Tensor x = x0.clone().requires_grad_(), xr = x0.clone().requires_grad_();
+      const torch::Tensor got = batch_norm_relu_rows_taps(x, bn_taps, w, parts, chunk);
+      const torch::Tensor want = batch_norm_relu_dropout_rows(xr, bn_ref, 0.0, /*training=*/true)
+                                     .view({groups, w, parts, chunk})
+                                     .permute({0, 2, 1, 3})
+                                     .reshape({-1, chunk});
+      ASSERT_EQ(got.sizes(), want.sizes());
+      EXPECT_TRUE(torch::equal(got, want));
+      EXPECT_GT((want > 0).sum().item<int64_t>(), 0);
+      EXPECT_GT((want == 0).sum().item<int64_t>(), 0);  // the ReLU's both sides in the gradient
+      EXPECT_TRUE(torch::equal(bn_taps->running_mean, bn_ref->running_mean));
+      EXPECT_TRUE(torch::equal(bn_taps->running_var, bn_ref->running_var));
+      const torch::Tensor v = torch::randn(want.sizes()).to(type);
+      (got * v).sum().backward();
+      (want * v).sum().backward();
+      EXPECT_TRUE(torch::equal(x.grad(), xr.grad()));
+      EXPECT_TRUE(torch::equal(bn_taps->weight.grad(), bn_ref->weight.grad()));
+      EXPECT_TRUE(torch::equal(bn_taps->bias.grad(), bn_ref->bias.grad()));
+      // Eval mode: the running statistics, then the permuted copy.
+      bn_taps->eval();
+      bn_ref->eval();
+      EXPECT_TRUE(torch::equal(batch_norm_relu_rows_taps(x0, bn_taps, w, parts, chunk),
+                               torch::relu(bn_ref(x0.to(param_type))).to(type).view({groups, w, parts, chunk})
+                                   .permute({0, 2, 1, 3})
+                                   .reshape({-1, chunk})));
+    }
+  }
+  torch::nn::BatchNorm1d bn(10);
+  EXPECT_THROW(batch_norm_relu_rows_taps(torch::randn({12, 10}), bn, 3, 3, 4), c10::Error);   // 10 % 4
+  EXPECT_THROW(batch_norm_relu_rows_taps(torch::randn({12, 10}), bn, 3, 3, 5), c10::Error);   // 24 chunks, not groups of 9
+}
+
 TEST(FusedBatchNorm, EvalModeUsesRunningStatistics) {
   torch::nn::BatchNorm1d bn(8);
   {
