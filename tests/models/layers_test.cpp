@@ -345,6 +345,24 @@ TEST(FusedBatchNorm, GradientMatchesFiniteDifferences) {
   }
 }
 
+// Tap order's backward (its gradient read in tap order, dx in x's) by finite differences, in
+// double, with per-joint features (c = parts * chunk).
+TEST(FusedBatchNorm, TapOrderGradientMatchesFiniteDifferences) {
+  const int64_t w = 3, parts = 2, chunk = 3, c = parts * chunk;
+  torch::nn::BatchNorm1d bn(c);
+  bn->to(torch::kDouble);
+  const auto opts = torch::TensorOptions().dtype(torch::kDouble).requires_grad(true);
+  const torch::Tensor x = torch::randn({4 * w, c}, opts);
+  const torch::Tensor gamma = torch::rand({c}, opts) + 0.5, beta = torch::randn({c}, opts);
+  EXPECT_TRUE(gradcheck(
+      [&](const std::vector<torch::Tensor>& in) {
+        bn->weight = in[1];
+        bn->bias = in[2];
+        return batch_norm_relu_rows_taps(in[0], bn, w, parts, chunk);
+      },
+      {x, gamma, beta}));
+}
+
 // The variance comes from one pass (E[x^2] - mean^2 in double): an input whose mean is
 // 4,000 standard deviations away from 0 still normalises as BatchNorm1d's does.
 TEST(FusedBatchNorm, OnePassVarianceHoldsForALargeMean) {
