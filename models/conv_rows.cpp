@@ -51,8 +51,8 @@ torch::Tensor onednn_mm_t(const torch::Tensor& x, const torch::Tensor& w, const 
 // ruled out): backward-weights 286-329 GFLOP/s against OpenBLAS's 166-221, K = 102 to 3072
 // (an earlier rule kept K = 3072 on OpenBLAS; its measurement had counted the page faults of
 // a 38 MB output allocated afresh on every call); the forward form 1.04-1.48x as fast again
-// where K >= 2048 and N >= 512 (M = 3072, K = 3072, N = 1024: 60.6 -> 50.0 ms), even at
-// K = 1024 and 0.66-0.79x at K = 512 or N = 51.
+// where K >= 2048 and N >= 512 (M = 3072, K = 3072, N = 1024: 60.6 -> 50.0 ms), about even
+// at K = 1024, and 0.66-0.79x as fast at K = 512 or N = 51.
 torch::Tensor onednn_grad_weight(const torch::Tensor& g, const torch::Tensor& x, const torch::Tensor& w) {
   const int64_t m = x.size(0), k = x.size(1), n = g.size(1);
   if (detail::grad_weight_as_forward(m, k, n))
@@ -191,13 +191,11 @@ ConvAndResidual strided_conv_rows_with_residual(const torch::Tensor& x, const to
   return {out[0], out[1]};
 }
 
-bool detail::grad_weight_as_forward(int64_t m, int64_t k, int64_t n) {
-  (void)m;
+bool detail::grad_weight_as_forward(int64_t /*m*/, int64_t k, int64_t n) {
   return k >= 2048 && n >= 512;
 }
 
-bool detail::grad_input_as_plain(int64_t m, int64_t k, int64_t n) {
-  (void)k;
+bool detail::grad_input_as_plain(int64_t m, int64_t /*k*/, int64_t n) {
   return (n >= 1024 && m <= 1024) || (n >= 512 && m <= 512);
 }
 

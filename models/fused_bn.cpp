@@ -108,14 +108,14 @@ __attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t 
 // element passed ReLU and mask), xhat = (x - mean) * invstd. Without dropout, za/zb (the
 // forward's a, b) give the ReLU's test x * a + b > 0 from x itself, bit for bit the
 // forward's, and y is not read (nor kept): one array fewer per pass. Null: read y.
-//   sums:  acc[j] += gz, acc_xhat[j] += gz * xhat      (dbeta, dgamma)
+//   sums:  acc[j] += gz, acc[c + j] += gz * xhat      (dbeta, dgamma)
 //   input: dx = k * (gz - dbeta / N - xhat * dgamma / N), k = gamma * invstd
 template <typename S, typename T = Compute<S>>
 __attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S* y, const S* g,
                                                             int64_t r0, int64_t r1, int64_t c,
                                                             const T* mean, const T* invstd, T scale,
                                                             const T* za, const T* zb, double* acc,
-                                                            double* acc_xhat, int64_t chunk, int64_t chunk_stride) {
+                                                            int64_t chunk, int64_t chunk_stride) {
   for (int64_t r = r0; r < r1; ++r) {
     const S* xr = x + r * c;
     for (int64_t j0 = 0, q = 0; j0 < c; j0 += chunk, ++q) {
@@ -125,7 +125,7 @@ __attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S*
           const T xv = load(xr[j]);
           const T gz = load(gq[j]) * (xv * za[j] + zb[j] > T(0) ? scale : T(0));
           acc[j] += static_cast<double>(gz);
-          acc_xhat[j] += static_cast<double>(gz * (xv - mean[j]) * invstd[j]);
+          acc[c + j] += static_cast<double>(gz * (xv - mean[j]) * invstd[j]);
         }
         continue;
       }
@@ -133,7 +133,7 @@ __attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S*
       for (int64_t j = j0; j < j0 + chunk; ++j) {
         const T gz = load(gq[j]) * (load(yq[j]) > T(0) ? scale : T(0));
         acc[j] += static_cast<double>(gz);
-        acc_xhat[j] += static_cast<double>(gz * (load(xr[j]) - mean[j]) * invstd[j]);
+        acc[c + j] += static_cast<double>(gz * (load(xr[j]) - mean[j]) * invstd[j]);
       }
     }
   }
@@ -184,10 +184,9 @@ __attribute__((always_inline)) inline void bn_backward_input(
                                                     int64_t r1, int64_t c, const float* mean,      \
                                                     const float* invstd, float scale,              \
                                                     const float* za, const float* zb,              \
-                                                    double* acc, double* acc_xhat, int64_t chunk,  \
+                                                    double* acc, int64_t chunk,                    \
                                                     int64_t chunk_stride) {                        \
-    bn_backward_sums<S>(x, y, g, r0, r1, c, mean, invstd, scale, za, zb, acc, acc_xhat, chunk,     \
-                        chunk_stride);                                                             \
+    bn_backward_sums<S>(x, y, g, r0, r1, c, mean, invstd, scale, za, zb, acc, chunk, chunk_stride); \
   }                                                                                                \
   LIFTKIT_SIMD_CLONES void bn_backward_input##SUFFIX(                                              \
       const S* x, const S* y, const S* g, S* dx, int64_t r0, int64_t r1, int64_t c,                \
@@ -387,12 +386,12 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       const std::vector<double> sums =
           reduce_columns(n, c, 2, [&](int64_t r0, int64_t r1, double* acc) {
             if (!taps.active()) {
-              run_bn_backward_sums<S>(xp, yp, gp, r0, r1, c, mp, ip, scale, zap, zbp, acc, acc + c, c, c);
+              run_bn_backward_sums<S>(xp, yp, gp, r0, r1, c, mp, ip, scale, zap, zbp, acc, c, c);
               return;
             }
             taps.for_rows(r0, r1, c, [&](int64_t r, int64_t out) {
               run_bn_backward_sums<S>(xp + r * c, yp ? yp + out : nullptr, gp + out, 0, 1, c, mp, ip, scale, zap, zbp,
-                                      acc, acc + c, taps.chunk, taps.chunk_stride());
+                                      acc, taps.chunk, taps.chunk_stride());
             });
           });
       dbeta = to_tensor(sums, 0, c, weight.scalar_type());
