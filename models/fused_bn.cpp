@@ -110,12 +110,12 @@ __attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t 
 // forward's, and y is not read (nor kept): one array fewer per pass. Null: read y.
 //   sums:  acc[j] += gz, acc[c + j] += gz * xhat      (dbeta, dgamma)
 //   input: dx = k * (gz - dbeta / N - xhat * dgamma / N), k = gamma * invstd
-template <typename S, typename T = Compute<S>>
-__attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S* y, const S* g,
-                                                            int64_t r0, int64_t r1, int64_t c,
-                                                            const T* mean, const T* invstd, T scale,
-                                                            const T* za, const T* zb, double* acc,
-                                                            int64_t chunk, int64_t chunk_stride) {
+// Every element of rows r0..r1 for the backward: body(r, j, xv, gz) with x's value xv and gz
+// as above, g and y read through chunk / chunk_stride.
+template <typename S, typename T, typename Body>
+__attribute__((always_inline)) inline void for_each_gz(const S* x, const S* y, const S* g, int64_t r0, int64_t r1,
+                                                       int64_t c, T scale, const T* za, const T* zb, int64_t chunk,
+                                                       int64_t chunk_stride, const Body& body) {
   for (int64_t r = r0; r < r1; ++r) {
     const S* xr = x + r * c;
     for (int64_t j0 = 0, q = 0; j0 < c; j0 += chunk, ++q) {
@@ -123,20 +123,27 @@ __attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S*
       if (za) {
         for (int64_t j = j0; j < j0 + chunk; ++j) {
           const T xv = load(xr[j]);
-          const T gz = load(gq[j]) * (xv * za[j] + zb[j] > T(0) ? scale : T(0));
-          acc[j] += static_cast<double>(gz);
-          acc[c + j] += static_cast<double>(gz * (xv - mean[j]) * invstd[j]);
+          body(r, j, xv, load(gq[j]) * (xv * za[j] + zb[j] > T(0) ? scale : T(0)));
         }
         continue;
       }
       const S* yq = y + r * c + q * chunk_stride - j0;
-      for (int64_t j = j0; j < j0 + chunk; ++j) {
-        const T gz = load(gq[j]) * (load(yq[j]) > T(0) ? scale : T(0));
-        acc[j] += static_cast<double>(gz);
-        acc[c + j] += static_cast<double>(gz * (load(xr[j]) - mean[j]) * invstd[j]);
-      }
+      for (int64_t j = j0; j < j0 + chunk; ++j) body(r, j, load(xr[j]), load(gq[j]) * (load(yq[j]) > T(0) ? scale : T(0)));
     }
   }
+}
+
+template <typename S, typename T = Compute<S>>
+__attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S* y, const S* g,
+                                                            int64_t r0, int64_t r1, int64_t c,
+                                                            const T* mean, const T* invstd, T scale,
+                                                            const T* za, const T* zb, double* acc,
+                                                            int64_t chunk, int64_t chunk_stride) {
+  for_each_gz(x, y, g, r0, r1, c, scale, za, zb, chunk, chunk_stride,
+              [&](int64_t, int64_t j, T xv, T gz) __attribute__((always_inline)) {
+                acc[j] += static_cast<double>(gz);
+                acc[c + j] += static_cast<double>(gz * (xv - mean[j]) * invstd[j]);
+              });
 }
 
 template <typename S, typename T = Compute<S>>
@@ -144,28 +151,11 @@ __attribute__((always_inline)) inline void bn_backward_input(
     const S* x, const S* y, const S* g, S* dx, int64_t r0, int64_t r1, int64_t c, const T* mean,
     const T* invstd, const T* k, const T* dbeta_n, const T* dgamma_n, T scale, const T* za, const T* zb,
     int64_t chunk, int64_t chunk_stride) {
-  for (int64_t r = r0; r < r1; ++r) {
-    const S* xr = x + r * c;
-    S* dxr = dx + r * c;
-    for (int64_t j0 = 0, q = 0; j0 < c; j0 += chunk, ++q) {
-      const S* gq = g + r * c + q * chunk_stride - j0;
-      if (za) {
-        for (int64_t j = j0; j < j0 + chunk; ++j) {
-          const T xv = load(xr[j]);
-          const T gz = load(gq[j]) * (xv * za[j] + zb[j] > T(0) ? scale : T(0));
-          const T xhat = (xv - mean[j]) * invstd[j];
-          dxr[j] = store<S>(k[j] * (gz - dbeta_n[j] - xhat * dgamma_n[j]));
-        }
-        continue;
-      }
-      const S* yq = y + r * c + q * chunk_stride - j0;
-      for (int64_t j = j0; j < j0 + chunk; ++j) {
-        const T gz = load(gq[j]) * (load(yq[j]) > T(0) ? scale : T(0));
-        const T xhat = (load(xr[j]) - mean[j]) * invstd[j];
-        dxr[j] = store<S>(k[j] * (gz - dbeta_n[j] - xhat * dgamma_n[j]));
-      }
-    }
-  }
+  for_each_gz(x, y, g, r0, r1, c, scale, za, zb, chunk, chunk_stride,
+              [&](int64_t r, int64_t j, T xv, T gz) __attribute__((always_inline)) {
+                const T xhat = (xv - mean[j]) * invstd[j];
+                dx[r * c + j] = store<S>(k[j] * (gz - dbeta_n[j] - xhat * dgamma_n[j]));
+              });
 }
 
 // The cloned instances: float (`_f`) and bf16 bits (`_bf`), whose parameters are float.
@@ -227,13 +217,14 @@ struct TapOrder {
     const int64_t group = ch / (w * parts), rem = ch % (w * parts);
     return (group * parts + rem % parts) * w + rem / parts;
   }
-  // body(r, out) for rows r0..r1 of x [N, C]: the row and the output offset of its first
-  // chunk; its next chunks (C = P L) follow at chunk_stride().
+  // The row kernels' arguments for rows r0..r1 of x [N, C], as body(q0, q1, in, out, chunk,
+  // stride): rows q0..q1 of x + in and of y + out, y's rows in chunks of `chunk` spaced
+  // `stride` apart. x's layout: one call for all the rows; tap order: one per row.
   template <typename Body>
   void for_rows(int64_t r0, int64_t r1, int64_t c, const Body& body) const {
-    for (int64_t r = r0; r < r1; ++r) body(r, to(r * (c / chunk)) * chunk);
+    if (!active()) return body(r0, r1, int64_t{0}, int64_t{0}, c, c);
+    for (int64_t r = r0; r < r1; ++r) body(int64_t{0}, int64_t{1}, r * c, to(r * (c / chunk)) * chunk, chunk, w * chunk);
   }
-  int64_t chunk_stride() const { return w * chunk; }
 };
 
 // Sums `v` across ranks in place through the installed all-reduce.
@@ -330,14 +321,9 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       const uint32_t thr = drop_threshold(p);
       const auto scale = static_cast<T>(1.0 / (1.0 - p));
       for_rows(n, [&](int64_t r0, int64_t r1) {
-        if (!taps.active()) {
-          run_bn_forward<S>(xp, yp, r0, r1, c, a.data(), b.data(), p > 0.0, static_cast<uint64_t>(seed), thr,
-                            scale, c, c);
-          return;
-        }
-        taps.for_rows(r0, r1, c, [&](int64_t r, int64_t out) {
-          run_bn_forward<S>(xp + r * c, yp + out, 0, 1, c, a.data(), b.data(), false, 0, thr, scale, taps.chunk,
-                            taps.chunk_stride());
+        taps.for_rows(r0, r1, c, [&](int64_t q0, int64_t q1, int64_t in, int64_t out, int64_t chunk, int64_t stride) {
+          run_bn_forward<S>(xp + in, yp + out, q0, q1, c, a.data(), b.data(), p > 0.0, static_cast<uint64_t>(seed),
+                            thr, scale, chunk, stride);
         });
       });
       if (relu_from_x) {  // a and b for the backward's ReLU test (copies: a, b are locals)
@@ -385,13 +371,9 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       const auto scale = static_cast<T>(1.0 / (1.0 - p));
       const std::vector<double> sums =
           reduce_columns(n, c, 2, [&](int64_t r0, int64_t r1, double* acc) {
-            if (!taps.active()) {
-              run_bn_backward_sums<S>(xp, yp, gp, r0, r1, c, mp, ip, scale, zap, zbp, acc, c, c);
-              return;
-            }
-            taps.for_rows(r0, r1, c, [&](int64_t r, int64_t out) {
-              run_bn_backward_sums<S>(xp + r * c, yp ? yp + out : nullptr, gp + out, 0, 1, c, mp, ip, scale, zap, zbp,
-                                      acc, taps.chunk, taps.chunk_stride());
+            taps.for_rows(r0, r1, c, [&](int64_t q0, int64_t q1, int64_t in, int64_t out, int64_t chunk, int64_t stride) {
+              run_bn_backward_sums<S>(xp + in, yp ? yp + out : nullptr, gp + out, q0, q1, c, mp, ip, scale, zap, zbp,
+                                      acc, chunk, stride);
             });
           });
       dbeta = to_tensor(sums, 0, c, weight.scalar_type());
@@ -410,13 +392,9 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       const T *dbp = dbeta_n.data(), *dgp = dgamma_n.data();
       S* dxp = data_as<S>(dx);
       for_rows(n, [&](int64_t r0, int64_t r1) {
-        if (!taps.active()) {
-          run_bn_backward_input<S>(xp, yp, gp, dxp, r0, r1, c, mp, ip, kp, dbp, dgp, scale, zap, zbp, c, c);
-          return;
-        }
-        taps.for_rows(r0, r1, c, [&](int64_t r, int64_t out) {
-          run_bn_backward_input<S>(xp + r * c, yp ? yp + out : nullptr, gp + out, dxp + r * c, 0, 1, c, mp, ip, kp,
-                                   dbp, dgp, scale, zap, zbp, taps.chunk, taps.chunk_stride());
+        taps.for_rows(r0, r1, c, [&](int64_t q0, int64_t q1, int64_t in, int64_t out, int64_t chunk, int64_t stride) {
+          run_bn_backward_input<S>(xp + in, yp ? yp + out : nullptr, gp + out, dxp + in, q0, q1, c, mp, ip, kp, dbp,
+                                   dgp, scale, zap, zbp, chunk, stride);
         });
       });
     });
