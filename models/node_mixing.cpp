@@ -379,48 +379,117 @@ __attribute__((always_inline)) inline void softmax_row_backward(const T* p, T* g
   for (int64_t j = 0; j < v; ++j) g[j] = p[j] * (g[j] - dotp);
 }
 
+// softmax_row / softmax_row_backward on every row of an [V, V] matrix, 16 rows at a time
+// with the rows in a vector's lanes (tr: scratch [V, 16] per operand, the 16 rows
+// transposed), so that each row's max, sum and dot run across rows in vectors instead of
+// each in its own scalar chain over j. Per row the same operations in the same order: the
+// same bits. The rows past the last 16 go row by row.
+template <typename T>
+__attribute__((always_inline)) inline void rows_to_lanes(const T* m, int64_t v, int64_t i0, T* tr) {
+  for (int64_t l = 0; l < 16; ++l)
+    for (int64_t j = 0; j < v; ++j) tr[j * 16 + l] = m[(i0 + l) * v + j];
+}
+template <typename T>
+__attribute__((always_inline)) inline void lanes_to_rows(const T* tr, int64_t v, int64_t i0, T* m) {
+  for (int64_t l = 0; l < 16; ++l)
+    for (int64_t j = 0; j < v; ++j) m[(i0 + l) * v + j] = tr[j * 16 + l];
+}
+
+template <typename T>
+__attribute__((always_inline)) inline void softmax_rows(T* m, int64_t v, T* tr) {
+  typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
+  int64_t i0 = 0;
+  for (; i0 + 16 <= v; i0 += 16) {
+    rows_to_lanes(m, v, i0, tr);
+    V* col = reinterpret_cast<V*>(tr);
+    V mx = col[0];
+    for (int64_t j = 1; j < v; ++j) mx = mx < col[j] ? col[j] : mx;  // std::max(mx, r_j)
+    for (int64_t j = 0; j < v; ++j) col[j] -= mx;
+    for (int64_t k = 0; k < 16 * v; ++k) tr[k] = exp_nonpositive(tr[k]);
+    V sum = {};
+    for (int64_t j = 0; j < v; ++j) sum += col[j];
+    const V inv = T(1) / sum;
+    for (int64_t j = 0; j < v; ++j) col[j] *= inv;
+    lanes_to_rows(tr, v, i0, m);
+  }
+  for (; i0 < v; ++i0) softmax_row(m + i0 * v, v);
+}
+
+template <typename T>
+__attribute__((always_inline)) inline void softmax_rows_backward(const T* p, T* g, int64_t v, T* tr) {
+  typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
+  int64_t i0 = 0;
+  for (; i0 + 16 <= v; i0 += 16) {
+    rows_to_lanes(p, v, i0, tr);
+    rows_to_lanes(g, v, i0, tr + 16 * v);
+    const V* pc = reinterpret_cast<const V*>(tr);
+    V* gc = reinterpret_cast<V*>(tr + 16 * v);
+    V dotp = {};
+    for (int64_t j = 0; j < v; ++j) dotp += pc[j] * gc[j];
+    for (int64_t j = 0; j < v; ++j) gc[j] = pc[j] * (gc[j] - dotp);
+    lanes_to_rows(tr + 16 * v, v, i0, g);
+  }
+  for (; i0 < v; ++i0) softmax_row_backward(p + i0 * v, g + i0 * v, v);
+}
+
 // The attention term of one graph: sl/sr [V] the scores' halves, att [V, V] = LeakyReLU(e)
 // or its row softmax.
+// The scores' halves four nodes at a time (dot4: dot()'s bits, the a half's loads shared),
+// and the LeakyReLU 16 nodes j at a time (GCC vectors: GCC left this loop scalar, with a
+// branch on the score's sign).
 template <typename T>
 __attribute__((always_inline)) inline void attention_term(const GraphTerms<T>& t, const T* zn, T* sl, T* sr, T* att,
-                                                          int64_t v, int64_t c) {
-  for (int64_t i = 0; i < v; ++i) {
+                                                          T* tr, int64_t v, int64_t c) {
+  typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
+  int64_t i = 0;
+  for (; i + 4 <= v; i += 4) {
+    const T* zs[4] = {zn + i * c, zn + (i + 1) * c, zn + (i + 2) * c, zn + (i + 3) * c};
+    dot4(t.al, zs, c, sl + i);
+    dot4(t.ar, zs, c, sr + i);
+  }
+  for (; i < v; ++i) {
     sl[i] = dot(t.al, zn + i * c, c);
     sr[i] = dot(t.ar, zn + i * c, c);
   }
-  for (int64_t i = 0; i < v; ++i) {
+  for (i = 0; i < v; ++i) {
     T* ai = att + i * v;
-    for (int64_t j = 0; j < v; ++j) {
-      const T e = sl[i] + sr[j];
+    const T si = sl[i];
+    int64_t j = 0;
+    for (; j + 16 <= v; j += 16) {
+      const V e = si + *reinterpret_cast<const V*>(sr + j);
+      *reinterpret_cast<V*>(ai + j) = e > V{} ? e : t.slope * e;
+    }
+    for (; j < v; ++j) {
+      const T e = si + sr[j];
       ai[j] = e > T(0) ? e : t.slope * e;
     }
-    if (t.att_softmax) softmax_row(ai, v);
   }
+  if (t.att_softmax) softmax_rows(att, v, tr);
 }
 
-// M [V, V] of one graph (sl, sr, att: scratch).
+// M [V, V] of one graph (sl, sr, att, tr: scratch).
 template <typename T>
 __attribute__((always_inline)) inline void graph_mixing_matrix(const GraphTerms<T>& t, const T* zn, T* mn, T* sl,
-                                                               T* sr, T* att, int64_t v, int64_t c) {
-  if (t.al) attention_term(t, zn, sl, sr, att, v, c);
+                                                               T* sr, T* att, T* tr, int64_t v, int64_t c) {
+  if (t.al) attention_term(t, zn, sl, sr, att, tr, v, c);
   for (int64_t k = 0; k < v * v; ++k) {
     T l = t.al ? att[k] : T(0);  // the order of graph_conv_mixing's additions
     if (t.intr) l = t.intr_scales ? l * t.intr[k] : l + t.intr[k];
     if (t.adj) l += t.adj[k];
     mn[k] = l;
   }
-  for (int64_t i = 0; i < v; ++i) softmax_row(mn + i * v, v);
+  softmax_rows(mn, v, tr);
 }
 
 template <typename T>
 __attribute__((always_inline)) inline void graph_conv_forward(const GraphTerms<T>& t, const T* z, const T* s,
                                                               const T* g, T* m, T* out, T* scratch, int64_t n0,
                                                               int64_t n1, int64_t v, int64_t c) {
-  T *sl = scratch, *sr = sl + v, *att = sr + v, *y = att + v * v;
+  T *sl = scratch, *sr = sl + v, *att = sr + v, *y = att + v * v, *tr = y + v * c;
   for (int64_t n = n0; n < n1; ++n) {
     const T* zn = z + n * v * c;
     T* mn = m + n * v * v;
-    graph_mixing_matrix(t, zn, mn, sl, sr, att, v, c);
+    graph_mixing_matrix(t, zn, mn, sl, sr, att, tr, v, c);
     scaled_forward_graph<T>(mn, zn, s, g, nullptr, nullptr, 0, out + n * v * c, y, v, c);
   }
 }
@@ -432,34 +501,46 @@ __attribute__((always_inline)) inline void graph_conv_backward(const GraphTerms<
                                                                const T* g, const T* m, const T* grad, T* gz,
                                                                T* gs, T* gg, T* gi, T* ga, T* scratch, int64_t n0,
                                                                int64_t n1, int64_t v, int64_t c) {
-  T *sl = scratch, *sr = sl + v, *att = sr + v, *gm = att + v * v, *gsr = gm + v * v, *y = gsr + v, *h = y + v * c;
+  T *sl = scratch, *sr = sl + v, *att = sr + v, *gm = att + v * v, *gsr = gm + v * v, *y = gsr + v, *h = y + v * c,
+    *tr = h + v * c;
   for (int64_t n = n0; n < n1; ++n) {
     const T* zn = z + n * v * c;
     const T* mn = m + n * v * v;
     T* gzn = gz + n * v * c;
     scaled_backward_graph<T>(mn, zn, s, g, grad + n * v * c, gzn, gm, gs, gg, y, h, v, c);
     // Through M = softmax(logits), in place in gm: dM -> d logits.
-    for (int64_t i = 0; i < v; ++i) softmax_row_backward(mn + i * v, gm + i * v, v);
+    softmax_rows_backward(mn, gm, v, tr);
     if (t.intr && !t.intr_scales)
       for (int64_t k = 0; k < v * v; ++k) gi[k] += gm[k];
     if (!t.al) continue;
-    attention_term(t, zn, sl, sr, att, v, c);
+    attention_term(t, zn, sl, sr, att, tr, v, c);
     if (t.intr && t.intr_scales)  // logits = Atten * IntrinA: into d IntrinA and d Atten
       for (int64_t k = 0; k < v * v; ++k) {
         gi[k] += gm[k] * att[k];
         gm[k] *= t.intr[k];
       }
+    if (t.att_softmax) softmax_rows_backward(att, gm, v, tr);  // d logits = d Atten -> d e
     for (int64_t j = 0; j < v; ++j) gsr[j] = T(0);
+    typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
     for (int64_t i = 0; i < v; ++i) {
-      T* gr = gm + i * v;  // d logits = d Atten; then d e
-      if (t.att_softmax) softmax_row_backward(att + i * v, gr, v);
-      T gsl = T(0);
-      for (int64_t j = 0; j < v; ++j) {
-        const T e = sl[i] + sr[j];
-        const T ge = e > T(0) ? gr[j] : gr[j] * t.slope;  // LeakyReLU
-        gsl += ge;
+      T* gr = gm + i * v;  // d e, then through the LeakyReLU in place
+      const T si = sl[i];
+      int64_t j = 0;
+      for (; j + 16 <= v; j += 16) {  // 16 nodes j at a time, as the forward
+        const V e = si + *reinterpret_cast<const V*>(sr + j);
+        const V gv = *reinterpret_cast<const V*>(gr + j);
+        const V ge = e > V{} ? gv : gv * t.slope;
+        *reinterpret_cast<V*>(gr + j) = ge;
+        *reinterpret_cast<V*>(gsr + j) = *reinterpret_cast<const V*>(gsr + j) + ge;
+      }
+      for (; j < v; ++j) {
+        const T e = si + sr[j];
+        const T ge = e > T(0) ? gr[j] : gr[j] * t.slope;
+        gr[j] = ge;
         gsr[j] += ge;
       }
+      T gsl = T(0);
+      for (j = 0; j < v; ++j) gsl += gr[j];
       sl[i] = gsl;  // the score's value is not needed again: its gradient in its place
     }
     // grad z_i += gsl_i a_l + gsr_i a_r; grad a_l += gsl_i z_i, grad a_r += gsr_i z_i.
@@ -478,8 +559,9 @@ __attribute__((always_inline)) inline void graph_conv_backward(const GraphTerms<
   }
 }
 
-// Scratch per task: forward 2V + V^2 + VC, backward 3V + 2V^2 + 2VC.
-int64_t graph_scratch(int64_t v, int64_t c) { return 3 * v + 2 * v * v + 2 * v * c; }
+// Scratch per task: forward 2V + V^2 + VC, backward 3V + 2V^2 + 2VC, and 32 V for the
+// transposed rows of softmax_rows(_backward).
+int64_t graph_scratch(int64_t v, int64_t c) { return 3 * v + 2 * v * v + 2 * v * c + 32 * v; }
 
 LIFTKIT_SIMD_CLONES void graph_conv_forward_f(const GraphTerms<float>& t, const float* z, const float* s,
                                               const float* g, float* m, float* out, float* scratch, int64_t n0,
