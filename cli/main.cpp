@@ -1,6 +1,5 @@
 // liftkit entry point: parse the command line, set threads, dispatch to one subcommand.
 // Exit codes: 0 success, 1 data/runtime error, 2 usage error.
-#include <malloc.h>
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
@@ -18,6 +17,7 @@
 #include "cli/commands.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "models/memory.h"
 
 namespace {
 
@@ -50,15 +50,8 @@ std::pair<const CLI::App*, std::string> unknown_subcommand(const CLI::App& app, 
 }  // namespace
 
 int main(int argc, char** argv) {
-  // Keep freed activation blocks (tens to hundreds of MB each) in the heap for the next
-  // training step instead of returning them to the kernel: a fresh mmap of a [9216, 1024]
-  // float block costs ~60 ms of page faults, a reused one < 1 ms. glibc mmaps every block
-  // above M_MMAP_THRESHOLD, which it caps at 32 MiB (a larger value is refused), so mmap is
-  // switched off instead (M_MMAP_MAX 0) and the heap is never trimmed (-1: a threshold of
-  // 1 GiB still let videopose3d_243f, 3.5 GB at its peak, hand 0.4-1.3 GB back and fault it
-  // in again on every step).
-  mallopt(M_MMAP_MAX, 0);
-  mallopt(M_TRIM_THRESHOLD, -1);
+  // Freed activation blocks stay in the heap; large tensors get huge pages (models/memory.h).
+  liftkit::models::configure_cpu_memory();
   CLI::App app{"liftkit: train, evaluate and export 3D human pose lifting models"};
   app.require_subcommand(1);
   app.set_help_all_flag("--help-all", "Show help for every subcommand");

@@ -17,6 +17,7 @@ add_library(liftkit_models
   checkpoint.cpp
   device.cpp
   precision.cpp
+  memory.cpp
 )
 target_link_libraries(liftkit_models PUBLIC liftkit_model_options liftkit_data liftkit_include PRIVATE liftkit_warnings fmt::fmt)
 liftkit_use_torch(liftkit_models)

@@ -9,6 +9,7 @@ add_executable(liftkit_models_tests
   overfit_test.cpp
   family_contract_test.cpp
   bf16_test.cpp
+  memory_test.cpp
 )
 target_link_libraries(liftkit_models_tests PRIVATE liftkit_models GTest::gtest liftkit_warnings
                       fmt::fmt)

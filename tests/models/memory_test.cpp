@@ -1,0 +1,57 @@
+// configure_cpu_memory (models/memory.h), which test_main.cpp calls as cli/main.cpp does:
+// LibTorch's large CPU tensors are backed by transparent huge pages.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "models/memory.h"
+
+namespace {
+
+// The kernel's THP mode, e.g. "madvise" (the bracketed word of the sysfs file), or "".
+std::string thp_mode() {
+  std::ifstream in("/sys/kernel/mm/transparent_hugepage/enabled");
+  std::string line;
+  std::getline(in, line);
+  const auto open = line.find('['), close = line.find(']');
+  return open == std::string::npos || close == std::string::npos ? "" : line.substr(open + 1, close - open - 1);
+}
+
+// AnonHugePages (bytes) of the mapping that holds address p, from /proc/self/smaps.
+int64_t huge_bytes_at(const void* p) {
+  const auto addr = reinterpret_cast<uintptr_t>(p);
+  std::ifstream in("/proc/self/smaps");
+  std::string line;
+  bool inside = false;
+  while (std::getline(in, line)) {
+    uintptr_t lo = 0, hi = 0;
+    char dash = 0;
+    std::istringstream head(line);
+    if (head >> std::hex >> lo >> dash >> hi && dash == '-') {
+      inside = lo <= addr && addr < hi;
+      continue;
+    }
+    if (inside && line.rfind("AnonHugePages:", 0) == 0) return std::stoll(line.substr(14)) * 1024;
+  }
+  return -1;
+}
+
+}  // namespace
+
+TEST(CpuMemory, LargeTensorsGetHugePages) {
+  const std::string mode = thp_mode();
+  if (mode.empty() || mode == "never") GTEST_SKIP() << "transparent huge pages are off here (" << mode << ")";
+  ASSERT_TRUE(liftkit::models::huge_pages_advised());
+  liftkit::models::configure_cpu_memory();  // a second call changes nothing
+  const torch::Tensor big = torch::empty({int64_t{16} << 20});  // 64 MiB of float
+  big.fill_(1.0f);  // first touch: the faults take 2 MiB pages
+  // The block's first whole 2 MiB page (its start shares a page with the heap before it).
+  const uintptr_t huge = uintptr_t{2} << 20;
+  const uintptr_t page = (reinterpret_cast<uintptr_t>(big.data_ptr()) + huge - 1) / huge * huge;
+  EXPECT_GE(huge_bytes_at(reinterpret_cast<const void*>(page)), int64_t{2} << 20);
+  EXPECT_EQ(big.sum().item<double>(), static_cast<double>(int64_t{16} << 20));
+}
