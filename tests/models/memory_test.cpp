@@ -1,5 +1,5 @@
 // configure_cpu_memory (models/memory.h), which test_main.cpp calls as cli/main.cpp does:
-// LibTorch's large CPU tensors are backed by transparent huge pages.
+// LibTorch's large CPU tensors are advised as transparent huge pages.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
@@ -21,8 +21,9 @@ std::string thp_mode() {
   return open == std::string::npos || close == std::string::npos ? "" : line.substr(open + 1, close - open - 1);
 }
 
-// AnonHugePages (bytes) of the mapping that holds address p, from /proc/self/smaps.
-int64_t huge_bytes_at(const void* p) {
+// The VmFlags of the mapping that holds address p, from /proc/self/smaps ("hg": advised
+// MADV_HUGEPAGE), or "" when no mapping holds it.
+std::string vm_flags_at(const void* p) {
   const auto addr = reinterpret_cast<uintptr_t>(p);
   std::ifstream in("/proc/self/smaps");
   std::string line;
@@ -35,9 +36,17 @@ int64_t huge_bytes_at(const void* p) {
       inside = lo <= addr && addr < hi;
       continue;
     }
-    if (inside && line.rfind("AnonHugePages:", 0) == 0) return std::stoll(line.substr(14)) * 1024;
+    if (inside && line.rfind("VmFlags:", 0) == 0) return line.substr(8);
   }
-  return -1;
+  return "";
+}
+
+bool has_flag(const std::string& flags, const std::string& flag) {
+  std::istringstream words(flags);
+  std::string w;
+  while (words >> w)
+    if (w == flag) return true;
+  return false;
 }
 
 }  // namespace
@@ -48,10 +57,14 @@ TEST(CpuMemory, LargeTensorsGetHugePages) {
   ASSERT_TRUE(liftkit::models::huge_pages_advised());
   liftkit::models::configure_cpu_memory();  // a second call changes nothing
   const torch::Tensor big = torch::empty({int64_t{16} << 20});  // 64 MiB of float
-  big.fill_(1.0f);  // first touch: the faults take 2 MiB pages
-  // The block's first whole 2 MiB page (its start shares a page with the heap before it).
+  big.fill_(1.0f);
+  // The block's whole 2 MiB pages are advised (its start shares a page with the heap before
+  // it). Whether a page is then huge also depends on its history (memory an earlier test
+  // touched keeps its 4 KiB pages), so the advice is what is checked here.
   const uintptr_t huge = uintptr_t{2} << 20;
   const uintptr_t page = (reinterpret_cast<uintptr_t>(big.data_ptr()) + huge - 1) / huge * huge;
-  EXPECT_GE(huge_bytes_at(reinterpret_cast<const void*>(page)), int64_t{2} << 20);
+  EXPECT_TRUE(has_flag(vm_flags_at(reinterpret_cast<const void*>(page)), "hg"))
+      << vm_flags_at(reinterpret_cast<const void*>(page));
+  EXPECT_TRUE(has_flag(vm_flags_at(reinterpret_cast<const void*>(page + 30 * huge)), "hg"));  // its last whole one
   EXPECT_EQ(big.sum().item<double>(), static_cast<double>(int64_t{16} << 20));
 }
