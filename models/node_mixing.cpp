@@ -433,10 +433,9 @@ __attribute__((always_inline)) inline void softmax_rows_backward(const T* p, T* 
 }
 
 // The attention term of one graph: sl/sr [V] the scores' halves, att [V, V] = LeakyReLU(e)
-// or its row softmax.
-// The scores' halves four nodes at a time (dot4: dot()'s bits, the a half's loads shared),
-// and the LeakyReLU 16 nodes j at a time (GCC vectors: GCC left this loop scalar, with a
-// branch on the score's sign).
+// or its row softmax (tr: softmax_rows' scratch). The halves four nodes at a time (dot4:
+// dot()'s bits, the a half's loads shared), the LeakyReLU 16 nodes j at a time (GCC
+// vectors: GCC left this loop scalar, with a branch on the score's sign).
 template <typename T>
 __attribute__((always_inline)) inline void attention_term(const GraphTerms<T>& t, const T* zn, T* sl, T* sr, T* att,
                                                           T* tr, int64_t v, int64_t c) {
