@@ -1,5 +1,5 @@
 // How liftkit's processes hold CPU memory for training-sized tensors. cli/main.cpp and the
-// test mains call configure_cpu_memory() first thing.
+// models and export test mains call configure_cpu_memory() first thing.
 #pragma once
 
 namespace liftkit::models {

@@ -1,5 +1,6 @@
 // configure_cpu_memory (models/memory.h), which test_main.cpp calls as cli/main.cpp does:
 // LibTorch's large CPU tensors are advised as transparent huge pages.
+#include <c10/core/CPUAllocator.h>
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
@@ -55,7 +56,9 @@ TEST(CpuMemory, LargeTensorsGetHugePages) {
   const std::string mode = thp_mode();
   if (mode.empty() || mode == "never") GTEST_SKIP() << "transparent huge pages are off here (" << mode << ")";
   ASSERT_TRUE(liftkit::models::huge_pages_advised());
-  liftkit::models::configure_cpu_memory();  // a second call changes nothing
+  const c10::Allocator* installed = c10::GetCPUAllocator();
+  liftkit::models::configure_cpu_memory();  // a second call wraps nothing twice
+  EXPECT_EQ(c10::GetCPUAllocator(), installed);
   const torch::Tensor big = torch::empty({int64_t{16} << 20});  // 64 MiB of float
   big.fill_(1.0f);
   // The block's whole 2 MiB pages are advised (its start shares a page with the heap before
