@@ -26,9 +26,10 @@ void check_conv_args(const char* what, const torch::Tensor& x, const torch::Tens
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
-// Rows [M, C] (contiguous) as the pixels of a channels-last [1, C, 1, M] image: a view.
-torch::Tensor as_pixels(const torch::Tensor& rows) {
-  return rows.view({1, 1, rows.size(0), rows.size(1)}).permute({0, 3, 1, 2});
+// Rows [M, C] (contiguous) as the pixels of `images` channels-last [images, C, 1, M / images]
+// images: a view (M % images == 0).
+torch::Tensor as_pixels(const torch::Tensor& rows, int64_t images = 1) {
+  return rows.view({images, 1, rows.size(0) / images, rows.size(1)}).permute({0, 3, 1, 2});
 }
 
 // x [M, K] @ w^T (w [N, K]) through oneDNN: x's rows as pixels (as_pixels) and w as a 1x1
@@ -53,12 +54,17 @@ torch::Tensor onednn_mm_t(const torch::Tensor& x, const torch::Tensor& w, const 
 // a 38 MB output allocated afresh on every call); the forward form 1.04-1.48x as fast again
 // where K >= 2048 and N >= 512 (M = 3072, K = 3072, N = 1024: 60.6 -> 50.0 ms), about even
 // at K = 1024, and 0.66-0.79x as fast at K = 512 or N = 51.
+// Backward-weights sees the rows as one image, or for few channels and many rows as several
+// (detail::grad_weight_images): GCNAttention's M = 156,672 rows at K = 192, N = 64 ran at
+// 182 GFLOP/s as one image and 346 as 1,024 of 153 rows; K = 128, N = 128 at 272 -> 389.
 torch::Tensor onednn_grad_weight(const torch::Tensor& g, const torch::Tensor& x, const torch::Tensor& w) {
   const int64_t m = x.size(0), k = x.size(1), n = g.size(1);
   if (detail::grad_weight_as_forward(m, k, n))
     return at::conv2d(x.view({1, m, 1, k}), g.t().contiguous().view({n, m, 1, 1})).view({n, k});
-  const auto grads = at::convolution_backward(as_pixels(g), as_pixels(x), w.view({n, k, 1, 1}), c10::nullopt,
-                                              {1, 1}, {0, 0}, {1, 1}, false, {0, 0}, 1, {false, true, false});
+  const int64_t images = detail::grad_weight_images(m, k, n);
+  const auto grads = at::convolution_backward(as_pixels(g, images), as_pixels(x, images), w.view({n, k, 1, 1}),
+                                              c10::nullopt, {1, 1}, {0, 0}, {1, 1}, false, {0, 0}, 1,
+                                              {false, true, false});
   return std::get<1>(grads).reshape({n, k});
 }
 
@@ -197,6 +203,13 @@ bool detail::grad_weight_as_forward(int64_t /*m*/, int64_t k, int64_t n) {
 
 bool detail::grad_input_as_plain(int64_t m, int64_t /*k*/, int64_t n) {
   return (n >= 1024 && m <= 1024) || (n >= 512 && m <= 512);
+}
+
+int64_t detail::grad_weight_images(int64_t m, int64_t k, int64_t n) {
+  if (k * n > 32768) return 1;
+  for (int64_t images = 1024; images > 1; images /= 2)
+    if (m % images == 0 && m / images >= 128) return images;
+  return 1;
 }
 
 std::optional<bool> detail::cpu_gemm_override(const char* value) {

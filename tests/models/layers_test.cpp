@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <tuple>
+#include <utility>
 #include <vector>
 
 #include "core/error.h"
@@ -105,20 +106,52 @@ TEST(RowsMatmul, CpuGemmOverrideAcceptsTwoNamesAndRejectsTheRest) {
   }
 }
 
+// The number of images backward-weights sees the rows as: 1, or a power of two up to 1024
+// that divides M into images of at least 128 rows, and 1 wherever K * N > 32768.
+TEST(RowsMatmul, GradWeightImagesDivideTheRowsIntoImagesOf128OrMore) {
+  for (int64_t m : {1, 37, 128, 255, 256, 1536, 2304, 4352, 17408, 52224, 117504, 156672, 470016, 1048576 * 3}) {
+    for (const auto& [k, n] : std::vector<std::pair<int64_t, int64_t>>{{2, 64}, {192, 64}, {128, 256}, {256, 256}, {102, 1024}}) {
+      SCOPED_TRACE(::testing::Message() << m << "x" << k << "x" << n);
+      const int64_t images = detail::grad_weight_images(m, k, n);
+      ASSERT_GE(images, 1);
+      if (k * n > 32768) {
+        EXPECT_EQ(images, 1);
+        continue;
+      }
+      EXPECT_EQ(m % images, 0);
+      EXPECT_LE(images, 1024);
+      EXPECT_EQ(images & (images - 1), 0) << "not a power of two";
+      if (images > 1) {
+        EXPECT_GE(m / images, 128);
+      }
+      // The largest such count: twice as many would not divide M or leave images under 128 rows.
+      if (images < 1024) {
+        EXPECT_TRUE(m % (2 * images) != 0 || m / (2 * images) < 128);
+      }
+    }
+  }
+  EXPECT_EQ(detail::grad_weight_images(156672, 192, 64), 1024);  // GCNAttention's block 0: 153 rows each
+  EXPECT_EQ(detail::grad_weight_images(1536, 64, 96), 8);
+}
+
 // rows_matmul's oneDNN route (1x1 convolutions on channels-last views) against ATen's mm,
 // values and every gradient, at odd sizes (K on both sides of 1024), with and without bias,
 // and at sizes that take each form of the two gradients (detail::grad_weight_as_forward,
-// detail::grad_input_as_plain) and the other.
+// detail::grad_input_as_plain) and the other, and backward-weights over one image and over
+// several (detail::grad_weight_images). The weight gradient is the same bits when repeated.
 TEST(RowsMatmul, OnednnRouteEqualsMmInValueAndGradient) {
   torch::manual_seed(21);
   const std::vector<std::tuple<int64_t, int64_t, int64_t>> sizes{
-      {37, 19, 23}, {301, 102, 70}, {130, 1030, 17}, {37, 2050, 513}, {1031, 2048, 1024}, {600, 40, 1030}};
-  int weight_forms[2] = {0, 0}, input_forms[2] = {0, 0};
+      {37, 19, 23},   {301, 102, 70},  {130, 1030, 17}, {37, 2050, 513},
+      {1031, 2048, 1024}, {600, 40, 1030}, {1536, 64, 96}, {4352, 72, 40}};
+  int weight_forms[2] = {0, 0}, input_forms[2] = {0, 0}, image_forms[2] = {0, 0};
   for (const auto& [m, k, n] : sizes) {
     ++weight_forms[detail::grad_weight_as_forward(m, k, n)];
     ++input_forms[detail::grad_input_as_plain(m, k, n)];
+    if (!detail::grad_weight_as_forward(m, k, n)) ++image_forms[detail::grad_weight_images(m, k, n) > 1];
   }
-  ASSERT_TRUE(weight_forms[0] > 0 && weight_forms[1] > 0 && input_forms[0] > 0 && input_forms[1] > 0)
+  ASSERT_TRUE(weight_forms[0] > 0 && weight_forms[1] > 0 && input_forms[0] > 0 && input_forms[1] > 0 &&
+              image_forms[0] > 0 && image_forms[1] > 0)
       << "the sizes no longer cover both forms of each gradient";
   for (const auto& [m, k, n] : sizes) {
     for (bool with_bias : {false, true}) {
@@ -142,6 +175,10 @@ TEST(RowsMatmul, OnednnRouteEqualsMmInValueAndGradient) {
       if (with_bias) {
         EXPECT_TRUE(close(b.grad(), br.grad()));
       }
+      const torch::Tensor w_grad = w.grad().clone();
+      w.mutable_grad().zero_();
+      (detail::rows_matmul_onednn(x, w, with_bias ? b : torch::Tensor()) * g).sum().backward();
+      EXPECT_TRUE(torch::equal(w.grad(), w_grad)) << "the weight gradient changed when repeated";
       // The route rows_matmul takes on this CPU gives the same values too.
       EXPECT_TRUE(torch::allclose(rows_matmul(x0, w0, with_bias ? b0 : torch::Tensor()), want.detach(), 1e-4, 1e-4));
     }
