@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 #include <optional>
+#include <type_traits>
 #include <vector>
 
 #include "models/layers.h"
@@ -34,38 +35,81 @@ __attribute__((always_inline)) inline T dot(const T* a, const T* b, int64_t c) {
   return sum;
 }
 
-// out[q] = a . b_q for q = 0..3: four dot() at once, bit for bit (the same 16 lanes, summed in
-// the same order, then the same tail), a's loads shared by the four (dot alone makes two
-// loads per multiply-add, which bounded the backward's V^2 dots).
+// 16-lane vectors of T (unaligned, aliasing views, as GCC's own intrinsics headers load and
+// store) and the index vectors of their two-source shuffles (__builtin_shuffle: lane i of
+// the result is lane m[i] of x's lanes followed by y's).
 template <typename T>
-__attribute__((always_inline)) inline void dot4(const T* a, const T* const* b, int64_t c, T* out) {
+struct Simd16 {
   typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
-  V s0 = {}, s1 = {}, s2 = {}, s3 = {};
+  typedef std::conditional_t<sizeof(T) == 4, int32_t, int64_t> I;
+  typedef I M __attribute__((vector_size(16 * sizeof(T))));
+};
+
+// The 16 x 16 matrix in x[0..15] (x[r] its row r) transposed in place: four stages of
+// shuffles, stage k swapping bit k of the row index with bit k of the column index (16
+// shuffles a stage, where moving the elements one by one takes 256 loads and stores).
+template <typename T>
+__attribute__((always_inline)) inline void transpose16(typename Simd16<T>::V* x) {
+  typedef typename Simd16<T>::M M;
+  const M lo[4] = {{0, 16, 2, 18, 4, 20, 6, 22, 8, 24, 10, 26, 12, 28, 14, 30},
+                   {0, 1, 16, 17, 4, 5, 20, 21, 8, 9, 24, 25, 12, 13, 28, 29},
+                   {0, 1, 2, 3, 16, 17, 18, 19, 8, 9, 10, 11, 24, 25, 26, 27},
+                   {0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23}};
+  const M hi[4] = {{1, 17, 3, 19, 5, 21, 7, 23, 9, 25, 11, 27, 13, 29, 15, 31},
+                   {2, 3, 18, 19, 6, 7, 22, 23, 10, 11, 26, 27, 14, 15, 30, 31},
+                   {4, 5, 6, 7, 20, 21, 22, 23, 12, 13, 14, 15, 28, 29, 30, 31},
+                   {8, 9, 10, 11, 12, 13, 14, 15, 24, 25, 26, 27, 28, 29, 30, 31}};
+  for (int k = 0; k < 4; ++k) {
+    const int bit = 1 << k;
+    for (int r = 0; r < 16; ++r) {
+      if (r & bit) continue;
+      const typename Simd16<T>::V a = x[r], b = x[r | bit];
+      x[r] = __builtin_shuffle(a, b, lo[k]);
+      x[r | bit] = __builtin_shuffle(a, b, hi[k]);
+    }
+  }
+}
+
+// out[q] = sum of the 16 lanes of a[q], q = 0..15, as one vector: a tree of lane-halving
+// shuffles and adds (4 levels, 30 shuffles and 15 adds for 16 sums), where summing each
+// vector's lanes one by one takes 15 dependent scalar adds per sum. Per sum the lanes are
+// added pairwise: l_i + l_(i+8) first, then those 4 apart, 2 apart, 1 apart.
+template <typename T>
+__attribute__((always_inline)) inline void lane_sums16(const typename Simd16<T>::V* a, T* out) {
+  typedef typename Simd16<T>::M M;
+  // Level k joins vectors of 16 / 2^k sums' 2^k partials each, in pairs, into vectors of
+  // twice the sums, each partial the sum of two.
+  const M lo[4] = {{0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23},
+                   {0, 1, 2, 3, 8, 9, 10, 11, 16, 17, 18, 19, 24, 25, 26, 27},
+                   {0, 1, 4, 5, 8, 9, 12, 13, 16, 17, 20, 21, 24, 25, 28, 29},
+                   {0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30}};
+  const M hi[4] = {{8, 9, 10, 11, 12, 13, 14, 15, 24, 25, 26, 27, 28, 29, 30, 31},
+                   {4, 5, 6, 7, 12, 13, 14, 15, 20, 21, 22, 23, 28, 29, 30, 31},
+                   {2, 3, 6, 7, 10, 11, 14, 15, 18, 19, 22, 23, 26, 27, 30, 31},
+                   {1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31}};
+  typename Simd16<T>::V x[16];
+  for (int q = 0; q < 16; ++q) x[q] = a[q];
+  for (int k = 0, n = 16; k < 4; ++k, n /= 2)
+    for (int p = 0; p < n / 2; ++p)
+      x[p] = __builtin_shuffle(x[2 * p], x[2 * p + 1], lo[k]) + __builtin_shuffle(x[2 * p], x[2 * p + 1], hi[k]);
+  *reinterpret_cast<typename Simd16<T>::V*>(out) = x[0];
+}
+
+// out[q] = a . b_q for the 16 rows b_q = b + q * stride, q = 0..15: 16 partial-sum vectors
+// in registers over the channels (one load of a for 16 multiply-adds), their lanes summed
+// by lane_sums16, then the last c % 16 channels in order.
+template <typename T>
+__attribute__((always_inline)) inline void dots16(const T* a, const T* b, int64_t stride, int64_t c, T* out) {
+  typedef typename Simd16<T>::V V;
+  V s[16] = {};
   int64_t k = 0;
   for (; k + 16 <= c; k += 16) {
     const V av = *reinterpret_cast<const V*>(a + k);
-    s0 += av * *reinterpret_cast<const V*>(b[0] + k);
-    s1 += av * *reinterpret_cast<const V*>(b[1] + k);
-    s2 += av * *reinterpret_cast<const V*>(b[2] + k);
-    s3 += av * *reinterpret_cast<const V*>(b[3] + k);
+    for (int q = 0; q < 16; ++q) s[q] += av * *reinterpret_cast<const V*>(b + q * stride + k);
   }
-  T r0 = T(0), r1 = T(0), r2 = T(0), r3 = T(0);
-  for (int l = 0; l < 16; ++l) {
-    r0 += s0[l];
-    r1 += s1[l];
-    r2 += s2[l];
-    r3 += s3[l];
-  }
-  for (; k < c; ++k) {
-    r0 += a[k] * b[0][k];
-    r1 += a[k] * b[1][k];
-    r2 += a[k] * b[2][k];
-    r3 += a[k] * b[3][k];
-  }
-  out[0] = r0;
-  out[1] = r1;
-  out[2] = r2;
-  out[3] = r3;
+  lane_sums16<T>(s, out);
+  for (; k < c; ++k)
+    for (int q = 0; q < 16; ++q) out[q] += a[k] * b[q * stride + k];
 }
 
 // o = init + sum_j w[j * ws] * rows_j over c channels, where init = g * xi (g non-null) or 0,
@@ -159,6 +203,24 @@ __attribute__((always_inline)) inline void scaled_forward(const T* m, int64_t m_
     scaled_forward_graph(m + n * m_stride, x + n * v * c, s, g, bn_a, bn_b, bn_stride, out + n * v * c, y, v, c);
 }
 
+// gm_ij = grad_i . y_j for one graph ([V, C] each): 16 nodes j at a time (dots16), the
+// nodes past the last 16 as 16 nodes i at a time against each j (a . b = b . a, bit for
+// bit), and the corner past both one dot at a time.
+template <typename T>
+__attribute__((always_inline)) inline void grad_dots(const T* gn, const T* yn, T* gmn, int64_t v, int64_t c) {
+  const int64_t v16 = v / 16 * 16;
+  T col[16];
+  for (int64_t i = 0; i < v; ++i)
+    for (int64_t j = 0; j < v16; j += 16) dots16(gn + i * c, yn + j * c, c, c, gmn + i * v + j);
+  for (int64_t j = v16; j < v; ++j) {
+    for (int64_t i = 0; i < v16; i += 16) {
+      dots16(yn + j * c, gn + i * c, c, c, col);
+      for (int q = 0; q < 16; ++q) gmn[(i + q) * v + j] = col[q];
+    }
+    for (int64_t i = v16; i < v; ++i) gmn[i * v + j] = dot(gn + i * c, yn + j * c, c);
+  }
+}
+
 // Its backward for graphs n0..n1, with h = M^T grad (scratch [V, C]):
 // grad_x_j = s_j * h_j + g * grad_j; grad_M_ij = grad_i . y_j; and, summed into this chunk's
 // accumulators, grad_s_j += h_j * x_j ([V, C]) and grad_g += sum_i grad_i * x_i ([C]).
@@ -174,15 +236,7 @@ __attribute__((always_inline)) inline void scaled_backward_graph(const T* mn, co
   T* hn = s ? h : gxn;  // without a scale, grad_x is h itself
   // h_j = sum_i M_ij grad_i: column j of M as the weights.
   for (int64_t j = 0; j < v; ++j) weighted_sum_rows<T>(mn + j, v, gn, v, c, nullptr, nullptr, hn + j * c);
-  for (int64_t i = 0; i < v; ++i) {
-    const T* gi = gn + i * c;
-    int64_t j = 0;
-    for (; j + 4 <= v; j += 4) {
-      const T* ys[4] = {yn + j * c, yn + (j + 1) * c, yn + (j + 2) * c, yn + (j + 3) * c};
-      dot4(gi, ys, c, gmn + i * v + j);
-    }
-    for (; j < v; ++j) gmn[i * v + j] = dot(gi, yn + j * c, c);
-  }
+  grad_dots(gn, yn, gmn, v, c);
   if (s) {
     for (int64_t k = 0; k < v * c; ++k) {
       gxn[k] = s[k] * h[k];
@@ -384,15 +438,24 @@ __attribute__((always_inline)) inline void softmax_row_backward(const T* p, T* g
 // transposed), so that each row's max, sum and dot run across rows in vectors instead of
 // each in its own scalar chain over j. Per row the same operations in the same order: the
 // same bits. The rows past the last 16 go row by row.
+// The first 16 columns (v >= 16 here) by transpose16, the rest one element at a time.
 template <typename T>
 __attribute__((always_inline)) inline void rows_to_lanes(const T* m, int64_t v, int64_t i0, T* tr) {
+  typename Simd16<T>::V x[16];
+  for (int64_t l = 0; l < 16; ++l) x[l] = *reinterpret_cast<const typename Simd16<T>::V*>(m + (i0 + l) * v);
+  transpose16<T>(x);
+  for (int64_t j = 0; j < 16; ++j) *reinterpret_cast<typename Simd16<T>::V*>(tr + j * 16) = x[j];
   for (int64_t l = 0; l < 16; ++l)
-    for (int64_t j = 0; j < v; ++j) tr[j * 16 + l] = m[(i0 + l) * v + j];
+    for (int64_t j = 16; j < v; ++j) tr[j * 16 + l] = m[(i0 + l) * v + j];
 }
 template <typename T>
 __attribute__((always_inline)) inline void lanes_to_rows(const T* tr, int64_t v, int64_t i0, T* m) {
+  typename Simd16<T>::V x[16];
+  for (int64_t j = 0; j < 16; ++j) x[j] = *reinterpret_cast<const typename Simd16<T>::V*>(tr + j * 16);
+  transpose16<T>(x);
+  for (int64_t l = 0; l < 16; ++l) *reinterpret_cast<typename Simd16<T>::V*>(m + (i0 + l) * v) = x[l];
   for (int64_t l = 0; l < 16; ++l)
-    for (int64_t j = 0; j < v; ++j) m[(i0 + l) * v + j] = tr[j * 16 + l];
+    for (int64_t j = 16; j < v; ++j) m[(i0 + l) * v + j] = tr[j * 16 + l];
 }
 
 template <typename T>
@@ -433,18 +496,17 @@ __attribute__((always_inline)) inline void softmax_rows_backward(const T* p, T* 
 }
 
 // The attention term of one graph: sl/sr [V] the scores' halves, att [V, V] = LeakyReLU(e)
-// or its row softmax (tr: softmax_rows' scratch). The halves four nodes at a time (dot4:
-// dot()'s bits, the a half's loads shared), the LeakyReLU 16 nodes j at a time (GCC
-// vectors: GCC left this loop scalar, with a branch on the score's sign).
+// or its row softmax (tr: softmax_rows' scratch). The halves 16 nodes at a time (dots16,
+// the a half's loads shared; the nodes past them by dot()), the LeakyReLU 16 nodes j at a
+// time (GCC vectors: GCC left this loop scalar, with a branch on the score's sign).
 template <typename T>
 __attribute__((always_inline)) inline void attention_term(const GraphTerms<T>& t, const T* zn, T* sl, T* sr, T* att,
                                                           T* tr, int64_t v, int64_t c) {
   typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
   int64_t i = 0;
-  for (; i + 4 <= v; i += 4) {
-    const T* zs[4] = {zn + i * c, zn + (i + 1) * c, zn + (i + 2) * c, zn + (i + 3) * c};
-    dot4(t.al, zs, c, sl + i);
-    dot4(t.ar, zs, c, sr + i);
+  for (; i + 16 <= v; i += 16) {
+    dots16(t.al, zn + i * c, c, c, sl + i);
+    dots16(t.ar, zn + i * c, c, c, sr + i);
   }
   for (; i < v; ++i) {
     sl[i] = dot(t.al, zn + i * c, c);

@@ -7,6 +7,7 @@
 
 #include <functional>
 #include <sstream>
+#include <utility>
 
 #include "core/error.h"
 #include "data/h36m.h"
@@ -480,7 +481,7 @@ TEST(FrameFieldAttentionFused, EqualsTheComposedOpsInValueAndGradient) {
   // Odd sizes; N = 70 samples, more than the backward's 64 chunks, so chunks sum two.
   torch::manual_seed(20);
   const int64_t n = 70, c = 37;
-  for (const int64_t v : {9, 3})
+  for (const int64_t v : {9, 3, 17})  // 17: the kernel's 16-node paths (GraphConvFused's test)
     for (const auto type : {torch::kDouble, torch::kFloat})
       for (const bool with_intrinsic : {true, false}) {
         const double tol = type == torch::kDouble ? 1e-10 : 2e-5;
@@ -594,10 +595,36 @@ TEST(Gradients, GraphConvFusedByFiniteDifferences) {
   }
 }
 
+TEST(Gradients, GraphConvFusedBy16NodesByFiniteDifferences) {
+  // V = 17: the 16-node paths of the kernels (dots16, transposed row softmaxes) and the node
+  // past them; C = 18: one block of 16 channels and two past it. Every term on, attention
+  // with and without its softmax.
+  torch::manual_seed(23);
+  const int64_t v = 17, c = 18;
+  const auto dbl = torch::kDouble;
+  auto z = torch::randn({2, v, c}, dbl).requires_grad_();
+  auto intrinsic = (torch::eye(v, dbl) + 0.5 * torch::randn({v, v}, dbl)).requires_grad_();
+  auto a = (0.3 * torch::randn({2 * c}, dbl)).requires_grad_();
+  auto s = (1.0 + 0.3 * torch::randn({v, c}, dbl)).requires_grad_();
+  auto g = torch::randn({c}, dbl).requires_grad_();
+  const torch::Tensor adjacency = torch::eye(v, dbl);
+  for (const bool softmax : {true, false}) {
+    auto f = [&](const std::vector<torch::Tensor>& x) {
+      return graph_conv_fused(x[0], x[1], x[2], adjacency, 0.2, softmax, x[3], x[4]);
+    };
+    EXPECT_TRUE(testing::gradcheck(f, {z, intrinsic, a, s, g})) << "attention softmax " << softmax;
+  }
+}
+
 TEST(GraphConvFused, EqualsTheComposedOpsInValueAndGradient) {
   // Odd sizes; N = 70 graphs, more than the backward's 64 chunks, so chunks sum two graphs.
+  // V >= 16 takes the kernels' 16-node paths (the dots 16 nodes at a time and their lane
+  // sums, the row softmaxes' 16 x 16 transposes): V = 17 with one node past them, V = 16
+  // with none and V = 33 with two blocks of 16; C = 37 and 20 leave channels past the
+  // last 16, C = 64 none.
   torch::manual_seed(17);
-  const int64_t n = 70, v = 17, c = 37;
+  const int64_t n = 70;
+  for (const auto& [v, c] : {std::pair<int64_t, int64_t>{17, 37}, {16, 20}, {33, 64}})
   for (const auto type : {torch::kDouble, torch::kFloat}) {
     const double tol = type == torch::kDouble ? 1e-10 : 2e-5;
     const auto z0 = torch::randn({n, v, c}, type);
@@ -622,10 +649,11 @@ TEST(GraphConvFused, EqualsTheComposedOpsInValueAndGradient) {
           if (q->defined()) g.push_back(q->grad());
         grads.push_back(g);
       }
-      EXPECT_TRUE(torch::allclose(outs[0], outs[1], tol, tol)) << "variant " << variant << " " << type;
-      // a's gradient sums 70 x 17 x 17 terms.
+      EXPECT_TRUE(torch::allclose(outs[0], outs[1], tol, tol))
+          << "V = " << v << ", C = " << c << ", variant " << variant << " " << type;
+      // a's gradient sums 70 x V x V terms.
       std::ostringstream where;
-      where << "variant " << variant << " " << type << " (gradient 0 = z)";
+      where << "V = " << v << ", C = " << c << ", variant " << variant << " " << type << " (gradient 0 = z)";
       expect_gradients_close(grads[0], grads[1], tol, where.str());
     }
   }
