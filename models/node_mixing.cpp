@@ -11,6 +11,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "core/error.h"
 #include "models/layers.h"
 #include "models/mask_hash.h"
 
@@ -389,7 +390,14 @@ struct GraphTerms {
   T slope = T(0.2);         // LeakyReLU's negative slope
   bool att_softmax = true;   // Atten = softmax_j(e), else the raw scores e
   bool intr_scales = false;  // logits Atten * IntrinA (frame-field attention), else their sum
+  // The attention term per graph, [N, V^2 + 2V]: Atten, then the scores' halves a_l . z_i
+  // and a_r . z_i. Forward: written here when non-null (a backward is to come); backward:
+  // read from here (with attention on, the forward kept it).
+  T* att_keep = nullptr;
+  const T* att_kept = nullptr;
 };
+// Elements of GraphTerms' att_keep / att_kept per graph.
+int64_t attention_kept_size(int64_t v) { return v * v + 2 * v; }
 
 // exp(x) for x <= 0 (a softmax's x - max), in arithmetic that GCC can vectorise, where a
 // call to std::exp per element cannot be: Cody-Waite reduction to r in [-ln2/2, ln2/2],
@@ -550,6 +558,11 @@ __attribute__((always_inline)) inline void graph_conv_forward(const GraphTerms<T
   for (int64_t n = n0; n < n1; ++n) {
     const T* zn = z + n * v * c;
     T* mn = m + n * v * v;
+    if (t.att_keep) {
+      att = t.att_keep + n * attention_kept_size(v);
+      sl = att + v * v;
+      sr = sl + v;
+    }
     graph_mixing_matrix(t, zn, mn, sl, sr, att, tr, v, c);
     scaled_forward_graph<T>(mn, zn, s, g, nullptr, nullptr, 0, out + n * v * c, y, v, c);
   }
@@ -562,8 +575,7 @@ __attribute__((always_inline)) inline void graph_conv_backward(const GraphTerms<
                                                                const T* g, const T* m, const T* grad, T* gz,
                                                                T* gs, T* gg, T* gi, T* ga, T* scratch, int64_t n0,
                                                                int64_t n1, int64_t v, int64_t c) {
-  T *sl = scratch, *sr = sl + v, *att = sr + v, *gm = att + v * v, *gsr = gm + v * v, *y = gsr + v, *h = y + v * c,
-    *tr = h + v * c;
+  T *sl = scratch, *gm = sl + v, *gsr = gm + v * v, *y = gsr + v, *h = y + v * c, *tr = h + v * c;
   for (int64_t n = n0; n < n1; ++n) {
     const T* zn = z + n * v * c;
     const T* mn = m + n * v * v;
@@ -574,35 +586,37 @@ __attribute__((always_inline)) inline void graph_conv_backward(const GraphTerms<
     if (t.intr && !t.intr_scales)
       for (int64_t k = 0; k < v * v; ++k) gi[k] += gm[k];
     if (!t.al) continue;
-    attention_term(t, zn, sl, sr, att, tr, v, c);
+    // The forward's Atten and score halves; sl takes the left halves' gradients.
+    const T* att_n = t.att_kept + n * attention_kept_size(v);
+    const T *sl_n = att_n + v * v, *sr_n = sl_n + v;
     if (t.intr && t.intr_scales)  // logits = Atten * IntrinA: into d IntrinA and d Atten
       for (int64_t k = 0; k < v * v; ++k) {
-        gi[k] += gm[k] * att[k];
+        gi[k] += gm[k] * att_n[k];
         gm[k] *= t.intr[k];
       }
-    if (t.att_softmax) softmax_rows_backward(att, gm, v, tr);  // d logits = d Atten -> d e
+    if (t.att_softmax) softmax_rows_backward(att_n, gm, v, tr);  // d logits = d Atten -> d e
     for (int64_t j = 0; j < v; ++j) gsr[j] = T(0);
     typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
     for (int64_t i = 0; i < v; ++i) {
       T* gr = gm + i * v;  // d e, then through the LeakyReLU in place
-      const T si = sl[i];
+      const T si = sl_n[i];
       int64_t j = 0;
       for (; j + 16 <= v; j += 16) {  // 16 nodes j at a time, as the forward
-        const V e = si + *reinterpret_cast<const V*>(sr + j);
+        const V e = si + *reinterpret_cast<const V*>(sr_n + j);
         const V gv = *reinterpret_cast<const V*>(gr + j);
         const V ge = e > V{} ? gv : gv * t.slope;
         *reinterpret_cast<V*>(gr + j) = ge;
         *reinterpret_cast<V*>(gsr + j) = *reinterpret_cast<const V*>(gsr + j) + ge;
       }
       for (; j < v; ++j) {
-        const T e = si + sr[j];
+        const T e = si + sr_n[j];
         const T ge = e > T(0) ? gr[j] : gr[j] * t.slope;
         gr[j] = ge;
         gsr[j] += ge;
       }
       T gsl = T(0);
       for (j = 0; j < v; ++j) gsl += gr[j];
-      sl[i] = gsl;  // the score's value is not needed again: its gradient in its place
+      sl[i] = gsl;
     }
     // grad z_i += gsl_i a_l + gsr_i a_r; grad a_l += gsl_i z_i, grad a_r += gsr_i z_i.
     // One loop per output: GCC left the single loop over all three scalar ("complicated
@@ -620,9 +634,9 @@ __attribute__((always_inline)) inline void graph_conv_backward(const GraphTerms<
   }
 }
 
-// Scratch per task: forward 2V + V^2 + VC, backward 3V + 2V^2 + 2VC, and 32 V for the
+// Scratch per task: forward 2V + V^2 + VC, backward 2V + V^2 + 2VC, and 32 V for the
 // transposed rows of softmax_rows(_backward).
-int64_t graph_scratch(int64_t v, int64_t c) { return 3 * v + 2 * v * v + 2 * v * c + 32 * v; }
+int64_t graph_scratch(int64_t v, int64_t c) { return 2 * v + v * v + 2 * v * c + 32 * v; }
 
 LIFTKIT_SIMD_CLONES void graph_conv_forward_f(const GraphTerms<float>& t, const float* z, const float* s,
                                               const float* g, float* m, float* out, float* scratch, int64_t n0,
@@ -679,11 +693,17 @@ struct GraphConvFn : public torch::autograd::Function<GraphConvFn> {
   // Absent terms are empty [0] tensors (autograd's inputs may not be undefined).
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& z, const torch::Tensor& intrinsic,
                                const torch::Tensor& a, const torch::Tensor& adjacency, const torch::Tensor& s,
-                               const torch::Tensor& g, double slope, bool att_softmax, bool intr_scales) {
+                               const torch::Tensor& g, double slope, bool att_softmax, bool intr_scales,
+                               bool keep_attention) {
     const int64_t n = z.size(0), v = z.size(1), c = z.size(2);
     torch::Tensor out = torch::empty_like(z), m = torch::empty({n, v, v}, z.options());
+    // With attention and a backward to come, its term per graph is kept for the backward
+    // (V^2 + 2V numbers a graph against the V C of z), which would compute it again.
+    torch::Tensor kept = keep_attention && a.numel() > 0 ? torch::empty({n, attention_kept_size(v)}, z.options())
+                                                          : torch::empty({0}, z.options());
     AT_DISPATCH_FLOATING_TYPES(z.scalar_type(), "graph_conv_fused", [&] {
-      const GraphTerms<scalar_t> t = graph_terms<scalar_t>(intrinsic, a, adjacency, slope, att_softmax, intr_scales, c);
+      GraphTerms<scalar_t> t = graph_terms<scalar_t>(intrinsic, a, adjacency, slope, att_softmax, intr_scales, c);
+      if (kept.numel() > 0) t.att_keep = kept.data_ptr<scalar_t>();
       const scalar_t* zp = z.data_ptr<scalar_t>();
       const scalar_t *sp = optional_ptr<scalar_t>(s), *gp = optional_ptr<scalar_t>(g);
       scalar_t *mp = m.data_ptr<scalar_t>(), *op = out.data_ptr<scalar_t>();
@@ -692,7 +712,7 @@ struct GraphConvFn : public torch::autograd::Function<GraphConvFn> {
         graph_conv_forward_any(t, zp, sp, gp, mp, op, scratch.data(), n0, n1, v, c);
       });
     });
-    ctx->save_for_backward({z, intrinsic, a, adjacency, s, g, m});
+    ctx->save_for_backward({z, intrinsic, a, adjacency, s, g, m, kept});
     ctx->saved_data["slope"] = slope;
     ctx->saved_data["att_softmax"] = att_softmax;
     ctx->saved_data["intr_scales"] = intr_scales;
@@ -702,7 +722,7 @@ struct GraphConvFn : public torch::autograd::Function<GraphConvFn> {
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
     const auto saved = ctx->get_saved_variables();
     const torch::Tensor &z = saved[0], &intrinsic = saved[1], &a = saved[2], &adjacency = saved[3];
-    const torch::Tensor &s = saved[4], &g = saved[5], &m = saved[6];
+    const torch::Tensor &s = saved[4], &g = saved[5], &m = saved[6], &kept = saved[7];
     const double slope = ctx->saved_data["slope"].toDouble();
     const bool att_softmax = ctx->saved_data["att_softmax"].toBool();
     const bool intr_scales = ctx->saved_data["intr_scales"].toBool();
@@ -717,7 +737,9 @@ struct GraphConvFn : public torch::autograd::Function<GraphConvFn> {
     torch::Tensor gi = torch::zeros({intrinsic.numel() > 0 ? chunks : 0, v, v}, opts);
     torch::Tensor ga = torch::zeros({a.numel() > 0 ? chunks : 0, 2 * c}, opts);
     AT_DISPATCH_FLOATING_TYPES(z.scalar_type(), "graph_conv_fused_backward", [&] {
-      const GraphTerms<scalar_t> t = graph_terms<scalar_t>(intrinsic, a, adjacency, slope, att_softmax, intr_scales, c);
+      GraphTerms<scalar_t> t = graph_terms<scalar_t>(intrinsic, a, adjacency, slope, att_softmax, intr_scales, c);
+      LIFTKIT_ASSERT(a.numel() == 0 || kept.numel() > 0, "graph conv backward without the forward's attention term");
+      if (kept.numel() > 0) t.att_kept = kept.data_ptr<scalar_t>();
       const scalar_t *zp = z.data_ptr<scalar_t>(), *mp = m.data_ptr<scalar_t>(), *dp = grad.data_ptr<scalar_t>();
       const scalar_t *sp = optional_ptr<scalar_t>(s), *gp = optional_ptr<scalar_t>(g);
       scalar_t* gzp = gz.data_ptr<scalar_t>();
@@ -735,7 +757,7 @@ struct GraphConvFn : public torch::autograd::Function<GraphConvFn> {
     });
     auto total = [](const torch::Tensor& t) { return t.numel() > 0 ? t.sum(0) : torch::Tensor(); };
     std::vector<torch::Tensor> out = {gz, total(gi), total(ga), torch::Tensor(), total(gs), total(gg)};
-    out.resize(9);  // none for slope, att_softmax, intr_scales
+    out.resize(10);  // none for slope, att_softmax, intr_scales, keep_attention
     return out;
   }
 };
@@ -778,6 +800,13 @@ std::optional<torch::ScalarType> kernel_type(const std::vector<torch::Tensor>& o
   });
   if (!cpu || !(dbl || flt)) return std::nullopt;
   return dbl ? torch::kDouble : torch::kFloat;
+}
+
+// Whether autograd will record an op on these operands (so that its backward may run).
+bool backward_to_come(const std::vector<torch::Tensor>& operands) {
+  return torch::GradMode::is_enabled() && std::any_of(operands.begin(), operands.end(), [](const torch::Tensor& t) {
+           return t.defined() && t.requires_grad();
+         });
 }
 
 // t contiguous in the kernel's type, or an empty [0] tensor when t is undefined.
@@ -845,7 +874,8 @@ torch::Tensor graph_conv_fused(const torch::Tensor& z, const torch::Tensor& intr
   if (!type) return {};
   auto as = [&](const torch::Tensor& t) { return kernel_operand(t, z, *type); };
   return GraphConvFn::apply(as(z), as(intrinsic), as(a), as(adjacency), as(node_scale), as(self_weight),
-                            negative_slope, attention_softmax, /*intr_scales=*/false);
+                            negative_slope, attention_softmax, /*intr_scales=*/false,
+                            backward_to_come({z, intrinsic, a, node_scale, self_weight}));
 }
 
 torch::Tensor frame_field_attention_fused(const torch::Tensor& x, const torch::Tensor& intrinsic,
@@ -863,7 +893,8 @@ torch::Tensor frame_field_attention_fused(const torch::Tensor& x, const torch::T
   // Attention only: M = softmax_j(e) (the logits are e itself); with IntrinA: M =
   // softmax_j(softmax_j(e) * IntrinA).
   return GraphConvFn::apply(as(x), as(intrinsic), as(a), none, none, none, negative_slope,
-                            /*att_softmax=*/intrinsic.defined(), /*intr_scales=*/true);
+                            /*att_softmax=*/intrinsic.defined(), /*intr_scales=*/true,
+                            backward_to_come({x, intrinsic, a}));
 }
 
 }  // namespace liftkit::models
