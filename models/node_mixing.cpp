@@ -36,6 +36,40 @@ __attribute__((always_inline)) inline T dot(const T* a, const T* b, int64_t c) {
   return sum;
 }
 
+// out[q] = a . b_q for q = 0..3: four dot() at once, bit for bit (the same 16 lanes, summed in
+// the same order, then the same tail), a's loads shared by the four (dot alone makes two
+// loads per multiply-add, which bounded the backward's V^2 dots).
+template <typename T>
+__attribute__((always_inline)) inline void dot4(const T* a, const T* const* b, int64_t c, T* out) {
+  typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
+  V s0 = {}, s1 = {}, s2 = {}, s3 = {};
+  int64_t k = 0;
+  for (; k + 16 <= c; k += 16) {
+    const V av = *reinterpret_cast<const V*>(a + k);
+    s0 += av * *reinterpret_cast<const V*>(b[0] + k);
+    s1 += av * *reinterpret_cast<const V*>(b[1] + k);
+    s2 += av * *reinterpret_cast<const V*>(b[2] + k);
+    s3 += av * *reinterpret_cast<const V*>(b[3] + k);
+  }
+  T r0 = T(0), r1 = T(0), r2 = T(0), r3 = T(0);
+  for (int l = 0; l < 16; ++l) {
+    r0 += s0[l];
+    r1 += s1[l];
+    r2 += s2[l];
+    r3 += s3[l];
+  }
+  for (; k < c; ++k) {
+    r0 += a[k] * b[0][k];
+    r1 += a[k] * b[1][k];
+    r2 += a[k] * b[2][k];
+    r3 += a[k] * b[3][k];
+  }
+  out[0] = r0;
+  out[1] = r1;
+  out[2] = r2;
+  out[3] = r3;
+}
+
 // 16-lane vectors of T (unaligned, aliasing views, as GCC's own intrinsics headers load and
 // store) and the index vectors of their two-source shuffles (__builtin_shuffle: lane i of
 // the result is lane m[i] of x's lanes followed by y's).
@@ -206,9 +240,21 @@ __attribute__((always_inline)) inline void scaled_forward(const T* m, int64_t m_
 
 // gm_ij = grad_i . y_j for one graph ([V, C] each): 16 nodes j at a time (dots16), the
 // nodes past the last 16 as 16 nodes i at a time against each j (a . b = b . a, bit for
-// bit), and the corner past both one dot at a time.
+// bit), and the corner past both one dot at a time; under 16 nodes, 4 nodes j at a time.
 template <typename T>
 __attribute__((always_inline)) inline void grad_dots(const T* gn, const T* yn, T* gmn, int64_t v, int64_t c) {
+  if (v < 16) {  // four nodes j at a time (dot4)
+    for (int64_t i = 0; i < v; ++i) {
+      const T* gi = gn + i * c;
+      int64_t j = 0;
+      for (; j + 4 <= v; j += 4) {
+        const T* ys[4] = {yn + j * c, yn + (j + 1) * c, yn + (j + 2) * c, yn + (j + 3) * c};
+        dot4(gi, ys, c, gmn + i * v + j);
+      }
+      for (; j < v; ++j) gmn[i * v + j] = dot(gi, yn + j * c, c);
+    }
+    return;
+  }
   const int64_t v16 = v / 16 * 16;
   T col[16];
   for (int64_t i = 0; i < v; ++i)
@@ -504,9 +550,10 @@ __attribute__((always_inline)) inline void softmax_rows_backward(const T* p, T* 
 }
 
 // The attention term of one graph: sl/sr [V] the scores' halves, att [V, V] = LeakyReLU(e)
-// or its row softmax (tr: softmax_rows' scratch). The halves 16 nodes at a time (dots16,
-// the a half's loads shared; the nodes past them by dot()), the LeakyReLU 16 nodes j at a
-// time (GCC vectors: GCC left this loop scalar, with a branch on the score's sign).
+// or its row softmax (tr: softmax_rows' scratch). The halves 16 nodes at a time (dots16),
+// then 4 (dot4: dot()'s bits), then one by one, the a half's loads shared; the LeakyReLU 16
+// nodes j at a time (GCC vectors: GCC left this loop scalar, with a branch on the score's
+// sign).
 template <typename T>
 __attribute__((always_inline)) inline void attention_term(const GraphTerms<T>& t, const T* zn, T* sl, T* sr, T* att,
                                                           T* tr, int64_t v, int64_t c) {
@@ -515,6 +562,11 @@ __attribute__((always_inline)) inline void attention_term(const GraphTerms<T>& t
   for (; i + 16 <= v; i += 16) {
     dots16(t.al, zn + i * c, c, c, sl + i);
     dots16(t.ar, zn + i * c, c, c, sr + i);
+  }
+  for (; i + 4 <= v; i += 4) {
+    const T* zs[4] = {zn + i * c, zn + (i + 1) * c, zn + (i + 2) * c, zn + (i + 3) * c};
+    dot4(t.al, zs, c, sl + i);
+    dot4(t.ar, zs, c, sr + i);
   }
   for (; i < v; ++i) {
     sl[i] = dot(t.al, zn + i * c, c);
