@@ -36,12 +36,22 @@ __attribute__((always_inline)) inline T dot(const T* a, const T* b, int64_t c) {
   return sum;
 }
 
+// 16-lane vectors of T (unaligned, aliasing views, as GCC's own intrinsics headers load and
+// store) and the index vectors of their two-source shuffles (__builtin_shuffle: lane i of
+// the result is lane m[i] of x's lanes followed by y's).
+template <typename T>
+struct Simd16 {
+  typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
+  typedef std::conditional_t<sizeof(T) == 4, int32_t, int64_t> I;
+  typedef I M __attribute__((vector_size(16 * sizeof(T))));
+};
+
 // out[q] = a . b_q for q = 0..3: four dot() at once, bit for bit (the same 16 lanes, summed in
 // the same order, then the same tail), a's loads shared by the four (dot alone makes two
 // loads per multiply-add, which bounded the backward's V^2 dots).
 template <typename T>
 __attribute__((always_inline)) inline void dot4(const T* a, const T* const* b, int64_t c, T* out) {
-  typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
+  typedef typename Simd16<T>::V V;
   V s0 = {}, s1 = {}, s2 = {}, s3 = {};
   int64_t k = 0;
   for (; k + 16 <= c; k += 16) {
@@ -69,16 +79,6 @@ __attribute__((always_inline)) inline void dot4(const T* a, const T* const* b, i
   out[2] = r2;
   out[3] = r3;
 }
-
-// 16-lane vectors of T (unaligned, aliasing views, as GCC's own intrinsics headers load and
-// store) and the index vectors of their two-source shuffles (__builtin_shuffle: lane i of
-// the result is lane m[i] of x's lanes followed by y's).
-template <typename T>
-struct Simd16 {
-  typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
-  typedef std::conditional_t<sizeof(T) == 4, int32_t, int64_t> I;
-  typedef I M __attribute__((vector_size(16 * sizeof(T))));
-};
 
 // The 16 x 16 matrix in x[0..15] (x[r] its row r) transposed in place: four stages of
 // shuffles, stage k swapping bit k of the row index with bit k of the column index (16
@@ -514,7 +514,7 @@ __attribute__((always_inline)) inline void lanes_to_rows(const T* tr, int64_t v,
 
 template <typename T>
 __attribute__((always_inline)) inline void softmax_rows(T* m, int64_t v, T* tr) {
-  typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
+  typedef typename Simd16<T>::V V;
   int64_t i0 = 0;
   for (; i0 + 16 <= v; i0 += 16) {
     rows_to_lanes(m, v, i0, tr);
@@ -534,7 +534,7 @@ __attribute__((always_inline)) inline void softmax_rows(T* m, int64_t v, T* tr) 
 
 template <typename T>
 __attribute__((always_inline)) inline void softmax_rows_backward(const T* p, T* g, int64_t v, T* tr) {
-  typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
+  typedef typename Simd16<T>::V V;
   int64_t i0 = 0;
   for (; i0 + 16 <= v; i0 += 16) {
     rows_to_lanes(p, v, i0, tr);
@@ -557,7 +557,7 @@ __attribute__((always_inline)) inline void softmax_rows_backward(const T* p, T* 
 template <typename T>
 __attribute__((always_inline)) inline void attention_term(const GraphTerms<T>& t, const T* zn, T* sl, T* sr, T* att,
                                                           T* tr, int64_t v, int64_t c) {
-  typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
+  typedef typename Simd16<T>::V V;
   int64_t i = 0;
   for (; i + 16 <= v; i += 16) {
     dots16(t.al, zn + i * c, c, c, sl + i);
@@ -648,7 +648,7 @@ __attribute__((always_inline)) inline void graph_conv_backward(const GraphTerms<
       }
     if (t.att_softmax) softmax_rows_backward(att_n, gm, v, tr);  // d logits = d Atten -> d e
     for (int64_t j = 0; j < v; ++j) gsr[j] = T(0);
-    typedef T V __attribute__((vector_size(16 * sizeof(T)), aligned(sizeof(T)), may_alias));
+    typedef typename Simd16<T>::V V;
     for (int64_t i = 0; i < v; ++i) {
       T* gr = gm + i * v;  // d e, then through the LeakyReLU in place
       const T si = sl_n[i];
@@ -901,10 +901,7 @@ torch::Tensor mix_nodes_scaled_affine_relu(const torch::Tensor& m, const torch::
               "mix_nodes_scaled_affine_relu: scale and shift must both be [", v, ", ", c, "] or [", c, "], got ",
               scale.sizes(), " and ", shift.sizes());
   const std::vector<torch::Tensor> operands = {m, x, node_scale, self_weight, scale, shift};
-  TORCH_CHECK(!torch::GradMode::is_enabled() ||
-                  std::none_of(operands.begin(), operands.end(),
-                               [](const torch::Tensor& t) { return t.defined() && t.requires_grad(); }),
-              "mix_nodes_scaled_affine_relu: inference only (an operand requires grad)");
+  TORCH_CHECK(!backward_to_come(operands), "mix_nodes_scaled_affine_relu: inference only (an operand requires grad)");
   if (const auto type = kernel_type(operands)) {
     auto as = [&](const torch::Tensor& t) { return kernel_operand(t, x, *type); };
     return run_scaled_forward(as(m), as(x), as(node_scale), as(self_weight), as(scale), as(shift));
