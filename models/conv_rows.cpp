@@ -1,17 +1,23 @@
 // Channels-last convolutions on rows [N, C] and BatchNorm folding (see layers.h).
 #include "models/layers.h"
 
+#include <ATen/Parallel.h>
 #include <ATen/autocast_mode.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "core/error.h"
+#include "models/mask_hash.h"
 #include "models/precision.h"
+#include "models/simd16.h"
 
 namespace liftkit::models {
+
+using namespace detail;
 
 namespace {
 void check_conv_args(const char* what, const torch::Tensor& x, const torch::Tensor& weight,
@@ -30,6 +36,156 @@ using torch::autograd::variable_list;
 // images: a view (M % images == 0).
 torch::Tensor as_pixels(const torch::Tensor& rows, int64_t images = 1) {
   return rows.view({images, 1, rows.size(0) / images, rows.size(1)}).permute({0, 3, 1, 2});
+}
+
+// Elements per thread of the weight copies below: the small models' weights (~50,000
+// elements, ~10 us to copy) stay on one thread.
+constexpr int64_t kCopyGrain = 4 * kGrain;
+
+// ---- Tap-major weights ----------------------------------------------------------
+// The strided conv multiplies rows [N/W, W*C_in] (a group's W frames one after another) by
+// its weight [C_out, C_in, W] reordered tap-major, [C_out, W, C_in], and the weight gradient
+// comes back tap-major. ATen makes both copies as permuted copies whose inner loop runs over
+// the W = 3 taps (~0.55 ms for [1024, 1024, 3] floats, 3.4x a plain copy), and a bf16
+// gradient cast to float through a permuted view takes a slower path still (python3-torch,
+// 2 threads). These kernels move each row with the taps as a compile-time count, converting
+// the storage type on the way (float -> bf16 under autocast, bf16 -> float for the gradient:
+// the same rounding as ATen's casts, so the same bits).
+
+// Rows r0..r1 of R rows of C * W elements: [C, W] -> [W, C] (ToTaps) or [W, C] -> [C, W],
+// storage S -> D. W > 0 a compile-time width (so the taps' loop unrolls and the channels'
+// vectorises), 0 the run-time w.
+template <typename S, typename D, bool ToTaps, int64_t W>
+__attribute__((always_inline)) inline void move_taps_w(const S* in, D* out, int64_t r0, int64_t r1, int64_t c,
+                                                       int64_t w_any) {
+  const int64_t w = W > 0 ? W : w_any;
+  for (int64_t r = r0; r < r1; ++r) {
+    const S* ir = in + r * c * w;
+    D* o = out + r * c * w;
+    for (int64_t j = 0; j < c; ++j) {
+      for (int64_t k = 0; k < w; ++k) {
+        if constexpr (ToTaps)
+          o[k * c + j] = store<D>(load(ir[j * w + k]));
+        else
+          o[j * w + k] = store<D>(load(ir[k * c + j]));
+      }
+    }
+  }
+}
+template <typename S, typename D, bool ToTaps>
+__attribute__((always_inline)) inline void move_taps(const S* in, D* out, int64_t r0, int64_t r1, int64_t c,
+                                                     int64_t w) {
+  switch (w) {
+    case 2: return move_taps_w<S, D, ToTaps, 2>(in, out, r0, r1, c, w);
+    case 3: return move_taps_w<S, D, ToTaps, 3>(in, out, r0, r1, c, w);
+    case 5: return move_taps_w<S, D, ToTaps, 5>(in, out, r0, r1, c, w);
+    default: return move_taps_w<S, D, ToTaps, 0>(in, out, r0, r1, c, w);
+  }
+}
+
+// The cloned instances: weights to the GEMM's operand (float, or bf16 under autocast) and
+// gradients back (float or bf16 in, float out).
+LIFTKIT_SIMD_CLONES void to_taps_ff(const float* in, float* out, int64_t r0, int64_t r1, int64_t c, int64_t w) {
+  move_taps<float, float, true>(in, out, r0, r1, c, w);
+}
+LIFTKIT_SIMD_CLONES void to_taps_fb(const float* in, Bf16Bits* out, int64_t r0, int64_t r1, int64_t c, int64_t w) {
+  move_taps<float, Bf16Bits, true>(in, out, r0, r1, c, w);
+}
+LIFTKIT_SIMD_CLONES void from_taps_ff(const float* in, float* out, int64_t r0, int64_t r1, int64_t c, int64_t w) {
+  move_taps<float, float, false>(in, out, r0, r1, c, w);
+}
+LIFTKIT_SIMD_CLONES void from_taps_bf(const Bf16Bits* in, float* out, int64_t r0, int64_t r1, int64_t c,
+                                      int64_t w) {
+  move_taps<Bf16Bits, float, false>(in, out, r0, r1, c, w);
+}
+
+// double (tests): the plain template.
+template <bool ToTaps>
+void move_taps_d(const double* in, double* out, int64_t r0, int64_t r1, int64_t c, int64_t w) {
+  move_taps<double, double, ToTaps>(in, out, r0, r1, c, w);
+}
+
+// in [R, ...] (R * c * w elements) -> a new [R, c * w] of `dtype` by kernel(in, out, r0, r1,
+// c, w), the rows split across threads (copies: the same bits at any thread count).
+template <typename S, typename D, typename Kernel>
+torch::Tensor move_rows(const torch::Tensor& in, int64_t c, int64_t w, torch::ScalarType dtype, const Kernel& kernel) {
+  const torch::Tensor src = in.contiguous();
+  const int64_t rows = src.size(0);
+  torch::Tensor out = torch::empty({rows, c * w}, src.options().dtype(dtype));
+  const S* ip = data_as<S>(src);
+  D* op = data_as<D>(out);
+  at::parallel_for(0, rows, std::max<int64_t>(1, kCopyGrain / std::max<int64_t>(1, c * w)),
+                   [&](int64_t r0, int64_t r1) { kernel(ip, op, r0, r1, c, w); });
+  return out;
+}
+
+// weight [C_out, C_in, W] -> [C_out, W * C_in] (tap-major), a new tensor of `dtype`.
+torch::Tensor tap_major_weight(const torch::Tensor& weight, torch::ScalarType dtype) {
+  const int64_t c_out = weight.size(0), c_in = weight.size(1), w = weight.size(2);
+  const torch::ScalarType from = weight.scalar_type();
+  if (weight.device().is_cpu() && from == torch::kFloat && dtype == torch::kFloat)
+    return move_rows<float, float>(weight, c_in, w, dtype, to_taps_ff);
+  if (weight.device().is_cpu() && from == torch::kFloat && dtype == torch::kBFloat16)
+    return move_rows<float, Bf16Bits>(weight, c_in, w, dtype, to_taps_fb);
+  if (weight.device().is_cpu() && from == torch::kDouble && dtype == torch::kDouble)
+    return move_rows<double, double>(weight, c_in, w, dtype, move_taps_d<true>);
+  return weight.permute({0, 2, 1}).reshape({c_out, w * c_in}).to(dtype);
+}
+
+// A tap-major weight gradient g [C_out, W * C_in] -> [C_out, C_in, W] of `dtype`.
+torch::Tensor conv_layout_grad(const torch::Tensor& g, int64_t w, torch::ScalarType dtype) {
+  const int64_t c_out = g.size(0), c_in = g.size(1) / w;
+  const torch::ScalarType from = g.scalar_type();
+  torch::Tensor out;
+  if (g.device().is_cpu() && from == torch::kFloat && dtype == torch::kFloat)
+    out = move_rows<float, float>(g, c_in, w, dtype, from_taps_ff);
+  else if (g.device().is_cpu() && from == torch::kBFloat16 && dtype == torch::kFloat)
+    out = move_rows<Bf16Bits, float>(g, c_in, w, dtype, from_taps_bf);
+  else if (g.device().is_cpu() && from == torch::kDouble && dtype == torch::kDouble)
+    out = move_rows<double, double>(g, c_in, w, dtype, move_taps_d<false>);
+  else
+    return g.reshape({c_out, w, c_in}).permute({0, 2, 1}).to(dtype).contiguous();
+  return out.view({c_out, c_in, w});
+}
+
+// strided_conv_rows' weight as one node: tap_major_weight forward, conv_layout_grad backward.
+class TapMajorWeightFn : public torch::autograd::Function<TapMajorWeightFn> {
+ public:
+  static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& weight) {
+    ctx->saved_data["w"] = weight.size(2);
+    ctx->saved_data["dtype"] = static_cast<int64_t>(weight.scalar_type());
+    return tap_major_weight(weight, weight.scalar_type());
+  }
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    const auto dtype = static_cast<torch::ScalarType>(ctx->saved_data["dtype"].toInt());
+    return {conv_layout_grad(grads[0], ctx->saved_data["w"].toInt(), dtype)};
+  }
+};
+
+// ---- Transposed weights -------------------------------------------------------------
+// The input gradient's copy of w^T (onednn_grad_input): ATen's w.t().contiguous() reads
+// w one element per row in its inner loop, 1.88 ms for a [1024, 3072] float against 0.15
+// ms for a plain copy (2 threads). This moves 16 x 16 tiles through registers
+// (transpose16), the edges one element at a time.
+constexpr int64_t kTile = 16;
+// Output rows j0..j1 (w's columns; j0 a multiple of 16) of w^T for w [n, k].
+LIFTKIT_SIMD_CLONES void transpose_rows_f(const float* in, float* out, int64_t n, int64_t k, int64_t j0,
+                                          int64_t j1) {
+  typedef Simd16<float>::V V;
+  for (int64_t jt = j0; jt < j1; jt += kTile) {
+    const int64_t je = std::min(jt + kTile, j1);
+    int64_t it = 0;
+    if (je - jt == kTile) {
+      for (; it + kTile <= n; it += kTile) {
+        V x[kTile];
+        for (int64_t r = 0; r < kTile; ++r) x[r] = *reinterpret_cast<const V*>(in + (it + r) * k + jt);
+        transpose16<float>(x);
+        for (int64_t r = 0; r < kTile; ++r) *reinterpret_cast<V*>(out + (jt + r) * n + it) = x[r];
+      }
+    }
+    for (int64_t j = jt; j < je; ++j)
+      for (int64_t i = it; i < n; ++i) out[j * n + i] = in[i * k + j];
+  }
 }
 
 // x [M, K] @ w^T (w [N, K]) through oneDNN: x's rows as pixels (as_pixels) and w as a 1x1
@@ -79,7 +235,7 @@ torch::Tensor onednn_grad_input(const torch::Tensor& g, const torch::Tensor& w) 
   const int64_t m = g.size(0), n = w.size(0), k = w.size(1);
   if (detail::grad_input_as_plain(m, k, n))
     return at::conv2d(w.view({1, n, 1, k}), g.contiguous().view({m, n, 1, 1})).view({m, k});
-  return onednn_mm_t(g.contiguous(), w.t().contiguous(), {});
+  return onednn_mm_t(g.contiguous(), detail::transposed(w), {});
 }
 
 // rows_matmul's node: the forward and both gradients through oneDNN.
@@ -142,11 +298,11 @@ class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidu
  public:
   static variable_list forward(AutogradContext* ctx, const torch::Tensor& x, const torch::Tensor& weight,
                                int64_t tap) {
-    const int64_t n = x.size(0), c_in = x.size(1), c_out = weight.size(0), w = weight.size(2);
+    const int64_t n = x.size(0), c_in = x.size(1), w = weight.size(2);
     const torch::ScalarType dtype = matmul_dtype(x), weight_dtype = matmul_dtype(weight);
     ScopedFullPrecision no_autocast;  // the casts autocast would make, made here
     const torch::Tensor xs = x.reshape({n / w, w * c_in}).to(dtype);
-    const torch::Tensor wt = weight.permute({0, 2, 1}).reshape({c_out, w * c_in}).to(weight_dtype);
+    const torch::Tensor wt = tap_major_weight(weight, weight_dtype);  // [C_out, W*C_in]
     const bool onednn = takes_onednn(x, dtype, weight_dtype);
     const torch::Tensor conv = onednn ? onednn_mm_t(xs, wt, {}) : xs.mm(wt.t());
     ctx->saved_data["onednn"] = onednn;
@@ -165,18 +321,19 @@ class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidu
     const int64_t tap = ctx->saved_data["tap"].toInt(), w = ctx->saved_data["w"].toInt();
     const auto x_dtype = static_cast<torch::ScalarType>(ctx->saved_data["x_dtype"].toInt());
     const auto weight_dtype = static_cast<torch::ScalarType>(ctx->saved_data["weight_dtype"].toInt());
-    const int64_t rows = xs.size(0), c_in = xs.size(1) / w, c_out = wt.size(0);
+    const int64_t rows = xs.size(0), c_in = xs.size(1) / w;
     const torch::Tensor& g = grads[0];
     const torch::Tensor& g_res = grads[1];
-    torch::Tensor dxs, dweight;
+    torch::Tensor dxs, dweight, dwt;
     if (g.defined()) {
       const torch::Tensor gc = g.to(xs.scalar_type());
       const bool onednn = ctx->saved_data["onednn"].toBool();
+      // The weight gradient first, its tap-major form (dwt) held to the end: in any other order
+      // or lifetime of these blocks glibc's heap grew, and bench train's peak RSS with it (+3 to
+      // +6% on videopose3d_27f, measured).
+      dwt = onednn ? onednn_grad_weight(gc.contiguous(), xs, wt) : gc.t().mm(xs);
+      dweight = conv_layout_grad(dwt, w, weight_dtype);
       dxs = (onednn ? onednn_grad_input(gc, wt) : gc.mm(wt)).to(x_dtype);  // [N/W, W*C_in]
-      dweight = (onednn ? onednn_grad_weight(gc.contiguous(), xs, wt) : gc.t().mm(xs))
-                    .view({c_out, w, c_in})
-                    .permute({0, 2, 1})
-                    .to(weight_dtype);
     } else {
       dxs = torch::zeros({rows, w * c_in}, xs.options().dtype(x_dtype));
     }
@@ -220,6 +377,21 @@ std::optional<bool> detail::cpu_gemm_override(const char* value) {
   throw UsageError("LIFTKIT_CPU_GEMM=" + v + ": expected openblas or onednn (or unset: oneDNN on CPUs with AVX-512)");
 }
 
+torch::Tensor detail::transposed(const torch::Tensor& w) {
+  TORCH_CHECK(w.dim() == 2, "transposed: w must be [N, K], got ", w.sizes());
+  if (!w.device().is_cpu() || w.scalar_type() != torch::kFloat) return w.t().contiguous();
+  const torch::Tensor src = w.contiguous();
+  const int64_t n = src.size(0), k = src.size(1);
+  torch::Tensor out = torch::empty({k, n}, src.options());
+  const float* ip = src.data_ptr<float>();
+  float* op = out.data_ptr<float>();
+  // Whole tiles of output rows per thread, kCopyGrain elements or more each.
+  const int64_t tiles = (k + kTile - 1) / kTile;
+  at::parallel_for(0, tiles, std::max<int64_t>(1, kCopyGrain / std::max<int64_t>(1, n * kTile)),
+                   [&](int64_t t0, int64_t t1) { transpose_rows_f(ip, op, n, k, t0 * kTile, std::min(k, t1 * kTile)); });
+  return out;
+}
+
 torch::Tensor detail::rows_matmul_onednn(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias) {
   return OnednnRowsMatmulFn::apply(x.contiguous(), w.contiguous(),
                                    bias.defined() ? bias : torch::empty({0}, x.options()));
@@ -240,7 +412,8 @@ torch::Tensor strided_conv_rows(const torch::Tensor& x, const torch::Tensor& wei
   TORCH_CHECK(n % w == 0, "strided_conv_rows: rows ", n, " not a multiple of width ", w);
   // Row r of the reshaped x holds frames r*W .. r*W+W-1, tap-major: [W, C_in].
   const torch::Tensor xs = x.reshape({n / w, w * c_in});  // [N/W, W*C_in]
-  const torch::Tensor wt = weight.permute({0, 2, 1}).reshape({c_out, w * c_in});
+  // The weight tap-major: a view for W = 1, else a copy (its gradient copied back) in one node.
+  const torch::Tensor wt = w == 1 ? weight.reshape({c_out, c_in}) : TapMajorWeightFn::apply(weight);
   return rows_matmul(xs, wt, bias);  // [N/W, C_out]
 }
 

@@ -160,6 +160,9 @@ torch::Tensor rows_matmul_onednn(const torch::Tensor& x, const torch::Tensor& w,
 // copy of w^T. See conv_rows.cpp for the figures.
 bool grad_weight_as_forward(int64_t m, int64_t k, int64_t n);
 bool grad_input_as_plain(int64_t m, int64_t k, int64_t n);
+// w [N, K] -> w^T [K, N], contiguous (w.t().contiguous(); float CPU tensors by tiles, the
+// rest through ATen). The copy onednn_grad_input makes; exposed for tests.
+torch::Tensor transposed(const torch::Tensor& w);
 // How many channels-last images backward-weights sees the M rows as (1, or a power of two
 // up to 1024 that divides M with at least 128 rows each; > 1 only where K * N <= 32768).
 int64_t grad_weight_images(int64_t m, int64_t k, int64_t n);

@@ -185,6 +185,23 @@ TEST(RowsMatmul, OnednnRouteEqualsMmInValueAndGradient) {
   }
 }
 
+// The input gradient's copy of w^T by tiles against ATen's: the same tensor, for sizes
+// under, at and over the 16 x 16 tile and not multiples of it, and a non-contiguous w.
+TEST(RowsMatmul, TransposedEqualsATensTransposedCopy) {
+  torch::manual_seed(5);
+  for (const auto& [n, k] : std::vector<std::pair<int64_t, int64_t>>{
+           {1, 1}, {3, 17}, {16, 16}, {17, 33}, {51, 128}, {128, 384}, {1024, 3072}, {301, 5}}) {
+    const torch::Tensor w = torch::randn({n, k});
+    const torch::Tensor got = detail::transposed(w);
+    EXPECT_TRUE(got.is_contiguous());
+    EXPECT_TRUE(torch::equal(got, w.t().contiguous())) << n << " x " << k;
+  }
+  const torch::Tensor wide = torch::randn({40, 20});
+  EXPECT_TRUE(torch::equal(detail::transposed(wide.t()), wide));  // w given transposed: w^T is wide itself
+  const torch::Tensor d = torch::randn({7, 9}, torch::kDouble);   // other types: ATen's copy
+  EXPECT_TRUE(torch::equal(detail::transposed(d), d.t().contiguous()));
+}
+
 TEST(ChannelsLastConv, StridedMatchesConv1d) {
   const int64_t b = 3, t = 12, c_in = 5, c_out = 7, w = 3;
   const torch::Tensor x = torch::randn({b * t, c_in});
@@ -229,6 +246,47 @@ TEST(ChannelsLastConv, GradientsMatchFiniteDifferences) {
                         {x, weight, bias}));
 }
 
+// strided_conv_rows' tap-major weight node (a copy kernel each way) against the permuted
+// copies it replaces: the same values and gradients bit for bit, fp32 and under bf16 autocast
+// (where the weight is cast on the way), for the widths with a compile-time loop (2, 3, 5)
+// and others, channel counts with and without a vector tail; finite differences in double.
+TEST(ChannelsLastConv, TapMajorWeightEqualsThePermutedCopy) {
+  for (const int64_t w : {2, 3, 4, 5, 7}) {
+    for (const int64_t c_in : {5, 37, 64}) {
+      for (const bool bf16 : {false, true}) {
+        torch::manual_seed(11);
+        const int64_t rows = 6 * w, c_out = 19;
+        const torch::Tensor x0 = torch::randn({rows, c_in}), w0 = torch::randn({c_out, c_in, w});
+        const torch::Tensor b0 = torch::randn({c_out}), v = torch::randn({rows / w, c_out});
+        auto run = [&](bool kernel) {
+          torch::Tensor x = x0.clone().requires_grad_(), weight = w0.clone().requires_grad_();
+          torch::Tensor bias = b0.clone().requires_grad_(), y;
+          {
+            models::ScopedPrecision guard(bf16 ? models::Precision::kBf16 : models::Precision::kFp32, torch::kCPU);
+            y = kernel ? strided_conv_rows(x, weight, bias)
+                       : rows_matmul(x.reshape({rows / w, w * c_in}),
+                                     weight.permute({0, 2, 1}).reshape({c_out, w * c_in}), bias);
+          }
+          (y.to(torch::kFloat) * v).sum().backward();
+          return std::vector<torch::Tensor>{y.detach(), x.grad(), weight.grad(), bias.grad()};
+        };
+        const auto want = run(false), got = run(true);
+        const char* names[] = {"y", "dx", "dweight", "dbias"};
+        for (size_t i = 0; i < want.size(); ++i) {
+          EXPECT_EQ(got[i].scalar_type(), want[i].scalar_type()) << names[i];
+          EXPECT_TRUE(torch::equal(got[i], want[i])) << names[i] << " w " << w << " c_in " << c_in << " bf16 " << bf16;
+        }
+        EXPECT_TRUE(got[2].is_contiguous());
+      }
+    }
+  }
+  const auto opts = torch::TensorOptions().dtype(torch::kDouble).requires_grad(true);
+  for (const int64_t w : {2, 4, 5})
+    EXPECT_TRUE(gradcheck([](const auto& in) { return strided_conv_rows(in[0], in[1]); },
+                          {torch::randn({3 * w, 4}, opts), torch::randn({5, 4, w}, opts)}))
+        << "w " << w;
+}
+
 // The fused conv + residual node against the separate ops it replaces (issue 21): the same
 // values and gradients bit for bit, in fp32 and under bf16 autocast, at odd sizes, with a
 // gradient to both outputs or to one, and finite differences in double.
@@ -253,8 +311,9 @@ TEST(ChannelsLastConv, ConvWithResidualEqualsTheSeparateOps) {
               const auto both = strided_conv_rows_with_residual(x, weight, k.tap);
               conv = both.conv;
               res = both.residual;
-            } else {
-              conv = strided_conv_rows(x, weight);
+            } else {  // the plain composition (strided_conv_rows' ATen form)
+              conv = rows_matmul(x.reshape({k.rows / k.w, k.w * k.c_in}),
+                                 weight.permute({0, 2, 1}).reshape({k.c_out, k.w * k.c_in}));
               res = x.view({k.rows / k.w, k.w, k.c_in}).select(1, k.tap);
             }
           }
