@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <cstring>
 #include <optional>
 #include <string>
 #include <vector>
@@ -45,12 +46,14 @@ constexpr int64_t kCopyGrain = 4 * kGrain;
 // ---- Tap-major weights ----------------------------------------------------------
 // The strided conv multiplies rows [N/W, W*C_in] (a group's W frames one after another) by
 // its weight [C_out, C_in, W] reordered tap-major, [C_out, W, C_in], and the weight gradient
-// comes back tap-major. ATen makes both copies as permuted copies whose inner loop runs over
-// the W = 3 taps (~0.55 ms for [1024, 1024, 3] floats, 3.4x a plain copy), and a bf16
-// gradient cast to float through a permuted view takes a slower path still (python3-torch,
-// 2 threads). These kernels move each row with the taps as a compile-time count, converting
-// the storage type on the way (float -> bf16 under autocast, bf16 -> float for the gradient:
-// the same rounding as ATen's casts, so the same bits).
+// comes back tap-major. ATen makes these as permuted copies with the W = 3 taps as the inner
+// loop, and casts to bf16 (autocast) or back to float in a second pass; AccumulateGrad then
+// copies the permuted gradient again to the weight's layout. For a [1024, 1024, 3] weight (a
+// throwaway timing, 2 threads, medians of 30, ms): the weight tap-major 0.51 (with the bf16
+// cast 0.63), its gradient back 0.56 (from bf16 0.75); here 0.43 (0.39) and 0.40 (0.29), in
+// one pass each, the gradient made in the weight's layout so that AccumulateGrad keeps it;
+// a plain copy of the same 12 MB takes 0.15. The bf16 rounding is ATen's (to_bf16), so the
+// values are the same bits.
 
 // Rows r0..r1 of R rows of C * W elements: [C, W] -> [W, C] (ToTaps) or [W, C] -> [C, W],
 // storage S -> D. W > 0 a compile-time width (so the taps' loop unrolls and the channels'
@@ -72,12 +75,86 @@ __attribute__((always_inline)) inline void move_taps_w(const S* in, D* out, int6
     }
   }
 }
+// W = 3 (every shipped config's width) in 16-lane vectors: 16 channels' 48 interleaved
+// elements [16, 3] are three vectors, and each of the 3 planes [3, 16] is two two-source
+// shuffles of them (and back). bf16 converts in the vectors, rounding as to_bf16.
+typedef Simd16<float>::V VF;
+typedef Simd16<float>::M VI;
+typedef uint32_t VU __attribute__((vector_size(64)));
+typedef uint16_t VH __attribute__((vector_size(32), aligned(2), may_alias));
+// (Out parameters, not return values: a function returning a 64-byte vector changes the ABI
+// in the builds without AVX-512, which -Wpsabi reports.)
+template <typename S>
+__attribute__((always_inline)) inline void load16(const S* p, VF& v) {
+  if constexpr (std::is_same_v<S, float>) {
+    v = *reinterpret_cast<const VF*>(p);
+  } else {
+    const VU u = __builtin_convertvector(*reinterpret_cast<const VH*>(p), VU) << 16;
+    std::memcpy(&v, &u, sizeof v);
+  }
+}
+template <typename D>
+__attribute__((always_inline)) inline void store16(D* p, const VF& v) {
+  if constexpr (std::is_same_v<D, float>) {
+    *reinterpret_cast<VF*>(p) = v;
+  } else {
+    VU u;
+    std::memcpy(&u, &v, sizeof u);
+    const VU rounded = (u + 0x7FFFu + ((u >> 16) & 1u)) >> 16;
+    const VU bits = (u & 0x7FFFFFFFu) > 0x7F800000u ? ((u >> 16) | 0x40u) : rounded;
+    *reinterpret_cast<VH*>(p) = __builtin_convertvector(bits, VH);
+  }
+}
+template <typename S, typename D, bool ToTaps>
+__attribute__((always_inline)) inline void move_taps3(const S* in, D* out, int64_t r0, int64_t r1, int64_t c) {
+  // Element e of the 48 interleaved ones is channel e / 3, tap e % 3. To planes: plane k's
+  // lane l is e = 3 l + k, from the first two vectors (e < 32) or the third. To interleaved:
+  // output vector m's lane l is e = 16 m + l, plane e % 3, lane e / 3.
+  VI first[3], second[3];
+  for (int q = 0; q < 3; ++q) {
+    for (int l = 0; l < 16; ++l) {
+      if (ToTaps) {
+        const int e = 3 * l + q;
+        first[q][l] = e < 32 ? e : 0;
+        second[q][l] = e < 32 ? l : 16 + e - 32;
+      } else {
+        const int e = 16 * q + l, plane = e % 3, lane = e / 3;
+        first[q][l] = plane == 0 ? lane : plane == 1 ? 16 + lane : 0;
+        second[q][l] = plane == 2 ? 16 + lane : l;
+      }
+    }
+  }
+  for (int64_t r = r0; r < r1; ++r) {
+    const S* ir = in + r * c * 3;
+    D* o = out + r * c * 3;
+    int64_t j = 0;
+    for (; j + 16 <= c; j += 16) {
+      VF v[3];
+      for (int q = 0; q < 3; ++q) load16(ToTaps ? ir + 3 * j + 16 * q : ir + q * c + j, v[q]);
+      for (int q = 0; q < 3; ++q) {
+        const VF mixed = __builtin_shuffle(__builtin_shuffle(v[0], v[1], first[q]), v[2], second[q]);
+        store16(ToTaps ? o + q * c + j : o + 3 * j + 16 * q, mixed);
+      }
+    }
+    for (; j < c; ++j) {
+      for (int64_t k = 0; k < 3; ++k) {
+        if constexpr (ToTaps)
+          o[k * c + j] = store<D>(load(ir[j * 3 + k]));
+        else
+          o[j * 3 + k] = store<D>(load(ir[k * c + j]));
+      }
+    }
+  }
+}
+
 template <typename S, typename D, bool ToTaps>
 __attribute__((always_inline)) inline void move_taps(const S* in, D* out, int64_t r0, int64_t r1, int64_t c,
                                                      int64_t w) {
   switch (w) {
     case 2: return move_taps_w<S, D, ToTaps, 2>(in, out, r0, r1, c, w);
-    case 3: return move_taps_w<S, D, ToTaps, 3>(in, out, r0, r1, c, w);
+    case 3:
+      if constexpr (!std::is_same_v<S, double>) return move_taps3<S, D, ToTaps>(in, out, r0, r1, c);
+      return move_taps_w<S, D, ToTaps, 3>(in, out, r0, r1, c, w);
     case 5: return move_taps_w<S, D, ToTaps, 5>(in, out, r0, r1, c, w);
     default: return move_taps_w<S, D, ToTaps, 0>(in, out, r0, r1, c, w);
   }
