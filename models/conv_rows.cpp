@@ -405,12 +405,14 @@ class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidu
     if (g.defined()) {
       const torch::Tensor gc = g.to(xs.scalar_type());
       const bool onednn = ctx->saved_data["onednn"].toBool();
-      // The weight gradient first, its tap-major form (dwt) held to the end: in any other order
-      // or lifetime of these blocks glibc's heap grew, and bench train's peak RSS with it (+3 to
-      // +6% on videopose3d_27f, measured).
+      dxs = (onednn ? onednn_grad_input(gc, wt) : gc.mm(wt)).to(x_dtype);  // [N/W, W*C_in]
+      // The tap-major weight gradient (dwt) is held to the end of the node, as the permuted
+      // view of it that AccumulateGrad used to copy was: with it freed at once, or with the
+      // weight gradient made before the input gradient, glibc's heap (item 3) took fresh pages
+      // every step (graph_attention_27f: 64 -> 97-195 page faults a step) or peaked higher
+      // (videopose3d_27f: 933 -> 957-985 MiB), measured.
       dwt = onednn ? onednn_grad_weight(gc.contiguous(), xs, wt) : gc.t().mm(xs);
       dweight = conv_layout_grad(dwt, w, weight_dtype);
-      dxs = (onednn ? onednn_grad_input(gc, wt) : gc.mm(wt)).to(x_dtype);  // [N/W, W*C_in]
     } else {
       dxs = torch::zeros({rows, w * c_in}, xs.options().dtype(x_dtype));
     }
