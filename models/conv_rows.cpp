@@ -56,8 +56,8 @@ constexpr int64_t kCopyGrain = 4 * kGrain;
 // values are the same bits.
 
 // Rows r0..r1 of R rows of C * W elements: [C, W] -> [W, C] (ToTaps) or [W, C] -> [C, W],
-// storage S -> D. W > 0 a compile-time width (so the taps' loop unrolls and the channels'
-// vectorises), 0 the run-time w.
+// storage S -> D. W > 0 a compile-time width (the taps' loop unrolled), 0 the run-time w.
+// GCC leaves these interleaved accesses scalar; W = 3 has a vector version below.
 template <typename S, typename D, bool ToTaps, int64_t W>
 __attribute__((always_inline)) inline void move_taps_w(const S* in, D* out, int64_t r0, int64_t r1, int64_t c,
                                                        int64_t w_any) {
@@ -401,18 +401,14 @@ class StridedConvResidualFn : public torch::autograd::Function<StridedConvResidu
     const int64_t rows = xs.size(0), c_in = xs.size(1) / w;
     const torch::Tensor& g = grads[0];
     const torch::Tensor& g_res = grads[1];
-    torch::Tensor dxs, dweight, dwt;
+    torch::Tensor dxs, dweight;
     if (g.defined()) {
       const torch::Tensor gc = g.to(xs.scalar_type());
       const bool onednn = ctx->saved_data["onednn"].toBool();
       dxs = (onednn ? onednn_grad_input(gc, wt) : gc.mm(wt)).to(x_dtype);  // [N/W, W*C_in]
-      // The tap-major weight gradient (dwt) is held to the end of the node, as the permuted
-      // view of it that AccumulateGrad used to copy was: with it freed at once, or with the
-      // weight gradient made before the input gradient, glibc's heap (item 3) took fresh pages
-      // every step (graph_attention_27f: 64 -> 97-195 page faults a step) or peaked higher
-      // (videopose3d_27f: 933 -> 957-985 MiB), measured.
-      dwt = onednn ? onednn_grad_weight(gc.contiguous(), xs, wt) : gc.t().mm(xs);
-      dweight = conv_layout_grad(dwt, w, weight_dtype);
+      // The weight gradient in the weight's layout (a copy AccumulateGrad keeps as it is).
+      dweight = conv_layout_grad(onednn ? onednn_grad_weight(gc.contiguous(), xs, wt) : gc.t().mm(xs), w,
+                                 weight_dtype);
     } else {
       dxs = torch::zeros({rows, w * c_in}, xs.options().dtype(x_dtype));
     }
