@@ -83,7 +83,9 @@ typedef Simd16<float>::M VI;
 typedef uint32_t VU __attribute__((vector_size(64)));
 typedef uint16_t VH __attribute__((vector_size(32), aligned(2), may_alias));
 // (Out parameters, not return values: a function returning a 64-byte vector changes the ABI
-// in the builds without AVX-512, which -Wpsabi reports.)
+// in the builds without AVX-512, which -Wpsabi reports.) The bf16 rounding is to_bf16's
+// (mask_hash.h) written on 16 lanes: to_bf16 called per lane compiled to slower code, the
+// bf16 copies 0.21 -> 0.38 ms (to_taps) and 0.15 -> 0.30 ms (from_taps) for [1024, 1024, 3].
 template <typename S>
 __attribute__((always_inline)) inline void load16(const S* p, VF& v) {
   if constexpr (std::is_same_v<S, float>) {
