@@ -55,25 +55,26 @@ constexpr int64_t kCopyGrain = 4 * kGrain;
 // a plain copy of the same 12 MB takes 0.15. The bf16 rounding is ATen's (to_bf16), so the
 // values are the same bits.
 
-// Rows r0..r1 of R rows of C * W elements: [C, W] -> [W, C] (ToTaps) or [W, C] -> [C, W],
-// storage S -> D. W > 0 a compile-time width (the taps' loop unrolled), 0 the run-time w.
-// GCC leaves these interleaved accesses scalar; W = 3 has a vector version below.
+// Channel j's w taps of one row ir -> o: [C, W] -> [W, C] (ToTaps) or [W, C] -> [C, W],
+// storage S -> D.
+template <typename S, typename D, bool ToTaps>
+__attribute__((always_inline)) inline void move_channel_taps(const S* ir, D* o, int64_t j, int64_t c, int64_t w) {
+  for (int64_t k = 0; k < w; ++k) {
+    if constexpr (ToTaps)
+      o[k * c + j] = store<D>(load(ir[j * w + k]));
+    else
+      o[j * w + k] = store<D>(load(ir[k * c + j]));
+  }
+}
+// Rows r0..r1 of R rows of C * W elements, channel by channel. W > 0 a compile-time width
+// (the taps' loop unrolled), 0 the run-time w. GCC leaves these interleaved accesses
+// scalar; W = 3 has a vector version below.
 template <typename S, typename D, bool ToTaps, int64_t W>
 __attribute__((always_inline)) inline void move_taps_w(const S* in, D* out, int64_t r0, int64_t r1, int64_t c,
                                                        int64_t w_any) {
   const int64_t w = W > 0 ? W : w_any;
-  for (int64_t r = r0; r < r1; ++r) {
-    const S* ir = in + r * c * w;
-    D* o = out + r * c * w;
-    for (int64_t j = 0; j < c; ++j) {
-      for (int64_t k = 0; k < w; ++k) {
-        if constexpr (ToTaps)
-          o[k * c + j] = store<D>(load(ir[j * w + k]));
-        else
-          o[j * w + k] = store<D>(load(ir[k * c + j]));
-      }
-    }
-  }
+  for (int64_t r = r0; r < r1; ++r)
+    for (int64_t j = 0; j < c; ++j) move_channel_taps<S, D, ToTaps>(in + r * c * w, out + r * c * w, j, c, w);
 }
 // W = 3 (every shipped config's width) in 16-lane vectors: 16 channels' 48 interleaved
 // elements [16, 3] are three vectors, and each of the 3 planes [3, 16] is two two-source
@@ -138,14 +139,7 @@ __attribute__((always_inline)) inline void move_taps3(const S* in, D* out, int64
         store16(ToTaps ? o + q * c + j : o + 3 * j + 16 * q, mixed);
       }
     }
-    for (; j < c; ++j) {
-      for (int64_t k = 0; k < 3; ++k) {
-        if constexpr (ToTaps)
-          o[k * c + j] = store<D>(load(ir[j * 3 + k]));
-        else
-          o[j * 3 + k] = store<D>(load(ir[k * c + j]));
-      }
-    }
+    for (; j < c; ++j) move_channel_taps<S, D, ToTaps>(ir, o, j, c, 3);  // the channels after the last 16
   }
 }
 
