@@ -55,45 +55,99 @@ void for_rows(int64_t n, const Body& body) {
   });
 }
 
+// Where the fused BN writes relu(bn(x)) and reads its gradient: x's own layout, or tap
+// order (batch_norm_relu_rows_taps): x's memory viewed [G, w, P, L] with the middle axes
+// swapped, so that chunk ch = (g w + k) P + p of L elements moves whole to (g P + p) w + k.
+struct TapOrder {
+  int64_t w = 1, parts = 1, chunk = 1;
+  bool active() const { return w > 1 && parts > 1; }
+  int64_t to(int64_t ch) const {
+    const int64_t group = ch / (w * parts), rem = ch % (w * parts);
+    return (group * parts + rem % parts) * w + rem / parts;
+  }
+};
+
+// Row r of y (and of g in backward) for x [N, C]: at y + offset(r), in chunks of `chunk`
+// features spaced `stride` apart (feature j at (j / chunk) * stride + j % chunk). x's
+// layout: one chunk of C at r C; tap order: chunks of L at L w.
+struct RowsOut {
+  int64_t c = 1, chunk = 1, stride = 1;
+  TapOrder taps;
+  RowsOut(int64_t c_, const TapOrder& t)
+      : c(c_), chunk(t.active() ? t.chunk : c_), stride(t.active() ? t.w * t.chunk : c_), taps(t) {}
+  __attribute__((always_inline)) int64_t offset(int64_t r) const {
+    return taps.active() ? taps.to(r * (c / chunk)) * chunk : r * c;
+  }
+};
+
 // Per-row kernels over x [N, C] of storage type S (float, double or bf16 bits), computed in
-// T = Compute<S>; the float and bf16 versions are cloned for AVX-512/AVX2.
+// T = Compute<S>; the float and bf16 versions are cloned for AVX-512/AVX2. The statistics
+// and the backward take rows kRowBlock at a time where that measured faster: every
+// feature's [C] vectors and double sums loaded once for the block, and its rows added in
+// row order, so the sums are the same, bit for bit, as row by row. Row by row, a per-joint
+// BN's 17 x 512 features re-read those vectors (up to seven floats and two doubles a
+// feature) from L2 for each element, and that, not memory, bounded its passes
+// (docs/scaling.md item 23).
+constexpr int kRowBlock = 4;
+
+// Whether the kernel with the blocks' threshold `from` takes c features kRowBlock rows at a
+// time: measured on GCNAttention's and VideoPose3D's shapes, blocks won at 64 features and
+// from 2,048 (statistics) or 512 (backward) features up, and lost in between (statistics
+// at 128-1,088 features, the backward at 128-256).
+inline bool row_blocks_pay(int64_t c, int64_t from) { return c <= 64 || c >= from; }
+constexpr int64_t kStatsBlocksFrom = 2048, kBackwardBlocksFrom = 512;
+
+// body(R, r) for rows r..r+R-1 of r0..r1 (R an integral_constant): blocks of kRowBlock when
+// `blocks`, then single rows.
+template <typename Body>
+__attribute__((always_inline)) inline void for_row_blocks(int64_t r0, int64_t r1, bool blocks, const Body& body) {
+  int64_t r = r0;
+  if (blocks)
+    for (; r + kRowBlock <= r1; r += kRowBlock) body(std::integral_constant<int, kRowBlock>{}, r);
+  for (; r < r1; ++r) body(std::integral_constant<int, 1>{}, r);
+}
+
 template <typename S>
 __attribute__((always_inline)) inline void col_sum(const S* x, int64_t r0, int64_t r1, int64_t c, double* acc) {
   // acc[j] += x_rj, acc[C + j] += x_rj^2: the mean and the variance E[x^2] - mean^2 from one
   // read of x. In double, each square of a float is exact and the cancellation costs
   // ~1e-16 (mean / std)^2 of the variance: nothing a float BN could see.
-  for (int64_t r = r0; r < r1; ++r) {
+  for_row_blocks(r0, r1, row_blocks_pay(c, kStatsBlocksFrom), [&](auto rows, int64_t r) __attribute__((always_inline)) {
+    constexpr int R = decltype(rows)::value;
     const S* xr = x + r * c;
+#pragma GCC ivdep
     for (int64_t j = 0; j < c; ++j) {
-      const double d = static_cast<double>(load(xr[j]));
-      acc[j] += d;
-      acc[c + j] += d * d;
+      double s = acc[j], q = acc[c + j];
+#pragma GCC unroll 8
+      for (int i = 0; i < R; ++i) {
+        const double d = static_cast<double>(load(xr[i * c + j]));
+        s += d;
+        q += d * d;
+      }
+      acc[j] = s;
+      acc[c + j] = q;
     }
-  }
+  });
 }
 
-// Rows of y (and of g in backward) are x's rows, or in tap order (TapOrder below) chunks of
-// `chunk` features spaced `chunk_stride` apart: feature j of row r at y_r + (j / chunk) *
-// chunk_stride + j % chunk, with y_r = y + r * c. x's layout: chunk = chunk_stride = c.
-
-// y = relu(x * a + b), then keep-masked and scaled when `mask` (x's layout only).
+// y = relu(x * a + b), then keep-masked and scaled when `mask` (x's layout only). Row by
+// row: with only a and b to re-read, blocks of rows did not pay.
 template <typename S, typename T = Compute<S>>
-__attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t r0, int64_t r1,
-                                                      int64_t c, const T* a, const T* b, bool mask,
-                                                      uint64_t seed, uint32_t thr, T scale, int64_t chunk,
-                                                      int64_t chunk_stride) {
+__attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t r0, int64_t r1, int64_t c,
+                                                      const T* a, const T* b, bool mask, uint64_t seed,
+                                                      uint32_t thr, T scale, const RowsOut& out) {
   for (int64_t r = r0; r < r1; ++r) {
     const S* xr = x + r * c;
-    S* yr = y + r * c;
     if (!mask) {
-      for (int64_t j0 = 0, q = 0; j0 < c; j0 += chunk, ++q) {
-        S* yq = yr + q * chunk_stride - j0;
-        for (int64_t j = j0; j < j0 + chunk; ++j) {
+      for (int64_t j0 = 0, q = 0; j0 < c; j0 += out.chunk, ++q) {
+        S* yq = y + out.offset(r) + q * out.stride - j0;
+        for (int64_t j = j0; j < j0 + out.chunk; ++j) {
           const T z = load(xr[j]) * a[j] + b[j];
           yq[j] = store<S>(z > T(0) ? z : T(0));
         }
       }
     } else {
+      S* yr = y + r * c;
       const uint64_t base = static_cast<uint64_t>(r * c);
       for (int64_t j = 0; j < c; ++j) {
         const T z = load(xr[j]) * a[j] + b[j];
@@ -110,81 +164,100 @@ __attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t 
 // forward's, and y is not read (nor kept): one array fewer per pass. Null: read y.
 //   sums:  acc[j] += gz, acc[c + j] += gz * xhat      (dbeta, dgamma)
 //   input: dx = k * (gz - dbeta / N - xhat * dgamma / N), k = gamma * invstd
-// Every element of rows r0..r1 for the backward: body(r, j, xv, gz) with x's value xv and gz
-// as above, g and y read through chunk / chunk_stride.
-template <typename S, typename T, typename Body>
-__attribute__((always_inline)) inline void for_each_gz(const S* x, const S* y, const S* g, int64_t r0, int64_t r1,
-                                                       int64_t c, T scale, const T* za, const T* zb, int64_t chunk,
-                                                       int64_t chunk_stride, const Body& body) {
-  for (int64_t r = r0; r < r1; ++r) {
-    const S* xr = x + r * c;
-    for (int64_t j0 = 0, q = 0; j0 < c; j0 += chunk, ++q) {
-      const S* gq = g + r * c + q * chunk_stride - j0;
-      if (za) {
-        for (int64_t j = j0; j < j0 + chunk; ++j) {
-          const T xv = load(xr[j]);
-          body(r, j, xv, load(gq[j]) * (xv * za[j] + zb[j] > T(0) ? scale : T(0)));
-        }
-        continue;
-      }
-      const S* yq = y + r * c + q * chunk_stride - j0;
-      for (int64_t j = j0; j < j0 + chunk; ++j) body(r, j, load(xr[j]), load(gq[j]) * (load(yq[j]) > T(0) ? scale : T(0)));
+// Every chunk j0..j1-1 of rows r..r+R-1 for the backward: body(j0, j1, gz), gz(i, j, xv) as
+// above for feature j of row r + i, whose value in x is xv (g and y read through `out`).
+template <int R, typename S, typename T, typename Body>
+__attribute__((always_inline)) inline void for_gz_chunks(const S* y, const S* g, int64_t r, T scale, const T* za,
+                                                         const T* zb, const RowsOut& out, const Body& body) {
+  for (int64_t j0 = 0, q = 0; j0 < out.c; j0 += out.chunk, ++q) {
+    int64_t off[R];
+    for (int i = 0; i < R; ++i) off[i] = out.offset(r + i) + q * out.stride - j0;
+    if (za) {
+      body(j0, j0 + out.chunk, [&](int i, int64_t j, T xv) __attribute__((always_inline)) {
+        return load(g[off[i] + j]) * (xv * za[j] + zb[j] > T(0) ? scale : T(0));
+      });
+    } else {
+      body(j0, j0 + out.chunk, [&](int i, int64_t j, T) __attribute__((always_inline)) {
+        return load(g[off[i] + j]) * (load(y[off[i] + j]) > T(0) ? scale : T(0));
+      });
     }
   }
 }
 
 template <typename S, typename T = Compute<S>>
-__attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S* y, const S* g,
-                                                            int64_t r0, int64_t r1, int64_t c,
-                                                            const T* mean, const T* invstd, T scale,
-                                                            const T* za, const T* zb, double* acc,
-                                                            int64_t chunk, int64_t chunk_stride) {
-  for_each_gz(x, y, g, r0, r1, c, scale, za, zb, chunk, chunk_stride,
-              [&](int64_t, int64_t j, T xv, T gz) __attribute__((always_inline)) {
-                acc[j] += static_cast<double>(gz);
-                acc[c + j] += static_cast<double>(gz * (xv - mean[j]) * invstd[j]);
-              });
+__attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S* y, const S* g, int64_t r0,
+                                                            int64_t r1, int64_t c, const T* mean, const T* invstd,
+                                                            T scale, const T* za, const T* zb, double* acc,
+                                                            const RowsOut& out) {
+  for_row_blocks(r0, r1, row_blocks_pay(c, kBackwardBlocksFrom), [&](auto rows, int64_t r) __attribute__((always_inline)) {
+    constexpr int R = decltype(rows)::value;
+    const S* xr = x + r * c;
+    for_gz_chunks<R>(y, g, r, scale, za, zb, out,
+                     [&](int64_t j0, int64_t j1, const auto& gz) __attribute__((always_inline)) {
+#pragma GCC ivdep
+                       for (int64_t j = j0; j < j1; ++j) {
+                         double s = acc[j], q = acc[c + j];
+                         const T mj = mean[j], ij = invstd[j];
+#pragma GCC unroll 8
+                         for (int i = 0; i < R; ++i) {
+                           const T xv = load(xr[i * c + j]);
+                           const T gzv = gz(i, j, xv);
+                           s += static_cast<double>(gzv);
+                           q += static_cast<double>(gzv * (xv - mj) * ij);
+                         }
+                         acc[j] = s;
+                         acc[c + j] = q;
+                       }
+                     });
+  });
 }
 
 template <typename S, typename T = Compute<S>>
-__attribute__((always_inline)) inline void bn_backward_input(
-    const S* x, const S* y, const S* g, S* dx, int64_t r0, int64_t r1, int64_t c, const T* mean,
-    const T* invstd, const T* k, const T* dbeta_n, const T* dgamma_n, T scale, const T* za, const T* zb,
-    int64_t chunk, int64_t chunk_stride) {
-  for_each_gz(x, y, g, r0, r1, c, scale, za, zb, chunk, chunk_stride,
-              [&](int64_t r, int64_t j, T xv, T gz) __attribute__((always_inline)) {
-                const T xhat = (xv - mean[j]) * invstd[j];
-                dx[r * c + j] = store<S>(k[j] * (gz - dbeta_n[j] - xhat * dgamma_n[j]));
-              });
+__attribute__((always_inline)) inline void bn_backward_input(const S* x, const S* y, const S* g, S* dx, int64_t r0,
+                                                             int64_t r1, int64_t c, const T* mean, const T* invstd,
+                                                             const T* k, const T* dbeta_n, const T* dgamma_n, T scale,
+                                                             const T* za, const T* zb, const RowsOut& out) {
+  for_row_blocks(r0, r1, row_blocks_pay(c, kBackwardBlocksFrom), [&](auto rows, int64_t r) __attribute__((always_inline)) {
+    constexpr int R = decltype(rows)::value;
+    const S* xr = x + r * c;
+    S* dxr = dx + r * c;
+    for_gz_chunks<R>(y, g, r, scale, za, zb, out,
+                     [&](int64_t j0, int64_t j1, const auto& gz) __attribute__((always_inline)) {
+#pragma GCC ivdep
+                       for (int64_t j = j0; j < j1; ++j) {
+                         const T mj = mean[j], ij = invstd[j], kj = k[j], dbj = dbeta_n[j], dgj = dgamma_n[j];
+#pragma GCC unroll 8
+                         for (int i = 0; i < R; ++i) {
+                           const T xv = load(xr[i * c + j]);
+                           const T xhat = (xv - mj) * ij;
+                           dxr[i * c + j] = store<S>(kj * (gz(i, j, xv) - dbj - xhat * dgj));
+                         }
+                       }
+                     });
+  });
 }
 
 // The cloned instances: float (`_f`) and bf16 bits (`_bf`), whose parameters are float.
-#define LIFTKIT_BN_KERNELS(SUFFIX, S)                                                              \
-  LIFTKIT_SIMD_CLONES void col_sum##SUFFIX(const S* x, int64_t r0, int64_t r1, int64_t c,          \
-                                           double* acc) {                                          \
-    col_sum<S>(x, r0, r1, c, acc);                                                                 \
-  }                                                                                                \
-  LIFTKIT_SIMD_CLONES void bn_forward##SUFFIX(const S* x, S* y, int64_t r0, int64_t r1, int64_t c, \
-                                              const float* a, const float* b, bool mask,           \
-                                              uint64_t seed, uint32_t thr, float scale,            \
-                                              int64_t chunk, int64_t chunk_stride) {               \
-    bn_forward<S>(x, y, r0, r1, c, a, b, mask, seed, thr, scale, chunk, chunk_stride);             \
-  }                                                                                                \
-  LIFTKIT_SIMD_CLONES void bn_backward_sums##SUFFIX(const S* x, const S* y, const S* g, int64_t r0, \
-                                                    int64_t r1, int64_t c, const float* mean,      \
-                                                    const float* invstd, float scale,              \
-                                                    const float* za, const float* zb,              \
-                                                    double* acc, int64_t chunk,                    \
-                                                    int64_t chunk_stride) {                        \
-    bn_backward_sums<S>(x, y, g, r0, r1, c, mean, invstd, scale, za, zb, acc, chunk, chunk_stride); \
-  }                                                                                                \
-  LIFTKIT_SIMD_CLONES void bn_backward_input##SUFFIX(                                              \
-      const S* x, const S* y, const S* g, S* dx, int64_t r0, int64_t r1, int64_t c,                \
-      const float* mean, const float* invstd, const float* k, const float* dbeta_n,                \
-      const float* dgamma_n, float scale, const float* za, const float* zb, int64_t chunk,          \
-      int64_t chunk_stride) {                                                                      \
-    bn_backward_input<S>(x, y, g, dx, r0, r1, c, mean, invstd, k, dbeta_n, dgamma_n, scale, za,    \
-                         zb, chunk, chunk_stride);                                                 \
+#define LIFTKIT_BN_KERNELS(SUFFIX, S)                                                                      \
+  LIFTKIT_SIMD_CLONES void col_sum##SUFFIX(const S* x, int64_t r0, int64_t r1, int64_t c, double* acc) {  \
+    col_sum<S>(x, r0, r1, c, acc);                                                                         \
+  }                                                                                                        \
+  LIFTKIT_SIMD_CLONES void bn_forward##SUFFIX(const S* x, S* y, int64_t r0, int64_t r1, int64_t c,         \
+                                              const float* a, const float* b, bool mask, uint64_t seed,    \
+                                              uint32_t thr, float scale, const RowsOut& out) {             \
+    bn_forward<S>(x, y, r0, r1, c, a, b, mask, seed, thr, scale, out);                                     \
+  }                                                                                                        \
+  LIFTKIT_SIMD_CLONES void bn_backward_sums##SUFFIX(const S* x, const S* y, const S* g, int64_t r0,        \
+                                                    int64_t r1, int64_t c, const float* mean,              \
+                                                    const float* invstd, float scale, const float* za,     \
+                                                    const float* zb, double* acc, const RowsOut& out) {    \
+    bn_backward_sums<S>(x, y, g, r0, r1, c, mean, invstd, scale, za, zb, acc, out);                        \
+  }                                                                                                        \
+  LIFTKIT_SIMD_CLONES void bn_backward_input##SUFFIX(                                                      \
+      const S* x, const S* y, const S* g, S* dx, int64_t r0, int64_t r1, int64_t c, const float* mean,     \
+      const float* invstd, const float* k, const float* dbeta_n, const float* dgamma_n, float scale,        \
+      const float* za, const float* zb, const RowsOut& out) {                                              \
+    bn_backward_input<S>(x, y, g, dx, r0, r1, c, mean, invstd, k, dbeta_n, dgamma_n, scale, za, zb, out);  \
   }
 LIFTKIT_BN_KERNELS(_f, float)
 LIFTKIT_BN_KERNELS(_bf, Bf16Bits)
@@ -206,27 +279,6 @@ LIFTKIT_BN_DISPATCH(bn_forward)
 LIFTKIT_BN_DISPATCH(bn_backward_sums)
 LIFTKIT_BN_DISPATCH(bn_backward_input)
 #undef LIFTKIT_BN_DISPATCH
-
-// Where the fused BN writes relu(bn(x)) and reads its gradient: x's own layout, or tap
-// order (batch_norm_relu_rows_taps): x's memory viewed [G, w, P, L] with the middle axes
-// swapped, so that chunk ch = (g w + k) P + p of L elements moves whole to (g P + p) w + k.
-struct TapOrder {
-  int64_t w = 1, parts = 1, chunk = 1;
-  bool active() const { return w > 1 && parts > 1; }
-  int64_t to(int64_t ch) const {
-    const int64_t group = ch / (w * parts), rem = ch % (w * parts);
-    return (group * parts + rem % parts) * w + rem / parts;
-  }
-  // The row kernels' arguments for rows r0..r1 of x [N, C], as body(q0, q1, in, out, chunk,
-  // stride): rows q0..q1 of x + in and of y + out, y's rows in chunks of `chunk` spaced
-  // `stride` apart. x's layout: one call for all the rows; tap order: one per row.
-  template <typename Body>
-  void for_rows(int64_t r0, int64_t r1, int64_t c, const Body& body) const {
-    if (!active()) return body(r0, r1, int64_t{0}, int64_t{0}, c, c);
-    for (int64_t r = r0; r < r1; ++r) body(int64_t{0}, int64_t{1}, r * c, to(r * (c / chunk)) * chunk, chunk, w * chunk);
-  }
-};
-
 // Sums `v` across ranks in place through the installed all-reduce.
 void all_reduce_sum_doubles(const AllReduceSum& sync, std::vector<double>& v) {
   torch::Tensor t = torch::from_blob(v.data(), {static_cast<int64_t>(v.size())}, torch::kDouble);
@@ -320,11 +372,10 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       S* yp = data_as<S>(y);
       const uint32_t thr = drop_threshold(p);
       const auto scale = static_cast<T>(1.0 / (1.0 - p));
+      const RowsOut out(c, taps);
       for_rows(n, [&](int64_t r0, int64_t r1) {
-        taps.for_rows(r0, r1, c, [&](int64_t q0, int64_t q1, int64_t in, int64_t out, int64_t chunk, int64_t stride) {
-          run_bn_forward<S>(xp + in, yp + out, q0, q1, c, a.data(), b.data(), p > 0.0, static_cast<uint64_t>(seed),
-                            thr, scale, chunk, stride);
-        });
+        run_bn_forward<S>(xp, yp, r0, r1, c, a.data(), b.data(), p > 0.0, static_cast<uint64_t>(seed), thr, scale,
+                          out);
       });
       if (relu_from_x) {  // a and b for the backward's ReLU test (copies: a, b are locals)
         za = torch::from_blob(a.data(), {c}, vec_options).clone();
@@ -369,13 +420,10 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       const S* gp = data_as<S>(g);
       const T *mp = mean.data_ptr<T>(), *ip = invstd.data_ptr<T>();
       const auto scale = static_cast<T>(1.0 / (1.0 - p));
-      const std::vector<double> sums =
-          reduce_columns(n, c, 2, [&](int64_t r0, int64_t r1, double* acc) {
-            taps.for_rows(r0, r1, c, [&](int64_t q0, int64_t q1, int64_t in, int64_t out, int64_t chunk, int64_t stride) {
-              run_bn_backward_sums<S>(xp + in, yp ? yp + out : nullptr, gp + out, q0, q1, c, mp, ip, scale, zap, zbp,
-                                      acc, chunk, stride);
-            });
-          });
+      const RowsOut out(c, taps);
+      const std::vector<double> sums = reduce_columns(n, c, 2, [&](int64_t r0, int64_t r1, double* acc) {
+        run_bn_backward_sums<S>(xp, yp, gp, r0, r1, c, mp, ip, scale, zap, zbp, acc, out);
+      });
       dbeta = to_tensor(sums, 0, c, weight.scalar_type());
       dgamma = to_tensor(sums, c, c, weight.scalar_type());
       std::vector<double> all = sums;
@@ -392,10 +440,7 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       const T *dbp = dbeta_n.data(), *dgp = dgamma_n.data();
       S* dxp = data_as<S>(dx);
       for_rows(n, [&](int64_t r0, int64_t r1) {
-        taps.for_rows(r0, r1, c, [&](int64_t q0, int64_t q1, int64_t in, int64_t out, int64_t chunk, int64_t stride) {
-          run_bn_backward_input<S>(xp + in, yp ? yp + out : nullptr, gp + out, dxp + in, q0, q1, c, mp, ip, kp, dbp,
-                                   dgp, scale, zap, zbp, chunk, stride);
-        });
+        run_bn_backward_input<S>(xp, yp, gp, dxp, r0, r1, c, mp, ip, kp, dbp, dgp, scale, zap, zbp, out);
       });
     });
     return {dx,

@@ -383,12 +383,16 @@ TEST(KernelThreads, KernelsUseTheThreadsTheyAreGiven) {
   EXPECT_EQ(with_one, 1);
 }
 
-// The fused rows BN against BatchNorm1d + relu + the same dropout mask.
+// The fused rows BN against BatchNorm1d + relu + the same dropout mask, at widths where the
+// kernels take rows in blocks (24, 2,050 features), one by one (200) and both (600: the
+// statistics row by row, the backward in blocks); 300 rows leave rows over after the blocks.
 TEST(FusedBatchNorm, MatchesBatchNorm1dReluDropout) {
+  for (const int64_t c : {24, 200, 600, 2050})
   for (double p : {0.0, 0.3}) {
+    SCOPED_TRACE(::testing::Message() << c << " features");
     torch::manual_seed(1);
-    torch::nn::BatchNorm1d fused(torch::nn::BatchNorm1dOptions(24).momentum(0.2));
-    torch::nn::BatchNorm1d ref(torch::nn::BatchNorm1dOptions(24).momentum(0.2));
+    torch::nn::BatchNorm1d fused(torch::nn::BatchNorm1dOptions(c).momentum(0.2));
+    torch::nn::BatchNorm1d ref(torch::nn::BatchNorm1dOptions(c).momentum(0.2));
     {
       torch::NoGradGuard no_grad;
       fused->weight.uniform_(0.5, 1.5);
@@ -396,7 +400,7 @@ TEST(FusedBatchNorm, MatchesBatchNorm1dReluDropout) {
       ref->weight.copy_(fused->weight);
       ref->bias.copy_(fused->bias);
     }
-    const torch::Tensor x = (torch::randn({300, 24}) * 2 + 3).requires_grad_();
+    const torch::Tensor x = (torch::randn({300, c}) * 2 + 3).requires_grad_();
     const torch::Tensor x2 = x.detach().clone().requires_grad_();
     torch::manual_seed(42);
     const torch::Tensor y = batch_norm_relu_dropout_rows(x, fused, p, /*training=*/true);
@@ -477,10 +481,13 @@ TEST(FusedBatchNorm, OnePassVarianceHoldsForALargeMean) {
 // and of several (c = P L, GCNAttention's per-joint BN), in float, double and bf16 (whose
 // backward reads y, in tap order too); BN in eval mode takes the composition.
 TEST(FusedBatchNorm, TapOrderEqualsBnThenPermutedCopy) {
-  const int64_t groups = 7, w = 3, parts = 4, chunk = 5;
+  const int64_t groups = 7, w = 3, parts = 4;
+  // 5 and 20 features: the backward in row blocks; 130 row by row; 520 in blocks again.
+  for (const int64_t chunk : {5, 130})
   for (const torch::ScalarType type : {torch::kFloat, torch::kDouble, torch::kBFloat16}) {
     for (const bool per_part : {false, true}) {
-      SCOPED_TRACE(::testing::Message() << c10::toString(type) << (per_part ? " per part" : " per chunk"));
+      SCOPED_TRACE(::testing::Message() << c10::toString(type) << (per_part ? " per part" : " per chunk") << ", chunk "
+                                        << chunk);
       const int64_t c = per_part ? parts * chunk : chunk, n = groups * w * parts * chunk / c;
       const torch::ScalarType param_type = type == torch::kBFloat16 ? torch::kFloat : type;
       torch::manual_seed(8);
