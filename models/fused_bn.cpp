@@ -139,8 +139,9 @@ __attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t 
   for (int64_t r = r0; r < r1; ++r) {
     const S* xr = x + r * c;
     if (!mask) {
+      S* yr = y + out.offset(r);
       for (int64_t j0 = 0, q = 0; j0 < c; j0 += out.chunk, ++q) {
-        S* yq = y + out.offset(r) + q * out.stride - j0;
+        S* yq = yr + q * out.stride - j0;
         for (int64_t j = j0; j < j0 + out.chunk; ++j) {
           const T z = load(xr[j]) * a[j] + b[j];
           yq[j] = store<S>(z > T(0) ? z : T(0));
@@ -169,9 +170,11 @@ __attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t 
 template <int R, typename S, typename T, typename Body>
 __attribute__((always_inline)) inline void for_gz_chunks(const S* y, const S* g, int64_t r, T scale, const T* za,
                                                          const T* zb, const RowsOut& out, const Body& body) {
+  int64_t row_off[R];  // once a row: tap order's offset takes two divisions
+  for (int i = 0; i < R; ++i) row_off[i] = out.offset(r + i);
   for (int64_t j0 = 0, q = 0; j0 < out.c; j0 += out.chunk, ++q) {
     int64_t off[R];
-    for (int i = 0; i < R; ++i) off[i] = out.offset(r + i) + q * out.stride - j0;
+    for (int i = 0; i < R; ++i) off[i] = row_off[i] + q * out.stride - j0;
     if (za) {
       body(j0, j0 + out.chunk, [&](int i, int64_t j, T xv) __attribute__((always_inline)) {
         return load(g[off[i] + j]) * (xv * za[j] + zb[j] > T(0) ? scale : T(0));
