@@ -13,3 +13,13 @@
 #else
 #define LIFTKIT_SIMD_CLONES
 #endif
+
+// LIFTKIT_IVDEP before a loop: its iterations carry no dependences through memory, so GCC
+// vectorises it without runtime alias checks. Without it GCC left most of the fused BN's
+// input-gradient pass over a block of rows scalar (fused_bn.cpp: 27 zmm instructions in
+// its AVX-512 clone against 139). Clang does not know the pragma (-Wunknown-pragmas).
+#if defined(__GNUC__) && !defined(__clang__)
+#define LIFTKIT_IVDEP _Pragma("GCC ivdep")
+#else
+#define LIFTKIT_IVDEP
+#endif

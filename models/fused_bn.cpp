@@ -115,7 +115,7 @@ __attribute__((always_inline)) inline void col_sum(const S* x, int64_t r0, int64
   for_row_blocks(r0, r1, row_blocks_pay(c, kStatsBlocksFrom), [&](auto rows, int64_t r) __attribute__((always_inline)) {
     constexpr int R = decltype(rows)::value;
     const S* xr = x + r * c;
-#pragma GCC ivdep
+LIFTKIT_IVDEP
     for (int64_t j = 0; j < c; ++j) {
       double s = acc[j], q = acc[c + j];
 #pragma GCC unroll 8
@@ -197,7 +197,7 @@ __attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S*
     const S* xr = x + r * c;
     for_gz_chunks<R>(y, g, r, scale, za, zb, out,
                      [&](int64_t j0, int64_t j1, const auto& gz) __attribute__((always_inline)) {
-#pragma GCC ivdep
+LIFTKIT_IVDEP
                        for (int64_t j = j0; j < j1; ++j) {
                          double s = acc[j], q = acc[c + j];
                          const T mj = mean[j], ij = invstd[j];
@@ -226,7 +226,7 @@ __attribute__((always_inline)) inline void bn_backward_input(const S* x, const S
     S* dxr = dx + r * c;
     for_gz_chunks<R>(y, g, r, scale, za, zb, out,
                      [&](int64_t j0, int64_t j1, const auto& gz) __attribute__((always_inline)) {
-#pragma GCC ivdep
+LIFTKIT_IVDEP
                        for (int64_t j = j0; j < j1; ++j) {
                          const T mj = mean[j], ij = invstd[j], kj = k[j], dbj = dbeta_n[j], dgj = dgamma_n[j];
 #pragma GCC unroll 8
