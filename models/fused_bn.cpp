@@ -92,8 +92,9 @@ constexpr int kRowBlock = 4;
 
 // Whether the kernel with the blocks' threshold `from` takes c features kRowBlock rows at a
 // time: measured on GCNAttention's and VideoPose3D's shapes, blocks won at 64 features and
-// from 2,048 (statistics) or 512 (backward) features up, and lost in between (statistics
-// at 128-1,088 features, the backward at 128-256).
+// from 2,048 (statistics) or 512 (backward) features up, and lost in between (the
+// statistics at 512-1,088 features, the backward at 128 and 256; 128 and 256 were not
+// timed for the statistics alone).
 inline bool row_blocks_pay(int64_t c, int64_t from) { return c <= 64 || c >= from; }
 constexpr int64_t kStatsBlocksFrom = 2048, kBackwardBlocksFrom = 512;
 
@@ -115,7 +116,7 @@ __attribute__((always_inline)) inline void col_sum(const S* x, int64_t r0, int64
   for_row_blocks(r0, r1, row_blocks_pay(c, kStatsBlocksFrom), [&](auto rows, int64_t r) __attribute__((always_inline)) {
     constexpr int R = decltype(rows)::value;
     const S* xr = x + r * c;
-LIFTKIT_IVDEP
+    LIFTKIT_IVDEP
     for (int64_t j = 0; j < c; ++j) {
       double s = acc[j], q = acc[c + j];
 #pragma GCC unroll 8
@@ -197,7 +198,7 @@ __attribute__((always_inline)) inline void bn_backward_sums(const S* x, const S*
     const S* xr = x + r * c;
     for_gz_chunks<R>(y, g, r, scale, za, zb, out,
                      [&](int64_t j0, int64_t j1, const auto& gz) __attribute__((always_inline)) {
-LIFTKIT_IVDEP
+                       LIFTKIT_IVDEP
                        for (int64_t j = j0; j < j1; ++j) {
                          double s = acc[j], q = acc[c + j];
                          const T mj = mean[j], ij = invstd[j];
@@ -226,7 +227,7 @@ __attribute__((always_inline)) inline void bn_backward_input(const S* x, const S
     S* dxr = dx + r * c;
     for_gz_chunks<R>(y, g, r, scale, za, zb, out,
                      [&](int64_t j0, int64_t j1, const auto& gz) __attribute__((always_inline)) {
-LIFTKIT_IVDEP
+                       LIFTKIT_IVDEP
                        for (int64_t j = j0; j < j1; ++j) {
                          const T mj = mean[j], ij = invstd[j], kj = k[j], dbj = dbeta_n[j], dgj = dgamma_n[j];
 #pragma GCC unroll 8
@@ -282,6 +283,7 @@ LIFTKIT_BN_DISPATCH(bn_forward)
 LIFTKIT_BN_DISPATCH(bn_backward_sums)
 LIFTKIT_BN_DISPATCH(bn_backward_input)
 #undef LIFTKIT_BN_DISPATCH
+
 // Sums `v` across ranks in place through the installed all-reduce.
 void all_reduce_sum_doubles(const AllReduceSum& sync, std::vector<double>& v) {
   torch::Tensor t = torch::from_blob(v.data(), {static_cast<int64_t>(v.size())}, torch::kDouble);
