@@ -318,6 +318,55 @@ void update_running_stats(torch::Tensor& running_mean, torch::Tensor& running_va
   update(running_var, var, unbiased);
 }
 
+// A training batch's statistics of x's rows [N, C] (every rank's rows with `sync`): the mean
+// and biased variance in double (m, v), then as T the mean and invstd that the backward
+// keeps and the affine a, b of bn(x) = a x + b.
+template <typename T>
+struct BatchMoments {
+  std::vector<double> m, v;
+  torch::Tensor mean, invstd;
+  std::vector<T> a, b;
+  int64_t rows = 0;  // the rows they cover: N, or every rank's with sync
+};
+
+template <typename S, typename T = Compute<S>>
+BatchMoments<T> batch_moments(const S* xp, int64_t n, int64_t c, const AllReduceSum* sync, const torch::Tensor& weight,
+                              const torch::Tensor& bias, double eps) {
+  BatchMoments<T> out;
+  out.rows = n;
+  std::vector<double> sums =
+      reduce_columns(n, c, 2, [&](int64_t r0, int64_t r1, double* acc) { run_col_sum<S>(xp, r0, r1, c, acc); });
+  // train.sync_bn: the sums of every rank's rows together, in one all-reduce.
+  if (sync) {
+    sums.push_back(static_cast<double>(n));
+    all_reduce_sum_doubles(*sync, sums);
+    out.rows = static_cast<int64_t>(std::llround(sums.back()));
+    sums.pop_back();
+  }
+  out.m.resize(static_cast<size_t>(c));
+  out.v.resize(static_cast<size_t>(c));
+  for (int64_t j = 0; j < c; ++j) {
+    out.m[j] = sums[j] / static_cast<double>(out.rows);
+    out.v[j] = std::max(0.0, sums[c + j] / static_cast<double>(out.rows) - out.m[j] * out.m[j]);  // biased, as BN normalises with
+  }
+  // The [C] vectors in plain loops (about 15 small tensor ops per layer otherwise).
+  const auto vec_options = torch::TensorOptions().dtype(weight.scalar_type()).device(weight.device());
+  out.mean = torch::empty({c}, vec_options);
+  out.invstd = torch::empty({c}, vec_options);
+  const torch::Tensor w = weight.contiguous(), bias_c = bias.contiguous();
+  const T *wp = w.data_ptr<T>(), *bias_p = bias_c.data_ptr<T>();
+  T *mean_p = out.mean.template data_ptr<T>(), *inv_p = out.invstd.template data_ptr<T>();
+  out.a.resize(static_cast<size_t>(c));
+  out.b.resize(static_cast<size_t>(c));
+  for (int64_t j = 0; j < c; ++j) {
+    mean_p[j] = static_cast<T>(out.m[j]);
+    inv_p[j] = T(1) / std::sqrt(static_cast<T>(out.v[j]) + static_cast<T>(eps));
+    out.a[j] = wp[j] * inv_p[j];
+    out.b[j] = bias_p[j] - mean_p[j] * out.a[j];
+  }
+  return out;
+}
+
 // Training-mode BN (batch statistics) + ReLU + dropout on rows, with the running
 // statistics updated in place as BatchNorm1d::forward would.
 struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
@@ -344,36 +393,13 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
       using S = decltype(tag);
       using T = Compute<S>;
       const S* xp = data_as<S>(x);
-      std::vector<double> sums = reduce_columns(n, c, 2, [&](int64_t r0, int64_t r1, double* acc) {
-        run_col_sum<S>(xp, r0, r1, c, acc);
-      });
-      // train.sync_bn: the sums of every rank's rows together, in one all-reduce.
-      if (sync) {
-        sums.push_back(static_cast<double>(n));
-        all_reduce_sum_doubles(*sync, sums);
-        rows = static_cast<int64_t>(std::llround(sums.back()));
-        sums.pop_back();
-      }
-      std::vector<double> m(static_cast<size_t>(c)), v(static_cast<size_t>(c));
-      for (int64_t j = 0; j < c; ++j) {
-        m[j] = sums[j] / static_cast<double>(rows);
-        v[j] = std::max(0.0, sums[c + j] / static_cast<double>(rows) - m[j] * m[j]);  // biased, as BN normalises with
-      }
-      // The [C] vectors in plain loops (about 15 small tensor ops per layer otherwise):
-      // mean and invstd (saved for backward) and the affine a, b of y = relu(a x + b).
+      BatchMoments<T> bm = batch_moments<S>(xp, n, c, sync, weight, bias, eps);
+      rows = bm.rows;
       const auto vec_options = torch::TensorOptions().dtype(ctype).device(x.device());
-      mean = torch::empty({c}, vec_options);
-      invstd = torch::empty({c}, vec_options);
-      const torch::Tensor w = weight.contiguous(), bias_c = bias.contiguous();
-      const T *wp = w.data_ptr<T>(), *bias_p = bias_c.data_ptr<T>();
-      T *mean_p = mean.data_ptr<T>(), *inv_p = invstd.data_ptr<T>();
-      std::vector<T> a(static_cast<size_t>(c)), b(static_cast<size_t>(c));
-      for (int64_t j = 0; j < c; ++j) {
-        mean_p[j] = static_cast<T>(m[j]);
-        inv_p[j] = T(1) / std::sqrt(static_cast<T>(v[j]) + static_cast<T>(eps));
-        a[j] = wp[j] * inv_p[j];
-        b[j] = bias_p[j] - mean_p[j] * a[j];
-      }
+      mean = bm.mean;
+      invstd = bm.invstd;
+      std::vector<T>& a = bm.a;
+      std::vector<T>& b = bm.b;
       S* yp = data_as<S>(y);
       const uint32_t thr = drop_threshold(p);
       const auto scale = static_cast<T>(1.0 / (1.0 - p));
@@ -387,7 +413,7 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
         zb = torch::from_blob(b.data(), {c}, vec_options).clone();
       }
       // BatchNorm1d's running statistics (the unbiased variance), in double.
-      update_running_stats(running_mean, running_var, m, v, rows, momentum);
+      update_running_stats(running_mean, running_var, bm.m, bm.v, rows, momentum);
     });
     ctx->saved_data["p"] = p;
     ctx->saved_data["rows"] = rows;
@@ -463,13 +489,6 @@ struct BnReluDropoutFn : public torch::autograd::Function<BnReluDropoutFn> {
   }
 };
 
-// Whether batch_norm_relu_dropout_rows runs BnReluDropoutFn: training-mode BN with affine
-// parameters and running statistics, on a CPU float/double/bf16 tensor of the BN's type.
-bool fused_bn_applies(const torch::Tensor& x, const torch::nn::BatchNorm1d& bn) {
-  return bn->is_training() && fast_path(x) && bn->options.affine() && bn->options.track_running_stats() &&
-         compute_type(x.scalar_type()) == bn->weight.scalar_type();
-}
-
 torch::Tensor run_fused_bn(const torch::Tensor& x, torch::nn::BatchNorm1d& bn, double p, const TapOrder& taps) {
   TORCH_CHECK(x.size(0) > 1,
               "batch_norm_relu_dropout_rows: training-mode batch norm needs "
@@ -481,6 +500,36 @@ torch::Tensor run_fused_bn(const torch::Tensor& x, torch::nn::BatchNorm1d& bn, d
 }
 
 }  // namespace
+
+bool fused_bn_applies(const torch::Tensor& x, const torch::nn::BatchNorm1d& bn) {
+  return bn->is_training() && fast_path(x) && bn->options.affine() && bn->options.track_running_stats() &&
+         compute_type(x.scalar_type()) == bn->weight.scalar_type();
+}
+
+BatchNormBatch batch_norm_batch(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
+                                torch::Tensor running_mean, torch::Tensor running_var, double momentum, double eps) {
+  TORCH_CHECK(x.dim() == 2 && x.is_contiguous() && x.device().is_cpu() && x.size(0) > 1 &&
+                  (x.scalar_type() == torch::kFloat || x.scalar_type() == torch::kDouble) &&
+                  weight.scalar_type() == x.scalar_type() && weight.numel() == x.size(1),
+              "batch_norm_batch: expected contiguous CPU float or double rows [N > 1, ", weight.numel(), "] of ",
+              weight.scalar_type(), ", got ", x.sizes(), " of ", x.scalar_type());
+  LIFTKIT_ASSERT(batch_norm_sync() == nullptr, "batch_norm_batch has no sync_bn");
+  BatchNormBatch out;
+  const int64_t n = x.size(0), c = x.size(1);
+  dispatch_storage(x.scalar_type(), "batch_norm_batch", [&](auto tag) {
+    using S = decltype(tag);
+    if constexpr (!std::is_same_v<S, Bf16Bits>) {
+      BatchMoments<S> bm = batch_moments<S>(data_as<S>(x), n, c, nullptr, weight, bias, eps);
+      out.mean = bm.mean;
+      out.invstd = bm.invstd;
+      out.a = torch::from_blob(bm.a.data(), {c}, weight.options()).clone();
+      out.b = torch::from_blob(bm.b.data(), {c}, weight.options()).clone();
+      out.rows = bm.rows;
+      update_running_stats(running_mean, running_var, bm.m, bm.v, bm.rows, momentum);
+    }
+  });
+  return out;
+}
 
 int kernel_threads() {
   // One iteration per thread, each recording which thread ran it (the kernels' chunks go

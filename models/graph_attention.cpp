@@ -110,6 +110,12 @@ torch::Tensor GraphAttentionModelImpl::bn_attend_relu(const torch::Tensor& rows,
   if (block < 0) return batch_norm_relu_dropout_rows(rows, bn, p, train);
   const int64_t c = opts_.channels;
   auto& attend = frame_attention->at<FrameFieldAttentionImpl>(static_cast<size_t>(block));
+  // Training on the CPU: the layer as one node (layers.h); else the ops one by one.
+  if (train && attend.attention_vector.defined())
+    if (torch::Tensor out = frame_attention_bn_relu_dropout(rows, bn, attend.intrinsic, attend.attention_vector,
+                                                            attend.negative_slope(), frames, p);
+        out.defined())
+      return out;
   const torch::Tensor mixed = attend.forward(batch_norm_rows(rows, bn).view({-1, frames, c}));  // [N, T', C]
   return relu_dropout(mixed.reshape({-1, c}), p, train);
 }

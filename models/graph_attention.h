@@ -38,6 +38,8 @@ class FrameFieldAttentionImpl : public torch::nn::Module {
   // x: [N, T', C] -> M X: [N, T', C] (the caller applies the layer's ReLU).
   torch::Tensor forward(const torch::Tensor& x);
 
+  double negative_slope() const { return negative_slope_; }
+
   torch::Tensor intrinsic;         // [T', T'] (undefined when off)
   torch::Tensor attention_vector;  // [2C] = [a_left || a_right] (undefined when off)
 

@@ -50,6 +50,23 @@ torch::Tensor relu_dropout_seeded(const torch::Tensor& x, double p, uint64_t see
 torch::Tensor batch_norm_relu_dropout_rows(const torch::Tensor& x, torch::nn::BatchNorm1d& bn,
                                            double p, bool training);
 
+// Whether batch_norm_relu_dropout_rows takes the fused path: training-mode BN with affine
+// parameters and running statistics, on a CPU float/double/bf16 tensor of the BN's type.
+bool fused_bn_applies(const torch::Tensor& x, const torch::nn::BatchNorm1d& bn);
+
+// For a kernel that normalises rows itself (frame_attention_bn_relu_dropout): the batch
+// statistics of x [N, C] as batch_norm_relu_dropout_rows computes them (double sums over
+// row chunks added in chunk order), with the running statistics updated as it does
+// (`momentum` from count_batch_norm_batch); bn(x) = x * a + b. Contiguous CPU float or
+// double x of weight's type; no batch_norm_sync() (its callers take the composition then).
+struct BatchNormBatch {
+  torch::Tensor mean, invstd;  // [C]: what the backward needs
+  torch::Tensor a, b;          // [C]
+  int64_t rows = 0;
+};
+BatchNormBatch batch_norm_batch(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
+                                torch::Tensor running_mean, torch::Tensor running_var, double momentum, double eps);
+
 // relu(bn(x)) as batch_norm_relu_dropout_rows(x, bn, 0, training) computes it, written in
 // tap order for a strided conv over groups of w: the output's memory is relu(bn(x)) viewed
 // [G, w, parts, chunk] with the axes w and parts swapped, [G * parts * w, chunk] (GCNAttention's
@@ -131,6 +148,24 @@ torch::Tensor graph_conv_fused(const torch::Tensor& z, const torch::Tensor& intr
 // [V, V]. Undefined where the kernel does not apply (as graph_conv_fused).
 torch::Tensor frame_field_attention_fused(const torch::Tensor& x, const torch::Tensor& intrinsic,
                                           const torch::Tensor& a, double negative_slope);
+
+// A frame-field attention layer of training as one node: relu_dropout(frame-field
+// attention (as frame_field_attention_fused) of batch_norm_rows(rows, bn)), with the BN's
+// batch statistics as batch_norm_relu_dropout_rows computes them (and its running
+// statistics updated so), where the composition writes and reads back the BN's and the
+// attention's outputs: per graph of `frames` rows, normalised in cache, mixed, ReLU'd and
+// masked; its backward recomputes the normalised rows and goes back through the mask, the
+// attention and the BN's sums in one pass, then dx in a second. rows: [N * frames, C], a
+// [2C], IntrinA [frames, frames] or undefined. Undefined where it does not apply: bn not
+// training (or without affine parameters or running statistics), rows not CPU float or
+// double of the BN's type (bf16 runs), a batch_norm_sync() installed; callers compose then.
+// The seeded form fixes the dropout seed (tests); the other draws one as relu_dropout does.
+torch::Tensor frame_attention_bn_relu_dropout(const torch::Tensor& rows, torch::nn::BatchNorm1d& bn,
+                                              const torch::Tensor& intrinsic, const torch::Tensor& a,
+                                              double negative_slope, int64_t frames, double p);
+torch::Tensor frame_attention_bn_relu_dropout_seeded(const torch::Tensor& rows, torch::nn::BatchNorm1d& bn,
+                                                     const torch::Tensor& intrinsic, const torch::Tensor& a,
+                                                     double negative_slope, int64_t frames, double p, uint64_t seed);
 
 // Inference only (no autograd; refused when an operand requires grad): the graph conv
 // and the inference-mode BatchNorm and ReLU that follow it, in one pass over the output:

@@ -3,6 +3,7 @@
 // step of a 64-channel gcn_attention (6,912 graphs x 8 layers), against a few ms for these
 // loops, which are axpys and dots over the contiguous channel axis.
 #include <ATen/Parallel.h>
+#include <ATen/record_function.h>
 
 #include <algorithm>
 #include <cmath>
@@ -21,6 +22,11 @@ namespace {
 
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
+using detail::check_p;
+using detail::drop_threshold;
+using detail::kGrain;
+using detail::mask_hash;
+using detail::seed_bits;
 using detail::Simd16;
 using detail::transpose16;
 
@@ -782,6 +788,220 @@ struct GraphConvFn : public torch::autograd::Function<GraphConvFn> {
   }
 };
 
+// ---- A frame-field attention layer in training: BN, attention, ReLU, dropout --------
+// One node for bn -> frame_field_attention_fused -> relu_dropout (graph_attention.cpp), so
+// that the BN's output and the attention's are never written out: per graph, its rows
+// normalised into scratch (xn = x a + b with the batch's a, b), the attention of
+// frame_field_attention_fused on xn, then ReLU and the dropout mask of relu_dropout_seeded
+// (flat index into y) on the graph's output while it is in cache. The backward recomputes
+// xn the same way, takes the gradient through the mask (from y, as relu_dropout's), the
+// attention and into the BN's two sums in one pass per graph, and writes dx in a second
+// pass over the rows. Scratch per task: xn and (backward) the ReLU's gradient, [V, C] each,
+// then graph_scratch's.
+template <typename T>
+__attribute__((always_inline)) inline void normalise_graph(const T* x, const T* a, const T* b, T* xn, int64_t v,
+                                                           int64_t c) {
+  for (int64_t i = 0; i < v; ++i)
+    for (int64_t k = 0; k < c; ++k) xn[i * c + k] = x[i * c + k] * a[k] + b[k];
+}
+
+template <typename T>
+__attribute__((always_inline)) inline void attention_layer_forward(const GraphTerms<T>& t, const T* x, const T* a,
+                                                                   const T* b, T* m, T* y, T* scratch, uint64_t seed,
+                                                                   uint32_t thr, T scale, bool mask, int64_t n0,
+                                                                   int64_t n1, int64_t v, int64_t c) {
+  T *xn = scratch, *rest = scratch + v * c;
+  for (int64_t n = n0; n < n1; ++n) {
+    normalise_graph(x + n * v * c, a, b, xn, v, c);
+    GraphTerms<T> tn = t;  // graph n as graph_conv_forward's graph 0
+    if (t.att_keep) tn.att_keep = t.att_keep + n * attention_kept_size(v);
+    T* yn = y + n * v * c;
+    graph_conv_forward<T>(tn, xn, nullptr, nullptr, m + n * v * v, yn, rest, 0, 1, v, c);
+    const auto base = static_cast<uint64_t>(n * v * c);
+    for (int64_t k = 0; k < v * c; ++k) {
+      const T relu = yn[k] > T(0) ? yn[k] : T(0);
+      yn[k] = mask ? relu * (mask_hash(seed, base + static_cast<uint64_t>(k)) >= thr ? scale : T(0)) : relu;
+    }
+  }
+}
+
+// Graphs n0..n1: gz = dL/d xn into gz (x's layout), gi / ga this chunk's IntrinA and a
+// accumulators, acc [2C] its BN sums (sum gz, sum gz xhat) in double, rows in order.
+template <typename T>
+__attribute__((always_inline)) inline void attention_layer_backward(
+    const GraphTerms<T>& t, const T* x, const T* a, const T* b, const T* mean, const T* invstd, const T* y,
+    const T* grad, T scale, const T* m, T* gz, T* gi, T* ga, double* acc, T* scratch, int64_t n0, int64_t n1, int64_t v,
+    int64_t c) {
+  T *xn = scratch, *gy = xn + v * c, *rest = gy + v * c;
+  for (int64_t n = n0; n < n1; ++n) {
+    const T* xg = x + n * v * c;
+    normalise_graph(xg, a, b, xn, v, c);
+    const T *yn = y + n * v * c, *gn = grad + n * v * c;
+    for (int64_t k = 0; k < v * c; ++k) gy[k] = gn[k] * (yn[k] > T(0) ? scale : T(0));
+    GraphTerms<T> tn = t;
+    tn.att_kept = t.att_kept + n * attention_kept_size(v);
+    T* gzn = gz + n * v * c;
+    graph_conv_backward<T>(tn, xn, nullptr, nullptr, m + n * v * v, gy, gzn, nullptr, nullptr, gi, ga, rest, 0, 1, v,
+                           c);
+    for (int64_t i = 0; i < v; ++i)
+      for (int64_t j = 0; j < c; ++j) {
+        const T g = gzn[i * c + j];
+        acc[j] += static_cast<double>(g);
+        acc[c + j] += static_cast<double>(g * (xg[i * c + j] - mean[j]) * invstd[j]);
+      }
+  }
+}
+
+// The BN's input gradient in place: g = k (g - dbeta / N - xhat dgamma / N) over rows r0..r1
+// (fused_bn.cpp's formula).
+template <typename T>
+__attribute__((always_inline)) inline void bn_input_gradient(const T* x, T* g, int64_t r0, int64_t r1, int64_t c,
+                                                             const T* mean, const T* invstd, const T* k,
+                                                             const T* dbeta_n, const T* dgamma_n) {
+  for (int64_t r = r0; r < r1; ++r)
+    for (int64_t j = 0; j < c; ++j) {
+      const T xhat = (x[r * c + j] - mean[j]) * invstd[j];
+      g[r * c + j] = k[j] * (g[r * c + j] - dbeta_n[j] - xhat * dgamma_n[j]);
+    }
+}
+
+LIFTKIT_SIMD_CLONES void attention_layer_forward_f(const GraphTerms<float>& t, const float* x, const float* a,
+                                                   const float* b, float* m, float* y, float* scratch, uint64_t seed,
+                                                   uint32_t thr, float scale, bool mask, int64_t n0, int64_t n1,
+                                                   int64_t v, int64_t c) {
+  attention_layer_forward<float>(t, x, a, b, m, y, scratch, seed, thr, scale, mask, n0, n1, v, c);
+}
+LIFTKIT_SIMD_CLONES void attention_layer_backward_f(const GraphTerms<float>& t, const float* x, const float* a,
+                                                    const float* b, const float* mean, const float* invstd,
+                                                    const float* y, const float* grad, float scale, const float* m,
+                                                    float* gz, float* gi, float* ga, double* acc, float* scratch,
+                                                    int64_t n0, int64_t n1, int64_t v, int64_t c) {
+  attention_layer_backward<float>(t, x, a, b, mean, invstd, y, grad, scale, m, gz, gi, ga, acc, scratch, n0, n1, v, c);
+}
+LIFTKIT_SIMD_CLONES void bn_input_gradient_f(const float* x, float* g, int64_t r0, int64_t r1, int64_t c,
+                                             const float* mean, const float* invstd, const float* k,
+                                             const float* dbeta_n, const float* dgamma_n) {
+  bn_input_gradient<float>(x, g, r0, r1, c, mean, invstd, k, dbeta_n, dgamma_n);
+}
+// float to the clones, double (tests) to the plain templates.
+template <typename T, typename... A>
+void run_attention_layer_forward(const GraphTerms<T>& t, A... args) {
+  if constexpr (std::is_same_v<T, float>)
+    attention_layer_forward_f(t, args...);
+  else
+    attention_layer_forward<T>(t, args...);
+}
+template <typename T, typename... A>
+void run_attention_layer_backward(const GraphTerms<T>& t, A... args) {
+  if constexpr (std::is_same_v<T, float>)
+    attention_layer_backward_f(t, args...);
+  else
+    attention_layer_backward<T>(t, args...);
+}
+template <typename T, typename... A>
+void run_bn_input_gradient(const T* x, A... args) {
+  if constexpr (std::is_same_v<T, float>)
+    bn_input_gradient_f(x, args...);
+  else
+    bn_input_gradient<T>(x, args...);
+}
+
+struct FrameAttentionLayerFn : public torch::autograd::Function<FrameAttentionLayerFn> {
+  // x: rows [N V, C] of N graphs of V frames; intrinsic empty [0] when off.
+  static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x, const torch::Tensor& weight,
+                               const torch::Tensor& bias, const torch::Tensor& intrinsic, const torch::Tensor& a,
+                               torch::Tensor running_mean, torch::Tensor running_var, double momentum, double eps,
+                               double slope, double p, int64_t seed, int64_t v) {
+    RECORD_FUNCTION("liftkit::frame_attention_layer", std::vector<c10::IValue>());
+    const int64_t rows = x.size(0), c = x.size(1), n = rows / v;
+    const BatchNormBatch bn = batch_norm_batch(x, weight, bias, running_mean, running_var, momentum, eps);
+    torch::Tensor y = torch::empty_like(x), m = torch::empty({n, v, v}, x.options());
+    torch::Tensor kept = torch::empty({n, attention_kept_size(v)}, x.options());
+    AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "frame_attention_layer", [&] {
+      GraphTerms<scalar_t> t = graph_terms<scalar_t>(intrinsic, a, torch::Tensor(), slope,
+                                                     /*att_softmax=*/intrinsic.numel() > 0, /*intr_scales=*/true, c);
+      t.att_keep = kept.data_ptr<scalar_t>();
+      const scalar_t *xp = x.data_ptr<scalar_t>(), *ap = bn.a.data_ptr<scalar_t>(), *bp = bn.b.data_ptr<scalar_t>();
+      scalar_t *mp = m.data_ptr<scalar_t>(), *yp = y.data_ptr<scalar_t>();
+      const uint32_t thr = drop_threshold(p);
+      const auto scale = static_cast<scalar_t>(1.0 / (1.0 - p));
+      at::parallel_for(0, n, grain(v, c), [&](int64_t n0, int64_t n1) {
+        std::vector<scalar_t> scratch(static_cast<size_t>(v * c + graph_scratch(v, c)));
+        run_attention_layer_forward<scalar_t>(t, xp, ap, bp, mp, yp, scratch.data(), static_cast<uint64_t>(seed), thr,
+                                              scale, p > 0.0, n0, n1, v, c);
+      });
+    });
+    ctx->save_for_backward({x, y, weight, intrinsic, a, bn.mean, bn.invstd, bn.a, bn.b, m, kept});
+    ctx->saved_data["slope"] = slope;
+    ctx->saved_data["p"] = p;
+    ctx->saved_data["rows"] = bn.rows;
+    return y;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    RECORD_FUNCTION("liftkit::frame_attention_layer_backward", std::vector<c10::IValue>());
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor &x = saved[0], &y = saved[1], &weight = saved[2], &intrinsic = saved[3], &a = saved[4];
+    const torch::Tensor &mean = saved[5], &invstd = saved[6], &bn_a = saved[7], &bn_b = saved[8];
+    const torch::Tensor &m = saved[9], &kept = saved[10];
+    const double slope = ctx->saved_data["slope"].toDouble(), p = ctx->saved_data["p"].toDouble();
+    const int64_t count = ctx->saved_data["rows"].toInt();
+    const torch::Tensor grad = grads[0].to(x.scalar_type()).contiguous();
+    const int64_t rows = x.size(0), c = x.size(1), v = m.size(1), n = m.size(0);
+    const int64_t chunks = reduction_chunks(n), per_chunk = (n + chunks - 1) / chunks;
+    const auto opts = x.options();
+    torch::Tensor gx = torch::empty_like(x);  // dL/d xn, then dL/dx in place
+    torch::Tensor gi = torch::zeros({intrinsic.numel() > 0 ? chunks : 0, v, v}, opts);
+    torch::Tensor ga = torch::zeros({chunks, 2 * c}, opts);
+    std::vector<double> acc(static_cast<size_t>(chunks * 2 * c), 0.0);
+    torch::Tensor dgamma, dbeta;
+    AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "frame_attention_layer_backward", [&] {
+      GraphTerms<scalar_t> t = graph_terms<scalar_t>(intrinsic, a, torch::Tensor(), slope,
+                                                     /*att_softmax=*/intrinsic.numel() > 0, /*intr_scales=*/true, c);
+      t.att_kept = kept.data_ptr<scalar_t>();
+      const scalar_t *xp = x.data_ptr<scalar_t>(), *yp = y.data_ptr<scalar_t>(), *dp = grad.data_ptr<scalar_t>();
+      const scalar_t *ap = bn_a.data_ptr<scalar_t>(), *bp = bn_b.data_ptr<scalar_t>(), *mp = m.data_ptr<scalar_t>();
+      const scalar_t *meanp = mean.data_ptr<scalar_t>(), *invp = invstd.data_ptr<scalar_t>();
+      scalar_t* gxp = gx.data_ptr<scalar_t>();
+      const auto scale = static_cast<scalar_t>(1.0 / (1.0 - p));
+      at::parallel_for(0, chunks, 1, [&](int64_t k0, int64_t k1) {
+        std::vector<scalar_t> scratch(static_cast<size_t>(2 * v * c + graph_scratch(v, c)));
+        for (int64_t k = k0; k < k1; ++k) {
+          const int64_t n0 = std::min(n, k * per_chunk), n1 = std::min(n, n0 + per_chunk);
+          scalar_t* gik = gi.numel() > 0 ? gi.data_ptr<scalar_t>() + k * v * v : nullptr;
+          run_attention_layer_backward<scalar_t>(t, xp, ap, bp, meanp, invp, yp, dp, scale, mp, gxp, gik,
+                                                 ga.data_ptr<scalar_t>() + k * 2 * c, &acc[k * 2 * c],
+                                                 scratch.data(), n0, n1, v, c);
+        }
+      });
+      std::vector<double> sums(static_cast<size_t>(2 * c), 0.0);  // chunk order
+      for (int64_t k = 0; k < chunks; ++k)
+        for (int64_t j = 0; j < 2 * c; ++j) sums[j] += acc[k * 2 * c + j];
+      const torch::Tensor w = weight.contiguous();
+      const scalar_t* wp = w.data_ptr<scalar_t>();
+      std::vector<scalar_t> kv(static_cast<size_t>(c)), dbeta_n(static_cast<size_t>(c)), dgamma_n(static_cast<size_t>(c));
+      for (int64_t j = 0; j < c; ++j) {
+        kv[j] = wp[j] * invp[j];
+        dbeta_n[j] = static_cast<scalar_t>(sums[j] / static_cast<double>(count));
+        dgamma_n[j] = static_cast<scalar_t>(sums[c + j] / static_cast<double>(count));
+      }
+      at::parallel_for(0, rows, std::max<int64_t>(1, kGrain / c), [&](int64_t r0, int64_t r1) {
+        run_bn_input_gradient<scalar_t>(xp, gxp, r0, r1, c, meanp, invp, kv.data(), dbeta_n.data(), dgamma_n.data());
+      });
+      const auto to_param = [&](int64_t offset) {
+        return torch::from_blob(sums.data() + offset, {c}, torch::kDouble)
+            .to(weight.scalar_type(), /*non_blocking=*/false, /*copy=*/true);  // never a view of sums
+      };
+      dbeta = to_param(0);
+      dgamma = to_param(c);
+    });
+    auto total = [](const torch::Tensor& t) { return t.numel() > 0 ? t.sum(0) : torch::Tensor(); };
+    std::vector<torch::Tensor> out = {gx, dgamma, dbeta, total(gi), total(ga)};
+    out.resize(13);  // none for the running statistics and the scalars
+    return out;
+  }
+};
+
 // x [N, V, C] and the optional per-node scale [V, C] and self weight [C].
 void check_nodes_and_terms(const char* what, const torch::Tensor& x, const torch::Tensor& node_scale,
                            const torch::Tensor& self_weight) {
@@ -912,6 +1132,46 @@ torch::Tensor frame_field_attention_fused(const torch::Tensor& x, const torch::T
   return GraphConvFn::apply(as(x), as(intrinsic), as(a), none, none, none, negative_slope,
                             /*att_softmax=*/intrinsic.defined(), /*intr_scales=*/true,
                             backward_to_come({x, intrinsic, a}));
+}
+
+namespace {
+// frame_attention_bn_relu_dropout's arguments checked; whether its node applies to them.
+bool attention_layer_applies(const torch::Tensor& rows, const torch::nn::BatchNorm1d& bn,
+                             const torch::Tensor& intrinsic, const torch::Tensor& a, int64_t frames, double p) {
+  check_p(p);
+  TORCH_CHECK(rows.dim() == 2 && rows.size(1) == bn->options.num_features() && frames >= 1 &&
+                  rows.size(0) % frames == 0,
+              "frame_attention_bn_relu_dropout: rows must be [N * ", frames, ", ", bn->options.num_features(),
+              "], got ", rows.sizes());
+  const int64_t c = rows.size(1);
+  TORCH_CHECK(!intrinsic.defined() || (intrinsic.dim() == 2 && intrinsic.size(0) == frames && intrinsic.size(1) == frames),
+              "frame_attention_bn_relu_dropout: IntrinA must be [", frames, ", ", frames, "], got ", intrinsic.sizes());
+  TORCH_CHECK(a.defined() && a.dim() == 1 && a.size(0) == 2 * c, "frame_attention_bn_relu_dropout: a must be [",
+              2 * c, "], got ", a.sizes());
+  // Float or double rows of the BN's type (a bf16 run's rows take the composition), no sync_bn.
+  const auto type = kernel_type({rows, intrinsic, a});
+  return type && rows.scalar_type() == *type && fused_bn_applies(rows, bn) && !batch_norm_sync() && rows.size(0) > 1;
+}
+}  // namespace
+
+torch::Tensor frame_attention_bn_relu_dropout_seeded(const torch::Tensor& rows, torch::nn::BatchNorm1d& bn,
+                                                     const torch::Tensor& intrinsic, const torch::Tensor& a,
+                                                     double negative_slope, int64_t frames, double p, uint64_t seed) {
+  if (!attention_layer_applies(rows, bn, intrinsic, a, frames, p)) return {};
+  auto as = [&](const torch::Tensor& t) { return kernel_operand(t, rows, rows.scalar_type()); };
+  const double momentum = count_batch_norm_batch(bn);
+  return FrameAttentionLayerFn::apply(rows.contiguous(), bn->weight, bn->bias, as(intrinsic), as(a), bn->running_mean,
+                                      bn->running_var, momentum, bn->options.eps(), negative_slope, p, seed_bits(seed),
+                                      frames);
+}
+
+torch::Tensor frame_attention_bn_relu_dropout(const torch::Tensor& rows, torch::nn::BatchNorm1d& bn,
+                                              const torch::Tensor& intrinsic, const torch::Tensor& a,
+                                              double negative_slope, int64_t frames, double p) {
+  // The seed is drawn only where the node runs (the composition draws its own).
+  if (!attention_layer_applies(rows, bn, intrinsic, a, frames, p)) return {};
+  return frame_attention_bn_relu_dropout_seeded(rows, bn, intrinsic, a, negative_slope, frames, p,
+                                                p > 0.0 ? next_dropout_seed() : 0);
 }
 
 }  // namespace liftkit::models

@@ -535,6 +535,106 @@ TEST(FrameFieldAttentionFused, Bf16InputMixesInFloatAndGradientsDoNotDependOnThr
   EXPECT_TRUE(torch::equal(runs[0], runs[1]));
 }
 
+// frame_attention_bn_relu_dropout (a frame-field attention layer of training as one node)
+// against the ops it replaces: batch_norm_rows, frame_field_attention_fused, relu_dropout.
+struct AttentionLayerUnderTest {
+  torch::nn::BatchNorm1d bn;
+  torch::Tensor intrinsic, a;
+};
+AttentionLayerUnderTest attention_layer(int64_t v, int64_t c, torch::ScalarType type, bool with_intrinsic,
+                                        const AttentionLayerUnderTest* like = nullptr) {
+  AttentionLayerUnderTest t{torch::nn::BatchNorm1d(torch::nn::BatchNorm1dOptions(c).momentum(0.1)), {}, {}};
+  t.bn->to(type);
+  torch::NoGradGuard no_grad;
+  if (like) {
+    t.bn->weight.copy_(like->bn->weight);
+    t.bn->bias.copy_(like->bn->bias);
+    t.bn->running_mean.copy_(like->bn->running_mean);
+    t.bn->running_var.copy_(like->bn->running_var);
+    t.a = like->a.detach().clone().requires_grad_();
+    if (like->intrinsic.defined()) t.intrinsic = like->intrinsic.detach().clone().requires_grad_();
+    return t;
+  }
+  t.bn->weight.uniform_(0.5, 1.5);
+  t.bn->bias.normal_(0.0, 0.3);
+  t.bn->running_mean.normal_(0.0, 1.0);
+  t.a = (torch::randn({2 * c}, type) * 0.3).requires_grad_();
+  if (with_intrinsic) t.intrinsic = (torch::eye(v, type) * 2.0 + 0.5 * torch::randn({v, v}, type)).requires_grad_();
+  return t;
+}
+torch::Tensor attention_layer_composed(const torch::Tensor& rows, AttentionLayerUnderTest& t, int64_t v, double p,
+                                       uint64_t seed) {
+  const int64_t c = rows.size(1);
+  const torch::Tensor mixed = frame_field_attention_fused(batch_norm_rows(rows, t.bn).view({-1, v, c}), t.intrinsic, t.a, 0.2);
+  return relu_dropout_seeded(mixed.reshape({-1, c}), p, seed);
+}
+
+TEST(FrameAttentionLayer, EqualsTheComposedOpsInValueGradientAndRunningStatistics) {
+  // Odd sizes; N = 70 graphs, more than the backward's 64 chunks, so chunks sum two.
+  torch::manual_seed(22);
+  const int64_t n = 70, c = 37;
+  for (const int64_t v : {9, 3, 17})
+    for (const auto type : {torch::kDouble, torch::kFloat})
+      for (const bool with_intrinsic : {true, false})
+        for (const double p : {0.0, 0.25}) {
+          const double tol = type == torch::kDouble ? 1e-10 : 5e-5;
+          const auto rows0 = torch::randn({n * v, c}, type) * 2.0 + 0.5;
+          const auto upstream = torch::randn({n * v, c}, type);
+          AttentionLayerUnderTest first = attention_layer(v, c, type, with_intrinsic);
+          std::vector<torch::Tensor> outs, running;
+          std::vector<std::vector<torch::Tensor>> grads;
+          for (int path = 0; path < 2; ++path) {
+            AttentionLayerUnderTest t = attention_layer(v, c, type, with_intrinsic, &first);
+            auto rows = rows0.clone().requires_grad_();
+            const torch::Tensor out =
+                path == 0 ? frame_attention_bn_relu_dropout_seeded(rows, t.bn, t.intrinsic, t.a, 0.2, v, p, 5)
+                          : attention_layer_composed(rows, t, v, p, 5);
+            ASSERT_TRUE(out.defined());
+            (out * upstream).sum().backward();
+            outs.push_back(out.detach());
+            grads.push_back({rows.grad(), t.bn->weight.grad(), t.bn->bias.grad(), t.a.grad()});
+            if (with_intrinsic) grads.back().push_back(t.intrinsic.grad());
+            running.push_back(torch::cat({t.bn->running_mean, t.bn->running_var}));
+            EXPECT_EQ(t.bn->num_batches_tracked.item<int64_t>(), 1);
+          }
+          const std::string where = "V = " + std::to_string(v) + (with_intrinsic ? " with" : " without") +
+                                    " IntrinA, p = " + std::to_string(p) + ", " + std::string(c10::toString(type));
+          EXPECT_TRUE(torch::allclose(outs[0], outs[1], tol, tol)) << where;
+          EXPECT_GT((outs[0] == 0).sum().item<int64_t>(), n * v * c / 10) << where << ": the ReLU must clip";
+          EXPECT_TRUE(torch::allclose(running[0], running[1], tol, tol)) << where << " (running statistics)";
+          expect_gradients_close(grads[0], grads[1], tol, where + " (gradients rows, gamma, beta, a, IntrinA)");
+        }
+}
+
+TEST(FrameAttentionLayer, GradientMatchesFiniteDifferences) {
+  torch::manual_seed(23);
+  const auto dbl = torch::kDouble;
+  for (const int64_t v : {9, 3}) {
+    AttentionLayerUnderTest t = attention_layer(v, 5, dbl, true);
+    auto rows = (torch::randn({4 * v, 5}, dbl) + 0.3).requires_grad_();
+    auto layer = [&](const std::vector<torch::Tensor>& in) {
+      return frame_attention_bn_relu_dropout_seeded(in[0], t.bn, in[1], in[2], 0.2, v, 0.25, 9);
+    };
+    EXPECT_TRUE(testing::gradcheck(layer, {rows, t.intrinsic, t.a})) << "V = " << v;
+  }
+}
+
+TEST(FrameAttentionLayer, DeclinesWhereTheComposedOpsRun) {
+  torch::manual_seed(24);
+  AttentionLayerUnderTest t = attention_layer(3, 8, torch::kFloat, true);
+  const auto rows = torch::randn({12, 8});
+  EXPECT_TRUE(frame_attention_bn_relu_dropout(rows, t.bn, t.intrinsic, t.a, 0.2, 3, 0.25).defined());
+  EXPECT_FALSE(frame_attention_bn_relu_dropout(rows.to(torch::kBFloat16), t.bn, t.intrinsic, t.a, 0.2, 3, 0.0).defined())
+      << "bf16 rows take the composition";
+  t.bn->eval();
+  EXPECT_FALSE(frame_attention_bn_relu_dropout(rows, t.bn, t.intrinsic, t.a, 0.2, 3, 0.0).defined())
+      << "an eval-mode BN takes the composition";
+  t.bn->train();
+  EXPECT_THROW(frame_attention_bn_relu_dropout(torch::randn({13, 8}), t.bn, t.intrinsic, t.a, 0.2, 3, 0.0), c10::Error)
+      << "rows that are not whole graphs";
+  EXPECT_THROW(frame_attention_bn_relu_dropout(rows, t.bn, t.intrinsic, torch::randn({8}), 0.2, 3, 0.0), c10::Error);
+}
+
 // graph_conv_fused against the ATen ops it replaces on the CPU: graph_conv_mixing's logits and
 // softmaxes, then matmul(M, s * z) + g * z. Absent terms are undefined.
 struct GraphTermsUnderTest {
