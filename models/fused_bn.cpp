@@ -347,7 +347,8 @@ BatchMoments<T> batch_moments(const S* xp, int64_t n, int64_t c, const AllReduce
   out.v.resize(static_cast<size_t>(c));
   for (int64_t j = 0; j < c; ++j) {
     out.m[j] = sums[j] / static_cast<double>(out.rows);
-    out.v[j] = std::max(0.0, sums[c + j] / static_cast<double>(out.rows) - out.m[j] * out.m[j]);  // biased, as BN normalises with
+    // biased, as BN normalises with
+    out.v[j] = std::max(0.0, sums[c + j] / static_cast<double>(out.rows) - out.m[j] * out.m[j]);
   }
   // The [C] vectors in plain loops (about 15 small tensor ops per layer otherwise).
   const auto vec_options = torch::TensorOptions().dtype(weight.scalar_type()).device(weight.device());

@@ -979,7 +979,8 @@ struct FrameAttentionLayerFn : public torch::autograd::Function<FrameAttentionLa
         for (int64_t j = 0; j < 2 * c; ++j) sums[j] += acc[k * 2 * c + j];
       const torch::Tensor w = weight.contiguous();
       const scalar_t* wp = w.data_ptr<scalar_t>();
-      std::vector<scalar_t> kv(static_cast<size_t>(c)), dbeta_n(static_cast<size_t>(c)), dgamma_n(static_cast<size_t>(c));
+      const auto cs = static_cast<size_t>(c);
+      std::vector<scalar_t> kv(cs), dbeta_n(cs), dgamma_n(cs);
       for (int64_t j = 0; j < c; ++j) {
         kv[j] = wp[j] * invp[j];
         dbeta_n[j] = static_cast<scalar_t>(sums[j] / static_cast<double>(count));
@@ -1144,8 +1145,9 @@ bool attention_layer_applies(const torch::Tensor& rows, const torch::nn::BatchNo
               "frame_attention_bn_relu_dropout: rows must be [N * ", frames, ", ", bn->options.num_features(),
               "], got ", rows.sizes());
   const int64_t c = rows.size(1);
-  TORCH_CHECK(!intrinsic.defined() || (intrinsic.dim() == 2 && intrinsic.size(0) == frames && intrinsic.size(1) == frames),
-              "frame_attention_bn_relu_dropout: IntrinA must be [", frames, ", ", frames, "], got ", intrinsic.sizes());
+  TORCH_CHECK(
+      !intrinsic.defined() || (intrinsic.dim() == 2 && intrinsic.size(0) == frames && intrinsic.size(1) == frames),
+      "frame_attention_bn_relu_dropout: IntrinA must be [", frames, ", ", frames, "], got ", intrinsic.sizes());
   TORCH_CHECK(a.defined() && a.dim() == 1 && a.size(0) == 2 * c, "frame_attention_bn_relu_dropout: a must be [",
               2 * c, "], got ", a.sizes());
   // Float or double rows of the BN's type (a bf16 run's rows take the composition), no sync_bn.

@@ -565,7 +565,8 @@ AttentionLayerUnderTest attention_layer(int64_t v, int64_t c, torch::ScalarType 
 torch::Tensor attention_layer_composed(const torch::Tensor& rows, AttentionLayerUnderTest& t, int64_t v, double p,
                                        uint64_t seed) {
   const int64_t c = rows.size(1);
-  const torch::Tensor mixed = frame_field_attention_fused(batch_norm_rows(rows, t.bn).view({-1, v, c}), t.intrinsic, t.a, 0.2);
+  const torch::Tensor normalised = batch_norm_rows(rows, t.bn).view({-1, v, c});
+  const torch::Tensor mixed = frame_field_attention_fused(normalised, t.intrinsic, t.a, 0.2);
   return relu_dropout_seeded(mixed.reshape({-1, c}), p, seed);
 }
 
@@ -624,7 +625,8 @@ TEST(FrameAttentionLayer, DeclinesWhereTheComposedOpsRun) {
   AttentionLayerUnderTest t = attention_layer(3, 8, torch::kFloat, true);
   const auto rows = torch::randn({12, 8});
   EXPECT_TRUE(frame_attention_bn_relu_dropout(rows, t.bn, t.intrinsic, t.a, 0.2, 3, 0.25).defined());
-  EXPECT_FALSE(frame_attention_bn_relu_dropout(rows.to(torch::kBFloat16), t.bn, t.intrinsic, t.a, 0.2, 3, 0.0).defined())
+  const torch::Tensor bf16_rows = rows.to(torch::kBFloat16);
+  EXPECT_FALSE(frame_attention_bn_relu_dropout(bf16_rows, t.bn, t.intrinsic, t.a, 0.2, 3, 0.0).defined())
       << "bf16 rows take the composition";
   t.bn->eval();
   EXPECT_FALSE(frame_attention_bn_relu_dropout(rows, t.bn, t.intrinsic, t.a, 0.2, 3, 0.0).defined())
