@@ -883,28 +883,19 @@ LIFTKIT_SIMD_CLONES void bn_input_gradient_f(const float* x, float* g, int64_t r
                                              const float* dbeta_n, const float* dgamma_n) {
   bn_input_gradient<float>(x, g, r0, r1, c, mean, invstd, k, dbeta_n, dgamma_n);
 }
-// float to the clones, double (tests) to the plain templates.
-template <typename T, typename... A>
-void run_attention_layer_forward(const GraphTerms<T>& t, A... args) {
-  if constexpr (std::is_same_v<T, float>)
-    attention_layer_forward_f(t, args...);
-  else
-    attention_layer_forward<T>(t, args...);
-}
-template <typename T, typename... A>
-void run_attention_layer_backward(const GraphTerms<T>& t, A... args) {
-  if constexpr (std::is_same_v<T, float>)
-    attention_layer_backward_f(t, args...);
-  else
-    attention_layer_backward<T>(t, args...);
-}
-template <typename T, typename... A>
-void run_bn_input_gradient(const T* x, A... args) {
-  if constexpr (std::is_same_v<T, float>)
-    bn_input_gradient_f(x, args...);
-  else
-    bn_input_gradient<T>(x, args...);
-}
+// run_NAME<T>(args): float to NAME's clones (NAME_f), double (tests) to the plain template.
+#define LIFTKIT_FLOAT_CLONE_DISPATCH(NAME)     \
+  template <typename T, typename... A>         \
+  void run_##NAME(A... args) {                 \
+    if constexpr (std::is_same_v<T, float>)    \
+      NAME##_f(args...);                       \
+    else                                       \
+      NAME<T>(args...);                        \
+  }
+LIFTKIT_FLOAT_CLONE_DISPATCH(attention_layer_forward)
+LIFTKIT_FLOAT_CLONE_DISPATCH(attention_layer_backward)
+LIFTKIT_FLOAT_CLONE_DISPATCH(bn_input_gradient)
+#undef LIFTKIT_FLOAT_CLONE_DISPATCH
 
 struct FrameAttentionLayerFn : public torch::autograd::Function<FrameAttentionLayerFn> {
   // x: rows [N V, C] of N graphs of V frames; intrinsic empty [0] when off.
@@ -1156,15 +1147,24 @@ bool attention_layer_applies(const torch::Tensor& rows, const torch::nn::BatchNo
 }
 }  // namespace
 
-torch::Tensor frame_attention_bn_relu_dropout_seeded(const torch::Tensor& rows, torch::nn::BatchNorm1d& bn,
-                                                     const torch::Tensor& intrinsic, const torch::Tensor& a,
-                                                     double negative_slope, int64_t frames, double p, uint64_t seed) {
-  if (!attention_layer_applies(rows, bn, intrinsic, a, frames, p)) return {};
+namespace {
+// The node on arguments attention_layer_applies has accepted.
+torch::Tensor run_attention_layer(const torch::Tensor& rows, torch::nn::BatchNorm1d& bn,
+                                  const torch::Tensor& intrinsic, const torch::Tensor& a, double negative_slope,
+                                  int64_t frames, double p, uint64_t seed) {
   auto as = [&](const torch::Tensor& t) { return kernel_operand(t, rows, rows.scalar_type()); };
   const double momentum = count_batch_norm_batch(bn);
   return FrameAttentionLayerFn::apply(rows.contiguous(), bn->weight, bn->bias, as(intrinsic), as(a), bn->running_mean,
                                       bn->running_var, momentum, bn->options.eps(), negative_slope, p, seed_bits(seed),
                                       frames);
+}
+}  // namespace
+
+torch::Tensor frame_attention_bn_relu_dropout_seeded(const torch::Tensor& rows, torch::nn::BatchNorm1d& bn,
+                                                     const torch::Tensor& intrinsic, const torch::Tensor& a,
+                                                     double negative_slope, int64_t frames, double p, uint64_t seed) {
+  if (!attention_layer_applies(rows, bn, intrinsic, a, frames, p)) return {};
+  return run_attention_layer(rows, bn, intrinsic, a, negative_slope, frames, p, seed);
 }
 
 torch::Tensor frame_attention_bn_relu_dropout(const torch::Tensor& rows, torch::nn::BatchNorm1d& bn,
@@ -1172,8 +1172,7 @@ torch::Tensor frame_attention_bn_relu_dropout(const torch::Tensor& rows, torch::
                                               double negative_slope, int64_t frames, double p) {
   // The seed is drawn only where the node runs (the composition draws its own).
   if (!attention_layer_applies(rows, bn, intrinsic, a, frames, p)) return {};
-  return frame_attention_bn_relu_dropout_seeded(rows, bn, intrinsic, a, negative_slope, frames, p,
-                                                p > 0.0 ? next_dropout_seed() : 0);
+  return run_attention_layer(rows, bn, intrinsic, a, negative_slope, frames, p, p > 0.0 ? next_dropout_seed() : 0);
 }
 
 }  // namespace liftkit::models
