@@ -126,57 +126,96 @@ __attribute__((always_inline)) inline void dots16(const T* a, const T* b, int64_
 // as accumulating o += w_j * rows_j in memory, but on blocks of 4 vectors of channels held in
 // registers (GCC vector extensions; an array accumulator stayed on the stack), so o is
 // stored once instead of read and written V times: those stores bounded the axpy form.
-template <typename T>
-__attribute__((always_inline)) inline void weighted_sum_rows(const T* w, int64_t ws, const T* rows, int64_t v,
-                                                             int64_t c, const T* g, const T* xi, T* o) {
+// R outputs at once (R = 1 or 4): output q has the weights w + q * wq, the self term
+// xi + q * c and the row o + q * c, and each block of rows_j is loaded once for all R. With
+// one output its 4 sums' additions wait on each other's latency; 4 outputs' 16 sums keep
+// the adders busy (stop 40, a throwaway timing of the forward's mixing over 1,024-27,648
+// graphs: 1.4-2.3x at V = 17 and 64-512 channels). Every output's bits are the same for
+// either R.
+template <int R, typename T>
+__attribute__((always_inline)) inline void weighted_sum_rows(const T* w, int64_t wq, int64_t ws, const T* rows,
+                                                             int64_t v, int64_t c, const T* g, const T* xi, T* o) {
   // Unaligned, aliasing vector views of T (how GCC's own intrinsics headers load and store).
   typedef T V __attribute__((vector_size(64), aligned(sizeof(T)), may_alias));
   constexpr int64_t kLanes = 64 / sizeof(T), kBlock = 4 * kLanes;
   int64_t k0 = 0;
   for (; k0 + kBlock <= c; k0 += kBlock) {
-    V a0 = {}, a1 = {}, a2 = {}, a3 = {};
-    if (g) {
-      const V *gv = reinterpret_cast<const V*>(g + k0), *xv = reinterpret_cast<const V*>(xi + k0);
-      a0 = gv[0] * xv[0];
-      a1 = gv[1] * xv[1];
-      a2 = gv[2] * xv[2];
-      a3 = gv[3] * xv[3];
+    V a[R][4];
+#pragma GCC unroll 4
+    for (int q = 0; q < R; ++q) {
+      if (g) {
+        const V *gv = reinterpret_cast<const V*>(g + k0), *xv = reinterpret_cast<const V*>(xi + q * c + k0);
+        a[q][0] = gv[0] * xv[0];
+        a[q][1] = gv[1] * xv[1];
+        a[q][2] = gv[2] * xv[2];
+        a[q][3] = gv[3] * xv[3];
+      } else {
+        a[q][0] = a[q][1] = a[q][2] = a[q][3] = V{};
+      }
     }
     for (int64_t j = 0; j < v; ++j) {
-      const T wj = w[j * ws];
       const V* r = reinterpret_cast<const V*>(rows + j * c + k0);
-      a0 += wj * r[0];
-      a1 += wj * r[1];
-      a2 += wj * r[2];
-      a3 += wj * r[3];
+      const V r0 = r[0], r1 = r[1], r2 = r[2], r3 = r[3];
+#pragma GCC unroll 4
+      for (int q = 0; q < R; ++q) {
+        const T wj = w[q * wq + j * ws];
+        a[q][0] += wj * r0;
+        a[q][1] += wj * r1;
+        a[q][2] += wj * r2;
+        a[q][3] += wj * r3;
+      }
     }
-    V* ov = reinterpret_cast<V*>(o + k0);
-    ov[0] = a0;
-    ov[1] = a1;
-    ov[2] = a2;
-    ov[3] = a3;
+#pragma GCC unroll 4
+    for (int q = 0; q < R; ++q) {
+      V* ov = reinterpret_cast<V*>(o + q * c + k0);
+      ov[0] = a[q][0];
+      ov[1] = a[q][1];
+      ov[2] = a[q][2];
+      ov[3] = a[q][3];
+    }
   }
   for (; k0 + kLanes <= c; k0 += kLanes) {  // then one vector at a time
-    V a0 = {};
-    if (g) a0 = *reinterpret_cast<const V*>(g + k0) * *reinterpret_cast<const V*>(xi + k0);
-    for (int64_t j = 0; j < v; ++j) a0 += w[j * ws] * *reinterpret_cast<const V*>(rows + j * c + k0);
-    *reinterpret_cast<V*>(o + k0) = a0;
+    V a[R];
+#pragma GCC unroll 4
+    for (int q = 0; q < R; ++q)
+      a[q] = g ? *reinterpret_cast<const V*>(g + k0) * *reinterpret_cast<const V*>(xi + q * c + k0) : V{};
+    for (int64_t j = 0; j < v; ++j) {
+      const V r = *reinterpret_cast<const V*>(rows + j * c + k0);
+#pragma GCC unroll 4
+      for (int q = 0; q < R; ++q) a[q] += w[q * wq + j * ws] * r;
+    }
+#pragma GCC unroll 4
+    for (int q = 0; q < R; ++q) *reinterpret_cast<V*>(o + q * c + k0) = a[q];
   }
   // The last < kLanes channels accumulated in memory (the same order again), which GCC
   // vectorises over the channels where a per-channel sum over j would stay scalar.
   const int64_t rest = c - k0;
   if (rest == 0) return;
-  T* ot = o + k0;
-  if (g) {
-    for (int64_t k = 0; k < rest; ++k) ot[k] = g[k0 + k] * xi[k0 + k];
-  } else {
-    for (int64_t k = 0; k < rest; ++k) ot[k] = T(0);
+  for (int q = 0; q < R; ++q) {
+    T* ot = o + q * c + k0;
+    if (g) {
+      const T* xq = xi + q * c + k0;
+      for (int64_t k = 0; k < rest; ++k) ot[k] = g[k0 + k] * xq[k];
+    } else {
+      for (int64_t k = 0; k < rest; ++k) ot[k] = T(0);
+    }
+    for (int64_t j = 0; j < v; ++j) {
+      const T wj = w[q * wq + j * ws];
+      const T* r = rows + j * c + k0;
+      for (int64_t k = 0; k < rest; ++k) ot[k] += wj * r[k];
+    }
   }
-  for (int64_t j = 0; j < v; ++j) {
-    const T wj = w[j * ws];
-    const T* r = rows + j * c + k0;
-    for (int64_t k = 0; k < rest; ++k) ot[k] += wj * r[k];
-  }
+}
+
+// The V outputs of one graph by weighted_sum_rows, 4 at a time and then one by one: output
+// i has the weights w + i * wq, the self term xi + i * c and the row o + i * c.
+template <typename T>
+__attribute__((always_inline)) inline void weighted_sums_graph(const T* w, int64_t wq, int64_t ws, const T* rows,
+                                                               int64_t v, int64_t c, const T* g, const T* xi, T* o) {
+  int64_t i = 0;
+  for (; i + 4 <= v; i += 4)
+    weighted_sum_rows<4>(w + i * wq, wq, ws, rows, v, c, g, xi ? xi + i * c : nullptr, o + i * c);
+  for (; i < v; ++i) weighted_sum_rows<1>(w + i * wq, wq, ws, rows, v, c, g, xi ? xi + i * c : nullptr, o + i * c);
 }
 
 // mix_nodes_scaled, per graph: y = s * x (s: [V, C], or x itself when s is null), then
@@ -192,10 +231,10 @@ __attribute__((always_inline)) inline void scaled_forward_graph(const T* mn, con
     for (int64_t k = 0; k < v * c; ++k) y[k] = s[k] * xn[k];
     yn = y;
   }
-  for (int64_t i = 0; i < v; ++i) {
-    T* o = on + i * c;
-    weighted_sum_rows(mn + i * v, 1, yn, v, c, g, xn + i * c, o);
-    if (bn_a) {
+  weighted_sums_graph(mn, v, 1, yn, v, c, g, xn, on);
+  if (bn_a) {
+    for (int64_t i = 0; i < v; ++i) {
+      T* o = on + i * c;
       const T* ai = bn_a + i * bn_stride;
       const T* bi = bn_b + i * bn_stride;
       for (int64_t k = 0; k < c; ++k) o[k] = std::max(o[k] * ai[k] + bi[k], T(0));
@@ -256,7 +295,9 @@ __attribute__((always_inline)) inline void scaled_backward_graph(const T* mn, co
   }
   T* hn = s ? h : gxn;  // without a scale, grad_x is h itself
   // h_j = sum_i M_ij grad_i: column j of M as the weights.
-  for (int64_t j = 0; j < v; ++j) weighted_sum_rows<T>(mn + j, v, gn, v, c, nullptr, nullptr, hn + j * c);
+  // (One output at a time: 4 at a time was no faster here, where the first pass over the
+  // graph's cold z and grad bounds the backward; stop 40.)
+  for (int64_t j = 0; j < v; ++j) weighted_sum_rows<1, T>(mn + j, 0, v, gn, v, c, nullptr, nullptr, hn + j * c);
   grad_dots(gn, yn, gmn, v, c);
   if (s) {
     for (int64_t k = 0; k < v * c; ++k) {

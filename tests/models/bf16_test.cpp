@@ -69,37 +69,48 @@ TEST(Bf16Kernels, DropoutEqualsTheFloatKernelRounded) {
 // and running statistics as the float kernel's on the same values; output and dx within
 // bf16 rounding; dgamma / dbeta float32.
 TEST(Bf16Kernels, FusedBatchNormMatchesTheFloatKernel) {
-  torch::manual_seed(2);
-  const int64_t n = 512, c = 40;
-  const torch::Tensor x = bf16(torch::randn({n, c}) * 3 + 1);
-  const torch::Tensor g = bf16(torch::randn({n, c}));
-  torch::nn::BatchNorm1d bn_b(c), bn_f(c);
-  {
-    torch::NoGradGuard no_grad;
-    bn_b->weight.uniform_(0.5, 1.5);
-    bn_b->bias.normal_(0, 0.3);
-    bn_f->weight.copy_(bn_b->weight);
-    bn_f->bias.copy_(bn_b->bias);
+  // The kernel's paths by feature count (fused_bn.cpp's row_blocks_pay): C = 40 in blocks of
+  // 4 rows throughout, C = 200 row by row throughout, C = 600 row by row in the statistics
+  // and in blocks in the backward, C = 2050 in blocks again; odd row counts leave rows after
+  // the last block; p = 0 takes the form without a mask.
+  struct Case {
+    int64_t n, c;
+    double p;
+  };
+  for (const Case k : {Case{512, 40, 0.25}, Case{301, 200, 0.25}, Case{301, 600, 0.0}, Case{97, 2050, 0.25}}) {
+    const std::string where = "n " + std::to_string(k.n) + ", c " + std::to_string(k.c) + ", p " + std::to_string(k.p);
+    torch::manual_seed(2);
+    const torch::Tensor x = bf16(torch::randn({k.n, k.c}) * 3 + 1);
+    const torch::Tensor g = bf16(torch::randn({k.n, k.c}));
+    torch::nn::BatchNorm1d bn_b(k.c), bn_f(k.c);
+    {
+      torch::NoGradGuard no_grad;
+      bn_b->weight.uniform_(0.5, 1.5);
+      bn_b->bias.normal_(0, 0.3);
+      bn_f->weight.copy_(bn_b->weight);
+      bn_f->bias.copy_(bn_b->bias);
+    }
+    const torch::Tensor xb = x.clone().requires_grad_(true), xf = f32(x).requires_grad_(true);
+    torch::manual_seed(5);  // the same dropout seed for both
+    const torch::Tensor yb = batch_norm_relu_dropout_rows(xb, bn_b, k.p, true);
+    torch::manual_seed(5);
+    const torch::Tensor yf = batch_norm_relu_dropout_rows(xf, bn_f, k.p, true);
+    ASSERT_EQ(yb.scalar_type(), torch::kBFloat16) << where;
+    EXPECT_EQ(bn_b->running_mean.scalar_type(), torch::kFloat) << where;
+    EXPECT_TRUE(torch::allclose(bn_b->running_mean, bn_f->running_mean, 1e-6, 1e-6)) << where;
+    EXPECT_TRUE(torch::allclose(bn_b->running_var, bn_f->running_var, 1e-6, 1e-6)) << where;
+    // The same values in, the same float arithmetic: the output is the float one rounded once.
+    EXPECT_TRUE(torch::equal(yb, bf16(yf))) << where;
+    const double zeros = (yf == 0).to(torch::kDouble).mean().item<double>();
+    EXPECT_GT(zeros, k.p > 0 ? 0.55 : 0.3) << where << ": relu and mask at work";
+    yb.backward(g);
+    yf.backward(f32(g));
+    ASSERT_EQ(xb.grad().scalar_type(), torch::kBFloat16) << where;
+    ASSERT_EQ(bn_b->weight.grad().scalar_type(), torch::kFloat) << where;
+    EXPECT_LT(relative_error(xb.grad(), xf.grad()), 2e-2) << where;
+    EXPECT_LT(relative_error(bn_b->weight.grad(), bn_f->weight.grad()), 1e-5) << where;
+    EXPECT_LT(relative_error(bn_b->bias.grad(), bn_f->bias.grad()), 1e-5) << where;
   }
-  const torch::Tensor xb = x.clone().requires_grad_(true), xf = f32(x).requires_grad_(true);
-  torch::manual_seed(5);  // the same dropout seed for both
-  const torch::Tensor yb = batch_norm_relu_dropout_rows(xb, bn_b, 0.25, true);
-  torch::manual_seed(5);
-  const torch::Tensor yf = batch_norm_relu_dropout_rows(xf, bn_f, 0.25, true);
-  ASSERT_EQ(yb.scalar_type(), torch::kBFloat16);
-  EXPECT_EQ(bn_b->running_mean.scalar_type(), torch::kFloat);
-  EXPECT_TRUE(torch::allclose(bn_b->running_mean, bn_f->running_mean, 1e-6, 1e-6));
-  EXPECT_TRUE(torch::allclose(bn_b->running_var, bn_f->running_var, 1e-6, 1e-6));
-  // The same values in, the same float arithmetic: the output is the float one rounded once.
-  EXPECT_TRUE(torch::equal(yb, bf16(yf)));
-  EXPECT_GT((yf == 0).to(torch::kDouble).mean().item<double>(), 0.55);  // relu and mask at work
-  yb.backward(g);
-  yf.backward(f32(g));
-  ASSERT_EQ(xb.grad().scalar_type(), torch::kBFloat16);
-  ASSERT_EQ(bn_b->weight.grad().scalar_type(), torch::kFloat);
-  EXPECT_LT(relative_error(xb.grad(), xf.grad()), 2e-2);
-  EXPECT_LT(relative_error(bn_b->weight.grad(), bn_f->weight.grad()), 1e-5);
-  EXPECT_LT(relative_error(bn_b->bias.grad(), bn_f->bias.grad()), 1e-5);
 }
 
 TEST(Bf16Kernels, NodeMixingOfBf16MatchesFloat) {

@@ -608,16 +608,28 @@ TEST(FrameAttentionLayer, EqualsTheComposedOpsInValueGradientAndRunningStatistic
 }
 
 TEST(FrameAttentionLayer, GradientMatchesFiniteDifferences) {
+  // Every input's gradient: rows, a, the BN's gamma and beta (the node reads bn->weight and
+  // bn->bias, so they point at the checked tensors) and IntrinA where it is on.
   torch::manual_seed(23);
   const auto dbl = torch::kDouble;
-  for (const int64_t v : {9, 3}) {
-    AttentionLayerUnderTest t = attention_layer(v, 5, dbl, true);
-    auto rows = (torch::randn({4 * v, 5}, dbl) + 0.3).requires_grad_();
-    auto layer = [&](const std::vector<torch::Tensor>& in) {
-      return frame_attention_bn_relu_dropout_seeded(in[0], t.bn, in[1], in[2], 0.2, v, 0.25, 9);
-    };
-    EXPECT_TRUE(testing::gradcheck(layer, {rows, t.intrinsic, t.a})) << "V = " << v;
-  }
+  for (const int64_t v : {9, 3})
+    for (const bool with_intrinsic : {true, false})
+      for (const double p : {0.25, 0.0}) {
+        AttentionLayerUnderTest t = attention_layer(v, 5, dbl, with_intrinsic);
+        auto rows = (torch::randn({4 * v, 5}, dbl) + 0.3).requires_grad_();
+        const torch::Tensor gamma = t.bn->weight.detach().clone().requires_grad_();
+        const torch::Tensor beta = t.bn->bias.detach().clone().requires_grad_();
+        std::vector<torch::Tensor> in = {rows, t.a, gamma, beta};
+        if (with_intrinsic) in.push_back(t.intrinsic);
+        auto layer = [&](const std::vector<torch::Tensor>& x) {
+          t.bn->weight = x[2];
+          t.bn->bias = x[3];
+          return frame_attention_bn_relu_dropout_seeded(x[0], t.bn, with_intrinsic ? x[4] : torch::Tensor(), x[1],
+                                                        0.2, v, p, 9);
+        };
+        EXPECT_TRUE(testing::gradcheck(layer, in))
+            << "V = " << v << (with_intrinsic ? " with" : " without") << " IntrinA, p = " << p;
+      }
 }
 
 TEST(FrameAttentionLayer, DeclinesWhereTheComposedOpsRun) {
@@ -722,11 +734,15 @@ TEST(GraphConvFused, EqualsTheComposedOpsInValueAndGradient) {
   // Odd sizes; N = 70 graphs, more than the backward's 64 chunks, so chunks sum two graphs.
   // V >= 16 takes the kernels' 16-node paths (the dots 16 nodes at a time and their lane
   // sums, the row softmaxes' 16 x 16 transposes): V = 17 with one node past them, V = 16
-  // with none and V = 33 with two blocks of 16; C = 37 and 20 leave channels past the
-  // last 16, C = 64 none.
+  // with none and V = 33 with two blocks of 16; V = 5 and 3 the paths under 16 nodes. The
+  // mixing's sums run 4 outputs at a time, then one by one: V = 17, 33 and 5 leave one, V = 3
+  // has only those, V = 16 none. C = 37 and 20 leave channels past the last 16 (C = 37: two
+  // vectors, then 5), C = 64 is one block of 4 vectors, C = 101 one block, two vectors and
+  // 5, C = 130 two blocks and 2.
   torch::manual_seed(17);
   const int64_t n = 70;
-  for (const auto& [v, c] : {std::pair<int64_t, int64_t>{17, 37}, {16, 20}, {33, 64}})
+  for (const auto& [v, c] :
+       {std::pair<int64_t, int64_t>{17, 37}, {16, 20}, {33, 64}, {5, 101}, {3, 130}, {17, 101}})
   for (const auto type : {torch::kDouble, torch::kFloat}) {
     const double tol = type == torch::kDouble ? 1e-10 : 2e-5;
     const auto z0 = torch::randn({n, v, c}, type);

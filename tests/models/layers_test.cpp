@@ -4,7 +4,14 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <chrono>
 #include <cmath>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+#include <thread>
 #include <tuple>
 #include <utility>
 #include <vector>
@@ -46,6 +53,22 @@ TEST(Dropout, ScalesKeptByInverseKeepRate) {
   const torch::Tensor r = relu_dropout_seeded(x, p, 5);
   EXPECT_TRUE(
       torch::allclose(r, torch::where(keep, torch::relu(x) / (1 - p), torch::zeros_like(x))));
+}
+
+// The backward of both against the same definition: the upstream gradient where the element
+// was kept (and, for relu_dropout, positive), divided by the keep rate. Odd sizes.
+TEST(Dropout, GradientsScaleKeptByInverseKeepRate) {
+  torch::manual_seed(4);
+  const double p = 0.3;
+  const torch::Tensor x0 = torch::randn({67, 301}), u = torch::randn({67, 301});
+  const torch::Tensor keep = dropout_keep_mask(x0.sizes(), p, 8);
+  for (const bool relu : {false, true}) {
+    const torch::Tensor x = x0.clone().requires_grad_();
+    ((relu ? relu_dropout_seeded(x, p, 8) : hash_dropout_seeded(x, p, 8)) * u).sum().backward();
+    const torch::Tensor passed = relu ? keep.logical_and(x0 > 0) : keep;
+    EXPECT_TRUE(torch::allclose(x.grad(), torch::where(passed, u / (1 - p), torch::zeros_like(u))))
+        << (relu ? "relu_dropout" : "hash_dropout");
+  }
 }
 
 TEST(Dropout, EvalIsIdentity) {
@@ -294,7 +317,10 @@ TEST(ChannelsLastConv, ConvWithResidualEqualsTheSeparateOps) {
   struct Case {
     int64_t rows, c_in, c_out, w, tap;
   };
-  for (const Case k : {Case{21, 5, 7, 3, 1}, Case{12, 9, 4, 3, 2}, Case{10, 6, 6, 1, 0}, Case{14, 3, 11, 7, 3}}) {
+  // C_in = 37 and 64 with W = 3 take the 16-channel vector path of the weight's tap copies
+  // (37: two vectors, then 5 channels one by one), with bf16's rounding in vectors.
+  for (const Case k : {Case{21, 5, 7, 3, 1}, Case{12, 9, 4, 3, 2}, Case{10, 6, 6, 1, 0}, Case{14, 3, 11, 7, 3},
+                       Case{33, 37, 19, 3, 1}, Case{24, 64, 40, 3, 0}}) {
     for (const bool bf16 : {false, true}) {
       for (const int grads : {0, 1, 2}) {  // 0: both outputs, 1: conv only, 2: residual only
         torch::manual_seed(7);
@@ -532,6 +558,116 @@ TEST(FusedBatchNorm, TapOrderEqualsBnThenPermutedCopy) {
   torch::nn::BatchNorm1d bn(10);
   EXPECT_THROW(batch_norm_relu_rows_taps(torch::randn({12, 10}), bn, 3, 3, 4), c10::Error);   // 10 % 4
   EXPECT_THROW(batch_norm_relu_rows_taps(torch::randn({12, 10}), bn, 3, 3, 5), c10::Error);   // 24 chunks, not groups of 9
+}
+
+// train.sync_bn in one process: two ranks as two threads, each with half of every batch,
+// joined by an all-reduce that sums what both pass in (a barrier per call, as a collective
+// is; a rank that waits a minute for the other fails instead of hanging the test).
+class TwoRankSum {
+ public:
+  void operator()(torch::Tensor& t) {
+    std::unique_lock<std::mutex> lock(mu_);
+    const int64_t round = round_;
+    sum_ = arrived_ == 0 ? t.clone() : sum_ + t;
+    if (++arrived_ == 2) {
+      result_ = sum_;
+      arrived_ = 0;
+      ++round_;
+      done_.notify_all();
+    } else if (!done_.wait_for(lock, std::chrono::seconds(60), [&] { return round_ != round; })) {
+      throw std::runtime_error("TwoRankSum: the other rank never joined the all-reduce");
+    }
+    t.copy_(result_);
+  }
+
+ private:
+  std::mutex mu_;
+  std::condition_variable done_;
+  int arrived_ = 0;
+  int64_t round_ = 0;
+  torch::Tensor sum_, result_;
+};
+
+// batch_norm_rows (its LibTorch ops) and the fused kernel's sync branch against BatchNorm1d
+// (then ReLU) on the whole batch, over two steps: each rank's output and dx are its rows of
+// the whole batch's, the ranks' gamma and beta gradients sum to the whole batch's (the
+// data-parallel step sums them), and every rank's running statistics are the whole batch's,
+// with a momentum and as a cumulative average (momentum unset).
+TEST(SyncBatchNorm, TwoRanksEqualBatchNorm1dOnTheWholeBatch) {
+  const int64_t n = 74, half = n / 2, c = 23;  // 37 rows a rank: rows left after the blocks
+  for (const bool fused : {false, true})
+    for (const bool with_momentum : {true, false}) {
+      SCOPED_TRACE(::testing::Message() << (fused ? "fused kernel" : "batch_norm_rows")
+                                        << (with_momentum ? ", momentum 0.2" : ", cumulative average"));
+      auto options = torch::nn::BatchNorm1dOptions(c);
+      if (with_momentum)
+        options.momentum(0.2);
+      else
+        options.momentum(c10::nullopt);
+      torch::manual_seed(3);
+      torch::nn::BatchNorm1d ref(options);
+      std::vector<torch::nn::BatchNorm1d> ranks = {torch::nn::BatchNorm1d(options), torch::nn::BatchNorm1d(options)};
+      {
+        torch::NoGradGuard no_grad;
+        ref->weight.uniform_(0.5, 1.5);
+        ref->bias.normal_();
+        for (auto& bn : ranks) {
+          bn->weight.copy_(ref->weight);
+          bn->bias.copy_(ref->bias);
+        }
+      }
+      std::vector<torch::Tensor> xs, us, want_y, want_dx;
+      for (int step = 0; step < 2; ++step) {
+        xs.push_back(torch::randn({n, c}) * 2 + 3 + step);
+        us.push_back(torch::randn({n, c}));
+        const torch::Tensor x = xs.back().clone().requires_grad_();
+        const torch::Tensor y = fused ? torch::relu(ref(x)) : ref(x);
+        (y * us.back()).sum().backward();
+        want_y.push_back(y.detach());
+        want_dx.push_back(x.grad());
+      }
+      std::vector<std::vector<torch::Tensor>> got_y(2), got_dx(2);
+      std::vector<std::string> errors(2);
+      {
+        auto sum = std::make_shared<TwoRankSum>();
+        ScopedBatchNormSync sync([sum](torch::Tensor& t) { (*sum)(t); });
+        auto rank = [&](int r) {
+          try {
+            for (int step = 0; step < 2; ++step) {
+              const torch::Tensor x = xs[step].narrow(0, r * half, half).clone().requires_grad_();
+              const torch::Tensor y = fused ? batch_norm_relu_dropout_rows(x, ranks[r], 0.0, /*training=*/true)
+                                            : batch_norm_rows(x, ranks[r]);
+              (y * us[step].narrow(0, r * half, half)).sum().backward();
+              got_y[r].push_back(y.detach());
+              got_dx[r].push_back(x.grad());
+            }
+          } catch (const std::exception& e) {
+            errors[r] = e.what();
+          }
+        };
+        std::thread first(rank, 0), second(rank, 1);
+        first.join();
+        second.join();
+      }
+      for (int r = 0; r < 2; ++r) {
+        ASSERT_EQ(errors[r], "") << "rank " << r;
+        ASSERT_EQ(got_y[r].size(), 2u);
+        for (int step = 0; step < 2; ++step) {
+          EXPECT_TRUE(torch::allclose(got_y[r][step], want_y[step].narrow(0, r * half, half), 1e-5, 1e-5))
+              << "rank " << r << " step " << step << " output";
+          EXPECT_TRUE(torch::allclose(got_dx[r][step], want_dx[step].narrow(0, r * half, half), 1e-5, 1e-5))
+              << "rank " << r << " step " << step << " dx";
+        }
+        EXPECT_TRUE(torch::allclose(ranks[r]->running_mean, ref->running_mean, 1e-5, 1e-5)) << "rank " << r;
+        EXPECT_TRUE(torch::allclose(ranks[r]->running_var, ref->running_var, 1e-5, 1e-5)) << "rank " << r;
+        EXPECT_EQ(ranks[r]->num_batches_tracked.item<int64_t>(), 2) << "rank " << r;
+      }
+      EXPECT_TRUE(torch::allclose(ranks[0]->weight.grad() + ranks[1]->weight.grad(), ref->weight.grad(), 1e-4, 1e-4));
+      EXPECT_TRUE(torch::allclose(ranks[0]->bias.grad() + ranks[1]->bias.grad(), ref->bias.grad(), 1e-4, 1e-4));
+      if (fused) {
+        EXPECT_GT((want_y[0] == 0).sum().item<int64_t>(), n * c / 10) << "the ReLU must clip";
+      }
+    }
 }
 
 TEST(FusedBatchNorm, EvalModeUsesRunningStatistics) {
