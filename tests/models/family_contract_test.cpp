@@ -385,13 +385,18 @@ TEST(MixNodesScaled, ChannelBlocksAndTheirTailEqualTheComposedOps) {
   // The weighted sums run on blocks of 4 vectors of channels (64 floats, 32 doubles), then
   // single vectors (16 / 8), then the last channels in memory: C = 40, 64, 101 and 160 reach
   // every path for both types, in both directions (out = M y + g x forward; M^T grad backward).
+  // The forward's sums run 4 outputs at a time, then one by one: V = 17 leaves one, V = 5 one
+  // after a single group of 4. M per graph [N, V, V] and shared by all graphs [V, V].
   torch::manual_seed(22);
-  const int64_t n = 70, v = 17;
+  const int64_t n = 70;
+  for (const int64_t v : {17, 5})
+  for (const bool shared : {false, true})
   for (const auto type : {torch::kFloat, torch::kDouble})
     for (const int64_t c : {40, 64, 101, 160}) {
       const double tol = type == torch::kDouble ? 1e-10 : 2e-5;
       const auto x0 = torch::randn({n, v, c}, type);
-      const auto m0 = torch::softmax(torch::randn({n, v, v}, type), -1);
+      const auto m0 = shared ? torch::softmax(torch::randn({v, v}, type), -1)
+                             : torch::softmax(torch::randn({n, v, v}, type), -1);
       const auto s0 = 1.0 + 0.3 * torch::randn({v, c}, type);
       const auto g0 = torch::randn({c}, type);
       const auto upstream = torch::randn({n, v, c}, type);
@@ -407,7 +412,8 @@ TEST(MixNodesScaled, ChannelBlocksAndTheirTailEqualTheComposedOps) {
         outs.push_back(out.detach());
         grads.push_back({x.grad(), m.grad(), s.grad(), g.grad()});
       }
-      const std::string where = "C = " + std::to_string(c) + ", " + std::string(c10::toString(type));
+      const std::string where = "V = " + std::to_string(v) + (shared ? ", shared M" : ", M per graph") +
+                                ", C = " + std::to_string(c) + ", " + std::string(c10::toString(type));
       EXPECT_TRUE(torch::allclose(outs[0], outs[1], tol, tol)) << where;
       expect_gradients_close(grads[0], grads[1], tol, where + " (gradients x, M, s, g)");
       // No self term (the blocks start from zero) and the inference pass with BN and ReLU.
