@@ -207,17 +207,6 @@ __attribute__((always_inline)) inline void weighted_sum_rows(const T* w, int64_t
   }
 }
 
-// The V outputs of one graph by weighted_sum_rows, 4 at a time and then one by one: output
-// i has the weights w + i * wq, the self term xi + i * c and the row o + i * c.
-template <typename T>
-__attribute__((always_inline)) inline void weighted_sums_graph(const T* w, int64_t wq, int64_t ws, const T* rows,
-                                                               int64_t v, int64_t c, const T* g, const T* xi, T* o) {
-  int64_t i = 0;
-  for (; i + 4 <= v; i += 4)
-    weighted_sum_rows<4>(w + i * wq, wq, ws, rows, v, c, g, xi ? xi + i * c : nullptr, o + i * c);
-  for (; i < v; ++i) weighted_sum_rows<1>(w + i * wq, wq, ws, rows, v, c, g, xi ? xi + i * c : nullptr, o + i * c);
-}
-
 // mix_nodes_scaled, per graph: y = s * x (s: [V, C], or x itself when s is null), then
 // out_i = sum_j M_ij y_j + g * x_i (g: [C], or no self term when null). y: scratch [V, C].
 // With bn_a (inference only): then out_i = relu(out_i * bn_a_i + bn_b_i), bn_a/bn_b [V, C]
@@ -231,14 +220,23 @@ __attribute__((always_inline)) inline void scaled_forward_graph(const T* mn, con
     for (int64_t k = 0; k < v * c; ++k) y[k] = s[k] * xn[k];
     yn = y;
   }
-  weighted_sums_graph(mn, v, 1, yn, v, c, g, xn, on);
-  if (bn_a) {
-    for (int64_t i = 0; i < v; ++i) {
+  // Outputs i0..i1 - 1 through the BN and ReLU while they are in cache.
+  auto bn_relu = [&](int64_t i0, int64_t i1) __attribute__((always_inline)) {
+    for (int64_t i = i0; i < i1; ++i) {
       T* o = on + i * c;
       const T* ai = bn_a + i * bn_stride;
       const T* bi = bn_b + i * bn_stride;
       for (int64_t k = 0; k < c; ++k) o[k] = std::max(o[k] * ai[k] + bi[k], T(0));
     }
+  };
+  int64_t i = 0;
+  for (; i + 4 <= v; i += 4) {  // 4 outputs at a time (weighted_sum_rows), then one by one
+    weighted_sum_rows<4>(mn + i * v, v, 1, yn, v, c, g, xn + i * c, on + i * c);
+    if (bn_a) bn_relu(i, i + 4);
+  }
+  for (; i < v; ++i) {
+    weighted_sum_rows<1>(mn + i * v, v, 1, yn, v, c, g, xn + i * c, on + i * c);
+    if (bn_a) bn_relu(i, i + 1);
   }
 }
 
