@@ -24,9 +24,9 @@ __attribute__((always_inline)) inline void masked_scale(const S* x, S* y, int64_
                                                         int64_t end, uint64_t seed,
                                                         uint32_t threshold, T scale) {
   for (int64_t i = begin; i < end; ++i) {
-    const T m = mask_hash(seed, static_cast<uint64_t>(i)) >= threshold ? scale : T(0);
+    const T m = keep_factor(seed, static_cast<uint64_t>(i), threshold, scale);
     const T xi = load(x[i]);
-    const T v = kRelu ? (xi > T(0) ? xi : T(0)) : xi;
+    const T v = kRelu ? relu_of(xi) : xi;
     y[i] = store<S>(v * m);
   }
 }

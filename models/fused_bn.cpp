@@ -145,7 +145,7 @@ __attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t 
         S* yq = yr + q * out.stride - j0;
         for (int64_t j = j0; j < j0 + out.chunk; ++j) {
           const T z = load(xr[j]) * a[j] + b[j];
-          yq[j] = store<S>(z > T(0) ? z : T(0));
+          yq[j] = store<S>(relu_of(z));
         }
       }
     } else {
@@ -153,8 +153,7 @@ __attribute__((always_inline)) inline void bn_forward(const S* x, S* y, int64_t 
       const uint64_t base = static_cast<uint64_t>(r * c);
       for (int64_t j = 0; j < c; ++j) {
         const T z = load(xr[j]) * a[j] + b[j];
-        const T m = mask_hash(seed, base + static_cast<uint64_t>(j)) >= thr ? scale : T(0);
-        yr[j] = store<S>((z > T(0) ? z : T(0)) * m);
+        yr[j] = store<S>(relu_of(z) * keep_factor(seed, base + static_cast<uint64_t>(j), thr, scale));
       }
     }
   }

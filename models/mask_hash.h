@@ -1,5 +1,6 @@
-// Private to models/: the counter-based mask hash and the helpers shared by the dropout
-// and fused batch-norm kernels (dropout.cpp, fused_bn.cpp). Not a public header.
+// Private to models/: the counter-based mask hash and the helpers shared by the dropout,
+// fused batch-norm and frame attention layer kernels (dropout.cpp, fused_bn.cpp,
+// node_mixing.cpp). Not a public header.
 #pragma once
 
 #include <cmath>
@@ -40,6 +41,19 @@ __attribute__((always_inline)) inline uint32_t mask_hash(uint64_t seed, uint64_t
 inline uint32_t drop_threshold(double p) {
   const double t = std::floor(p * 4294967296.0);
   return t >= 4294967295.0 ? 0xFFFFFFFFu : static_cast<uint32_t>(t);
+}
+
+// Element i's dropout factor: scale where the mask keeps it, 0 where it drops it. Every
+// kernel that applies relu_dropout_seeded's mask (dropout.cpp, fused_bn.cpp and the frame
+// attention layer in node_mixing.cpp) takes it from here, so the masks are the same.
+template <typename T>
+__attribute__((always_inline)) inline T keep_factor(uint64_t seed, uint64_t i, uint32_t threshold, T scale) {
+  return mask_hash(seed, i) >= threshold ? scale : T(0);
+}
+// max(v, 0) as a select, the ReLU of those kernels.
+template <typename T>
+__attribute__((always_inline)) inline T relu_of(T v) {
+  return v > T(0) ? v : T(0);
 }
 
 // The kernels are compiled for AVX-512, AVX2 and baseline x86-64 (SSE2, no vector 32-bit

@@ -25,7 +25,8 @@ using torch::autograd::variable_list;
 using detail::check_p;
 using detail::drop_threshold;
 using detail::kGrain;
-using detail::mask_hash;
+using detail::keep_factor;
+using detail::relu_of;
 using detail::seed_bits;
 using detail::Simd16;
 using detail::transpose16;
@@ -858,8 +859,8 @@ __attribute__((always_inline)) inline void attention_layer_forward(const GraphTe
     graph_conv_forward<T>(tn, xn, nullptr, nullptr, m + n * v * v, yn, rest, 0, 1, v, c);
     const auto base = static_cast<uint64_t>(n * v * c);
     for (int64_t k = 0; k < v * c; ++k) {
-      const T relu = yn[k] > T(0) ? yn[k] : T(0);
-      yn[k] = mask ? relu * (mask_hash(seed, base + static_cast<uint64_t>(k)) >= thr ? scale : T(0)) : relu;
+      const T relu = relu_of(yn[k]);
+      yn[k] = mask ? relu * keep_factor(seed, base + static_cast<uint64_t>(k), thr, scale) : relu;
     }
   }
 }
