@@ -125,7 +125,8 @@ __attribute__((always_inline)) inline void dots16(const T* a, const T* b, int64_
 // o = init + sum_j w[j * ws] * rows_j over c channels, where init = g * xi (g non-null) or 0,
 // the j in order: per element the same multiplications and additions, in the same order,
 // as accumulating o += w_j * rows_j in memory, but on blocks of 4 vectors of channels held in
-// registers (GCC vector extensions; an array accumulator stayed on the stack), so o is
+// registers (GCC vector extensions; the loops over the accumulator array are unrolled, which
+// keeps it in registers, where an array indexed in a loop stayed on the stack), so o is
 // stored once instead of read and written V times: those stores bounded the axpy form.
 // R outputs at once (R = 1 or 4): output q has the weights w + q * wq, the self term
 // xi + q * c and the row o + q * c, and each block of rows_j is loaded once for all R. With
