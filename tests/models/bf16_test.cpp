@@ -113,6 +113,49 @@ TEST(Bf16Kernels, FusedBatchNormMatchesTheFloatKernel) {
   }
 }
 
+// dilated_conv_rows under autocast (GCNAttention's dense temporal convs in bf16): the
+// first tap through autocast's addmm, the later ones added in place in bf16. Its output is
+// bf16 and within bf16 rounding of conv1d in fp32, at odd sizes and with the tap loop over
+// more than one sequence; the gradients of the fp32 input, weight and bias come back fp32
+// and close to fp32's.
+TEST(Bf16Kernels, DilatedConvRowsUnderAutocastIsCloseToFp32Conv1d) {
+  const int64_t t = 31, r = 5, c_in = 37, c_out = 19, w = 3, d = 3;
+  torch::manual_seed(4);
+  const torch::Tensor weight0 = torch::randn({c_out, c_in, w}) * 0.2, bias0 = torch::randn({c_out});
+  for (const int64_t b : {1, 2}) {
+    SCOPED_TRACE(::testing::Message() << "B " << b);
+    const torch::Tensor x0 = torch::randn({b, t, r, c_in});
+    const torch::Tensor x = x0.clone().requires_grad_(), weight = weight0.clone().requires_grad_(),
+                        bias = bias0.clone().requires_grad_();
+    torch::Tensor got;
+    {
+      ScopedPrecision guard(Precision::kBf16, torch::kCPU);
+      got = dilated_conv_rows(x, weight, bias, d);  // [B * T_out * R, C_out]
+    }
+    ASSERT_EQ(got.scalar_type(), torch::kBFloat16);
+    const torch::Tensor xf = x0.clone().requires_grad_(), wf = weight0.clone().requires_grad_(),
+                        bf = bias0.clone().requires_grad_();
+    const torch::Tensor per_row = xf.permute({0, 2, 3, 1}).reshape({b * r, c_in, t});
+    const torch::Tensor want = torch::conv1d(per_row, wf, bf, at::IntArrayRef{1}, at::IntArrayRef{0},
+                                             at::IntArrayRef{d});  // [B * R, C_out, T_out]
+    const int64_t t_out = want.size(2);
+    ASSERT_EQ(got.size(0), b * t_out * r);
+    const torch::Tensor got_cf =
+        f32(got).view({b, t_out, r, c_out}).permute({0, 2, 3, 1}).reshape({b * r, c_out, t_out});
+    EXPECT_LT(relative_error(got_cf, want), 2e-2);
+    EXPECT_GT(relative_error(got_cf, want), 0.0);  // bf16 really ran
+    const torch::Tensor g = torch::randn(want.sizes());
+    (got_cf * g).sum().backward();
+    (want * g).sum().backward();
+    ASSERT_EQ(x.grad().scalar_type(), torch::kFloat);
+    ASSERT_EQ(weight.grad().scalar_type(), torch::kFloat);
+    ASSERT_EQ(bias.grad().scalar_type(), torch::kFloat);
+    EXPECT_LT(relative_error(x.grad(), xf.grad()), 2e-2);
+    EXPECT_LT(relative_error(weight.grad(), wf.grad()), 2e-2);
+    EXPECT_LT(relative_error(bias.grad(), bf.grad()), 2e-2);
+  }
+}
+
 TEST(Bf16Kernels, NodeMixingOfBf16MatchesFloat) {
   torch::manual_seed(3);
   const torch::Tensor m = torch::softmax(torch::randn({50, 5, 5}), -1), x = bf16(torch::randn({50, 5, 24}));

@@ -505,7 +505,8 @@ TEST(FusedBatchNorm, OnePassVarianceHoldsForALargeMean) {
 // Tap order: the values, running statistics and every gradient are bit for bit those of the
 // fused BN in x's layout followed by the permuted copy, for BN features of one chunk (c = L)
 // and of several (c = P L, GCNAttention's per-joint BN), in float, double and bf16 (whose
-// backward reads y, in tap order too); BN in eval mode takes the composition.
+// backward reads y, in tap order too), and in float and double within rounding of plain
+// BatchNorm1d + ReLU + the permuted copy; BN in eval mode takes the composition.
 TEST(FusedBatchNorm, TapOrderEqualsBnThenPermutedCopy) {
   const int64_t groups = 7, w = 3, parts = 4;
   // 5 and 20 features: the backward in row blocks; 130 row by row; 520 in blocks again.
@@ -546,6 +547,28 @@ TEST(FusedBatchNorm, TapOrderEqualsBnThenPermutedCopy) {
       EXPECT_TRUE(torch::equal(x.grad(), xr.grad()));
       EXPECT_TRUE(torch::equal(bn_taps->weight.grad(), bn_ref->weight.grad()));
       EXPECT_TRUE(torch::equal(bn_taps->bias.grad(), bn_ref->bias.grad()));
+      if (type != torch::kBFloat16) {
+        // And within rounding of the plain composition: BatchNorm1d, ReLU, the permuted copy.
+        torch::nn::BatchNorm1d bn_plain(torch::nn::BatchNorm1dOptions(c).momentum(0.3));
+        bn_plain->to(param_type);
+        {
+          torch::NoGradGuard no_grad;
+          bn_plain->weight.copy_(bn_ref->weight);
+          bn_plain->bias.copy_(bn_ref->bias);
+        }
+        const torch::Tensor xp = x0.clone().requires_grad_();
+        const torch::Tensor plain =
+            torch::relu(bn_plain(xp)).view({groups, w, parts, chunk}).permute({0, 2, 1, 3}).reshape({-1, chunk});
+        const double rtol = type == torch::kFloat ? 1e-4 : 1e-10, atol = type == torch::kFloat ? 1e-5 : 1e-12;
+        EXPECT_TRUE(torch::allclose(got, plain, rtol, atol));
+        EXPECT_TRUE(torch::allclose(bn_taps->running_mean, bn_plain->running_mean, rtol, atol));
+        EXPECT_TRUE(torch::allclose(bn_taps->running_var, bn_plain->running_var, rtol, atol));
+        (plain * v).sum().backward();
+        const double grtol = type == torch::kFloat ? 1e-3 : 1e-9, gatol = type == torch::kFloat ? 1e-4 : 1e-11;
+        EXPECT_TRUE(torch::allclose(x.grad(), xp.grad(), grtol, gatol));
+        EXPECT_TRUE(torch::allclose(bn_taps->weight.grad(), bn_plain->weight.grad(), grtol, gatol));
+        EXPECT_TRUE(torch::allclose(bn_taps->bias.grad(), bn_plain->bias.grad(), grtol, gatol));
+      }
       // Eval mode: the running statistics, then the permuted copy.
       bn_taps->eval();
       bn_ref->eval();
@@ -682,6 +705,75 @@ TEST(FusedBatchNorm, EvalModeUsesRunningStatistics) {
   EXPECT_TRUE(torch::allclose(batch_norm_relu_dropout_rows(x, bn, 0.5, /*training=*/false),
                               torch::relu(bn(x))));
   EXPECT_EQ(bn->num_batches_tracked.item<int64_t>(), 0);
+}
+
+// batch_norm_batch (the frame attention layer's statistics) against its definition: the
+// biased batch variance, a = gamma / sqrt(var + eps), b = beta - mean a, and the running
+// statistics as BatchNorm1d's training step updates them (the unbiased variance), for float
+// and double, odd row and feature counts, a momentum and a cumulative average.
+TEST(FusedBatchNorm, BatchStatisticsEqualTheirDefinition) {
+  for (const torch::ScalarType type : {torch::kFloat, torch::kDouble})
+  for (const int64_t c : {7, 130})
+  for (const bool cumulative : {false, true}) {
+    SCOPED_TRACE(::testing::Message() << c10::toString(type) << ", " << c << " features"
+                                      << (cumulative ? ", cumulative" : ", momentum 0.2"));
+    torch::manual_seed(3);
+    auto options = torch::nn::BatchNorm1dOptions(c).eps(1e-3);
+    if (cumulative)
+      options.momentum(c10::nullopt);
+    else
+      options.momentum(0.2);
+    torch::nn::BatchNorm1d ours(options), ref(options);
+    ours->to(type);
+    ref->to(type);
+    {
+      torch::NoGradGuard no_grad;
+      ours->weight.uniform_(0.5, 1.5);
+      ours->bias.normal_();
+      ours->running_mean.normal_();
+      ours->running_var.uniform_(0.5, 2);
+      ref->weight.copy_(ours->weight);
+      ref->bias.copy_(ours->bias);
+      ref->running_mean.copy_(ours->running_mean);
+      ref->running_var.copy_(ours->running_var);
+    }
+    const double rtol = type == torch::kFloat ? 1e-5 : 1e-12, atol = type == torch::kFloat ? 1e-6 : 1e-13;
+    for (int step = 0; step < 2; ++step) {  // the second step of a cumulative average weighs by 1/2
+      const torch::Tensor x = (torch::randn({301, c}) * 3 + 2).to(type);
+      torch::Tensor a, b, mean, invstd;
+      {
+        torch::NoGradGuard no_grad;
+        const double factor = count_batch_norm_batch(ours);
+        const BatchNormBatch got = batch_norm_batch(x, ours->weight, ours->bias, ours->running_mean,
+                                                    ours->running_var, factor, ours->options.eps());
+        EXPECT_EQ(got.rows, 301);
+        a = got.a, b = got.b, mean = got.mean, invstd = got.invstd;
+        ref(x);  // the training step's running statistics
+      }
+      const torch::Tensor xd = x.to(torch::kDouble);
+      const torch::Tensor want_mean = xd.mean(0), var = xd.var(0, /*unbiased=*/false);
+      const torch::Tensor want_invstd = torch::rsqrt(var + 1e-3);
+      const torch::Tensor want_a = ours->weight.to(torch::kDouble) * want_invstd;
+      const torch::Tensor want_b = ours->bias.to(torch::kDouble) - want_mean * want_a;
+      EXPECT_EQ(a.scalar_type(), type);
+      EXPECT_TRUE(torch::allclose(mean.to(torch::kDouble), want_mean, rtol, atol));
+      EXPECT_TRUE(torch::allclose(invstd.to(torch::kDouble), want_invstd, rtol, atol));
+      EXPECT_TRUE(torch::allclose(a.to(torch::kDouble), want_a, rtol, atol));
+      EXPECT_TRUE(torch::allclose(b.to(torch::kDouble), want_b, rtol, atol));
+      EXPECT_TRUE(torch::allclose(ours->running_mean, ref->running_mean, rtol, atol));
+      EXPECT_TRUE(torch::allclose(ours->running_var, ref->running_var, rtol, atol));
+      EXPECT_EQ(ours->num_batches_tracked.item<int64_t>(), step + 1);
+    }
+  }
+  torch::nn::BatchNorm1d bn(6);
+  const auto run = [&](const torch::Tensor& x) {
+    torch::NoGradGuard no_grad;
+    return batch_norm_batch(x, bn->weight, bn->bias, bn->running_mean, bn->running_var, 0.1, 1e-5);
+  };
+  EXPECT_THROW(run(torch::randn({1, 6})), c10::Error);                           // one row: no variance
+  EXPECT_THROW(run(torch::randn({6, 4}).t()), c10::Error);                       // not contiguous
+  EXPECT_THROW(run(torch::randn({4, 5})), c10::Error);                           // 5 features, not 6
+  EXPECT_THROW(run(torch::randn({4, 6}).to(torch::kBFloat16)), c10::Error);      // bf16 rows
 }
 
 }  // namespace
