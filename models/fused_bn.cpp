@@ -266,22 +266,10 @@ LIFTKIT_BN_KERNELS(_f, float)
 LIFTKIT_BN_KERNELS(_bf, Bf16Bits)
 #undef LIFTKIT_BN_KERNELS
 
-// Dispatch: float and bf16 go to the cloned kernels, double (tests) to the plain templates.
-#define LIFTKIT_BN_DISPATCH(NAME)                         \
-  template <typename S, typename... A>                    \
-  void run_##NAME(const S* x, A... a) {                   \
-    if constexpr (std::is_same_v<S, float>)               \
-      NAME##_f(x, a...);                                  \
-    else if constexpr (std::is_same_v<S, Bf16Bits>)       \
-      NAME##_bf(x, a...);                                 \
-    else                                                  \
-      NAME<S>(x, a...);                                   \
-  }
-LIFTKIT_BN_DISPATCH(col_sum)
-LIFTKIT_BN_DISPATCH(bn_forward)
-LIFTKIT_BN_DISPATCH(bn_backward_sums)
-LIFTKIT_BN_DISPATCH(bn_backward_input)
-#undef LIFTKIT_BN_DISPATCH
+LIFTKIT_CLONE_DISPATCH(col_sum)
+LIFTKIT_CLONE_DISPATCH(bn_forward)
+LIFTKIT_CLONE_DISPATCH(bn_backward_sums)
+LIFTKIT_CLONE_DISPATCH(bn_backward_input)
 
 // Sums `v` across ranks in place through the installed all-reduce.
 void all_reduce_sum_doubles(const AllReduceSum& sync, std::vector<double>& v) {

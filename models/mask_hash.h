@@ -127,6 +127,21 @@ inline torch::ScalarType compute_type(torch::ScalarType type) {
   return type == torch::kBFloat16 ? torch::kFloat : type;
 }
 
+// LIFTKIT_CLONE_DISPATCH(NAME) defines run_NAME<S>(args...) for a kernel written once as the
+// always-inline template NAME<S> and compiled by LIFTKIT_SIMD_CLONES as NAME_f (float) and,
+// where its file declares one, NAME_bf (bf16 storage): float and bf16 go to the clones,
+// double (the tests' finite differences) to the template itself.
+#define LIFTKIT_CLONE_DISPATCH(NAME)                                            \
+  template <typename S, typename... A>                                          \
+  void run_##NAME(A... args) {                                                  \
+    if constexpr (std::is_same_v<S, float>)                                     \
+      NAME##_f(args...);                                                        \
+    else if constexpr (std::is_same_v<S, ::liftkit::models::detail::Bf16Bits>)  \
+      NAME##_bf(args...);                                                       \
+    else                                                                        \
+      NAME<S>(args...);                                                         \
+  }
+
 // The seed travels through IValue as int64; the bits are what matter.
 inline int64_t seed_bits(uint64_t s) { return static_cast<int64_t>(s); }
 

@@ -367,6 +367,20 @@ int64_t grain(int64_t v, int64_t c) { return std::max<int64_t>(1, 32768 / std::m
 // not depend on the thread count or on which thread ran which chunk.
 int64_t reduction_chunks(int64_t n) { return std::max<int64_t>(1, std::min<int64_t>(n, 64)); }
 
+// The backwards' loop: body(k, n0, n1, scratch) for each chunk k of reduction_chunks(n), graphs
+// n0..n1, in parallel over the chunks, with `scratch_size` elements of T per task.
+template <typename T, typename Body>
+void for_each_reduction_chunk(int64_t n, int64_t scratch_size, const Body& body) {
+  const int64_t chunks = reduction_chunks(n), per_chunk = (n + chunks - 1) / chunks;
+  at::parallel_for(0, chunks, 1, [&](int64_t k0, int64_t k1) {
+    std::vector<T> scratch(static_cast<size_t>(scratch_size));
+    for (int64_t k = k0; k < k1; ++k) {
+      const int64_t n0 = std::min(n, k * per_chunk), n1 = std::min(n, n0 + per_chunk);
+      body(k, n0, n1, scratch.data());
+    }
+  });
+}
+
 // The forward over all graphs; s, g, a, b empty ([0]) when absent. a, b: [V, C] or [C].
 torch::Tensor run_scaled_forward(const torch::Tensor& m, const torch::Tensor& x, const torch::Tensor& s,
                                  const torch::Tensor& g, const torch::Tensor& a, const torch::Tensor& b) {
@@ -406,7 +420,7 @@ struct MixNodesScaledFn : public torch::autograd::Function<MixNodesScaledFn> {
     const torch::Tensor grad = grads[0].contiguous();
     const int64_t n = x.size(0), v = x.size(1), c = x.size(2);
     const int64_t ms = m.dim() == 2 ? 0 : v * v;
-    const int64_t chunks = reduction_chunks(n), per_chunk = (n + chunks - 1) / chunks;
+    const int64_t chunks = reduction_chunks(n);
     torch::Tensor gx = torch::empty_like(x);
     torch::Tensor gm = torch::empty({n, v, v}, x.options());
     torch::Tensor gs = has_s ? torch::zeros({chunks, v, c}, x.options()) : torch::Tensor();
@@ -421,13 +435,10 @@ struct MixNodesScaledFn : public torch::autograd::Function<MixNodesScaledFn> {
       scalar_t* gmp = gm.data_ptr<scalar_t>();
       scalar_t* gsp = has_s ? gs.data_ptr<scalar_t>() : nullptr;
       scalar_t* ggp = has_g ? gg.data_ptr<scalar_t>() : nullptr;
-      at::parallel_for(0, chunks, 1, [&](int64_t k0, int64_t k1) {
-        std::vector<scalar_t> y(sp ? static_cast<size_t>(v * c) : 0), h(sp ? static_cast<size_t>(v * c) : 0);
-        for (int64_t k = k0; k < k1; ++k) {
-          const int64_t n0 = std::min(n, k * per_chunk), n1 = std::min(n, n0 + per_chunk);
-          scaled_backward_any(mp, ms, xp, sp, gp, dp, gxp, gmp, gsp ? gsp + k * v * c : nullptr,
-                              ggp ? ggp + k * c : nullptr, y.data(), h.data(), n0, n1, v, c);
-        }
+      // Scratch y and h, [V, C] each, where there is a node scale.
+      for_each_reduction_chunk<scalar_t>(n, sp ? 2 * v * c : 0, [&](int64_t k, int64_t n0, int64_t n1, scalar_t* y) {
+        scaled_backward_any(mp, ms, xp, sp, gp, dp, gxp, gmp, gsp ? gsp + k * v * c : nullptr,
+                            ggp ? ggp + k * c : nullptr, y, sp ? y + v * c : nullptr, n0, n1, v, c);
       });
     });
     return {m.dim() == 2 ? gm.sum(0) : gm, gx, has_s ? gs.sum(0) : torch::Tensor(),
@@ -795,7 +806,7 @@ struct GraphConvFn : public torch::autograd::Function<GraphConvFn> {
     const bool intr_scales = ctx->saved_data["intr_scales"].toBool();
     const torch::Tensor grad = grads[0].contiguous();
     const int64_t n = z.size(0), v = z.size(1), c = z.size(2);
-    const int64_t chunks = reduction_chunks(n), per_chunk = (n + chunks - 1) / chunks;
+    const int64_t chunks = reduction_chunks(n);
     const auto opts = z.options();
     torch::Tensor gz = torch::empty_like(z);
     // One accumulator per chunk and parameter, added in chunk order (thread-count independent).
@@ -813,13 +824,10 @@ struct GraphConvFn : public torch::autograd::Function<GraphConvFn> {
       auto acc = [](torch::Tensor& t, int64_t k, int64_t size) {
         return t.numel() > 0 ? t.data_ptr<scalar_t>() + k * size : nullptr;
       };
-      at::parallel_for(0, chunks, 1, [&](int64_t k0, int64_t k1) {
-        std::vector<scalar_t> scratch(static_cast<size_t>(graph_scratch(v, c)));
-        for (int64_t k = k0; k < k1; ++k) {
-          const int64_t n0 = std::min(n, k * per_chunk), n1 = std::min(n, n0 + per_chunk);
-          graph_conv_backward_any(t, zp, sp, gp, mp, dp, gzp, acc(gs, k, v * c), acc(gg, k, c), acc(gi, k, v * v),
-                                  acc(ga, k, 2 * c), scratch.data(), n0, n1, v, c);
-        }
+      for_each_reduction_chunk<scalar_t>(n, graph_scratch(v, c), [&](int64_t k, int64_t n0, int64_t n1,
+                                                                     scalar_t* scratch) {
+        graph_conv_backward_any(t, zp, sp, gp, mp, dp, gzp, acc(gs, k, v * c), acc(gg, k, c), acc(gi, k, v * v),
+                                acc(ga, k, 2 * c), scratch, n0, n1, v, c);
       });
     });
     auto total = [](const torch::Tensor& t) { return t.numel() > 0 ? t.sum(0) : torch::Tensor(); };
@@ -924,19 +932,9 @@ LIFTKIT_SIMD_CLONES void bn_input_gradient_f(const float* x, float* g, int64_t r
                                              const float* dbeta_n, const float* dgamma_n) {
   bn_input_gradient<float>(x, g, r0, r1, c, mean, invstd, k, dbeta_n, dgamma_n);
 }
-// run_NAME<T>(args): float to NAME's clones (NAME_f), double (tests) to the plain template.
-#define LIFTKIT_FLOAT_CLONE_DISPATCH(NAME)     \
-  template <typename T, typename... A>         \
-  void run_##NAME(A... args) {                 \
-    if constexpr (std::is_same_v<T, float>)    \
-      NAME##_f(args...);                       \
-    else                                       \
-      NAME<T>(args...);                        \
-  }
-LIFTKIT_FLOAT_CLONE_DISPATCH(attention_layer_forward)
-LIFTKIT_FLOAT_CLONE_DISPATCH(attention_layer_backward)
-LIFTKIT_FLOAT_CLONE_DISPATCH(bn_input_gradient)
-#undef LIFTKIT_FLOAT_CLONE_DISPATCH
+LIFTKIT_CLONE_DISPATCH(attention_layer_forward)  // float clones only: bf16 rows take the composition
+LIFTKIT_CLONE_DISPATCH(attention_layer_backward)
+LIFTKIT_CLONE_DISPATCH(bn_input_gradient)
 
 struct FrameAttentionLayerFn : public torch::autograd::Function<FrameAttentionLayerFn> {
   // x: rows [N V, C] of N graphs of V frames; intrinsic empty [0] when off.
@@ -980,7 +978,7 @@ struct FrameAttentionLayerFn : public torch::autograd::Function<FrameAttentionLa
     const int64_t count = ctx->saved_data["rows"].toInt();
     const torch::Tensor grad = grads[0].to(x.scalar_type()).contiguous();
     const int64_t rows = x.size(0), c = x.size(1), v = m.size(1), n = m.size(0);
-    const int64_t chunks = reduction_chunks(n), per_chunk = (n + chunks - 1) / chunks;
+    const int64_t chunks = reduction_chunks(n);
     const auto opts = x.options();
     torch::Tensor gx = torch::empty_like(x);  // dL/d xn, then dL/dx in place
     torch::Tensor gi = torch::zeros({intrinsic.numel() > 0 ? chunks : 0, v, v}, opts);
@@ -996,15 +994,12 @@ struct FrameAttentionLayerFn : public torch::autograd::Function<FrameAttentionLa
       const scalar_t *meanp = mean.data_ptr<scalar_t>(), *invp = invstd.data_ptr<scalar_t>();
       scalar_t* gxp = gx.data_ptr<scalar_t>();
       const auto scale = static_cast<scalar_t>(1.0 / (1.0 - p));
-      at::parallel_for(0, chunks, 1, [&](int64_t k0, int64_t k1) {
-        std::vector<scalar_t> scratch(static_cast<size_t>(2 * v * c + graph_scratch(v, c)));
-        for (int64_t k = k0; k < k1; ++k) {
-          const int64_t n0 = std::min(n, k * per_chunk), n1 = std::min(n, n0 + per_chunk);
-          scalar_t* gik = gi.numel() > 0 ? gi.data_ptr<scalar_t>() + k * v * v : nullptr;
-          run_attention_layer_backward<scalar_t>(t, xp, ap, bp, meanp, invp, yp, dp, scale, mp, gxp, gik,
-                                                 ga.data_ptr<scalar_t>() + k * 2 * c, &acc[k * 2 * c],
-                                                 scratch.data(), n0, n1, v, c);
-        }
+      for_each_reduction_chunk<scalar_t>(n, 2 * v * c + graph_scratch(v, c), [&](int64_t k, int64_t n0, int64_t n1,
+                                                                                 scalar_t* scratch) {
+        scalar_t* gik = gi.numel() > 0 ? gi.data_ptr<scalar_t>() + k * v * v : nullptr;
+        run_attention_layer_backward<scalar_t>(t, xp, ap, bp, meanp, invp, yp, dp, scale, mp, gxp, gik,
+                                               ga.data_ptr<scalar_t>() + k * 2 * c, &acc[k * 2 * c], scratch, n0, n1,
+                                               v, c);
       });
       std::vector<double> sums(static_cast<size_t>(2 * c), 0.0);  // chunk order
       for (int64_t k = 0; k < chunks; ++k)
