@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <tuple>
+
 #include "models/layers.h"
 #include "models/model.h"
 #include "models/precision.h"
@@ -19,6 +21,12 @@ torch::Tensor f32(const torch::Tensor& t) { return t.to(torch::kFloat); }
 double relative_error(const torch::Tensor& a, const torch::Tensor& b) {
   const torch::Tensor bd = b.to(torch::kDouble);
   return (a.to(torch::kDouble) - bd).abs().max().item<double>() / bd.abs().max().item<double>();
+}
+
+// |a - b| relative to |b| (Frobenius norms).
+double norm_relative_error(const torch::Tensor& a, const torch::Tensor& b) {
+  const torch::Tensor bd = b.to(torch::kDouble);
+  return ((a.to(torch::kDouble) - bd).norm() / bd.norm()).item<double>();
 }
 
 TEST(Bf16Precision, ParsesBothNamesAndRefusesOthers) {
@@ -142,7 +150,11 @@ TEST(Bf16Kernels, DilatedConvRowsUnderAutocastIsCloseToFp32Conv1d) {
     ASSERT_EQ(got.size(0), b * t_out * r);
     const torch::Tensor got_cf =
         f32(got).view({b, t_out, r, c_out}).permute({0, 2, 3, 1}).reshape({b * r, c_out, t_out});
-    EXPECT_LT(relative_error(got_cf, want), 2e-2);
+    // Bounds about twice what the same ops give in python3-torch (0.46-0.49% at most, 0.33% in
+    // norm, for the output; 0.20-0.39% and 0.23-0.42% for the gradients): an offset of 0.05
+    // (2.2% in norm) or a scale of 1.01 (1.07%) fails them.
+    EXPECT_LT(relative_error(got_cf, want), 1e-2);
+    EXPECT_LT(norm_relative_error(got_cf, want), 6e-3);
     EXPECT_GT(relative_error(got_cf, want), 0.0);  // bf16 really ran
     const torch::Tensor g = torch::randn(want.sizes());
     (got_cf * g).sum().backward();
@@ -150,9 +162,11 @@ TEST(Bf16Kernels, DilatedConvRowsUnderAutocastIsCloseToFp32Conv1d) {
     ASSERT_EQ(x.grad().scalar_type(), torch::kFloat);
     ASSERT_EQ(weight.grad().scalar_type(), torch::kFloat);
     ASSERT_EQ(bias.grad().scalar_type(), torch::kFloat);
-    EXPECT_LT(relative_error(x.grad(), xf.grad()), 2e-2);
-    EXPECT_LT(relative_error(weight.grad(), wf.grad()), 2e-2);
-    EXPECT_LT(relative_error(bias.grad(), bf.grad()), 2e-2);
+    for (const auto& [name, ours, fp32] : {std::tuple{"x", x.grad(), xf.grad()}, std::tuple{"weight", weight.grad(), wf.grad()},
+                                           std::tuple{"bias", bias.grad(), bf.grad()}}) {
+      EXPECT_LT(relative_error(ours, fp32), 1e-2) << name;
+      EXPECT_LT(norm_relative_error(ours, fp32), 8e-3) << name;
+    }
   }
 }
 
