@@ -2,6 +2,8 @@
 // models and export test mains call configure_cpu_memory() first thing.
 #pragma once
 
+#include <cstdint>
+
 namespace liftkit::models {
 
 // 1. Freed activation blocks (tens to hundreds of MB each) stay in the heap for the next
@@ -21,5 +23,17 @@ void configure_cpu_memory();
 
 // Whether configure_cpu_memory() installed the huge-page advice in this process.
 bool huge_pages_advised();
+
+// LibTorch's CPU tensor storage allocated since configure_cpu_memory() (malloc's usable
+// size of each block): the bytes live now and the most live at once. VmHWM also counts the
+// code, the data set, other buffers (oneDNN's scratch, std containers) and the
+// never-trimmed heap's free gaps, which move with the heap's layout: the same binary's
+// bench train peak differs by up to ~14% with the binary's path (docs/scaling.md, "Where it
+// stands (stop 41)"). This peak does not, so it is the one to compare code changes by.
+struct CpuTensorMemory {
+  int64_t live_bytes = 0;
+  int64_t peak_bytes = 0;
+};
+CpuTensorMemory cpu_tensor_memory();
 
 }  // namespace liftkit::models

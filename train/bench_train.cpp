@@ -21,6 +21,7 @@
 #include "core/paths.h"
 #include "data/sampler.h"
 #include "models/layers.h"
+#include "models/memory.h"
 #include "models/precision.h"
 #include "train/semi_supervised.h"
 #include "train/step.h"
@@ -63,6 +64,7 @@ BenchTrainResult summarise(const Lane& lane, const std::vector<double>& sampler_
   if (!lane.terms_ms.empty()) r.unlabeled_terms_ms = core::median(lane.terms_ms);
   r.gflop_per_s = 3.0 * flops * r.samples_per_s * 1e-9;
   r.peak_rss_mib = core::proc_status_mib("VmHWM");
+  r.peak_tensor_mib = static_cast<double>(models::cpu_tensor_memory().peak_bytes) / (1024.0 * 1024.0);
   return r;
 }
 
@@ -232,6 +234,10 @@ BenchTrainReport bench_train(const RunConfig& config, const data::Dataset& datas
     print(report.result, "");
   }
   out << fmt::format("peak memory (VmHWM): {:.0f} MiB\n", report.result.peak_rss_mib);
+  if (report.result.peak_tensor_mib > 0)
+    out << fmt::format("peak tensor memory: {:.0f} MiB (CPU tensors live at once; VmHWM adds code, data, other "
+                       "buffers and the heap's free gaps)\n",
+                       report.result.peak_tensor_mib);
   out << fmt::format("page faults per timed step: {:.0f} (4 KiB pages mapped afresh: {:.1f} MiB)\n",
                      report.page_faults_per_step, report.page_faults_per_step * 4.0 / 1024.0);
   if (!options.profile.empty())

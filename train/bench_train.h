@@ -35,6 +35,7 @@ struct BenchTrainResult {
   double unlabeled_terms_ms = 0;    // semi-supervised: forward of the projection + bone terms (median)
   double gflop_per_s = 0;           // 3 x training_flops_per_frame x samples/s (pose model)
   double peak_rss_mib = 0;          // VmHWM of this process
+  double peak_tensor_mib = 0;       // models::cpu_tensor_memory()'s peak (0 if not counted)
 };
 
 // With train.precision = "bf16", fp32 and bf16 side by side: two identically initialised

@@ -120,6 +120,11 @@ class PrecisionTest(ClassTempDir, ExitCodeAssertions, unittest.TestCase):
         self.assertTrue(faults and peak, r.stdout)
         self.assertAlmostEqual(float(faults.group(2)), int(faults.group(1)) * 4 / 1024, delta=0.06)
         self.assertLess(int(faults.group(1)) * 4 / 1024, int(peak.group(1)))
+        # The CPU tensors' peak (counted by the allocator): some, and within VmHWM.
+        tensors = re.search(r"^peak tensor memory: (\d+) MiB \(CPU tensors live at once", r.stdout, re.M)
+        self.assertTrue(tensors, r.stdout)
+        self.assertGreater(int(tensors.group(1)), 0)
+        self.assertLess(int(tensors.group(1)), int(peak.group(1)))
 
     # --profile: a Chrome trace (a JSON list of complete events) with one scope per timed
     # step and precision, holding the step's GEMMs; an unwritable path is an error naming it.

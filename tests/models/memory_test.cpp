@@ -1,5 +1,6 @@
 // configure_cpu_memory (models/memory.h), which test_main.cpp calls as cli/main.cpp does:
-// LibTorch's large CPU tensors are advised as transparent huge pages.
+// LibTorch's large CPU tensors are advised as transparent huge pages, and the CPU tensors'
+// live bytes are counted.
 #include <c10/core/CPUAllocator.h>
 #include <gtest/gtest.h>
 #include <torch/torch.h>
@@ -70,4 +71,38 @@ TEST(CpuMemory, LargeTensorsGetHugePages) {
       << vm_flags_at(reinterpret_cast<const void*>(page));
   EXPECT_TRUE(has_flag(vm_flags_at(reinterpret_cast<const void*>(page + 30 * huge)), "hg"));  // its last whole one
   EXPECT_EQ(big.sum().item<double>(), static_cast<double>(int64_t{16} << 20));
+}
+
+// cpu_tensor_memory counts each block from its allocation to its free: tensors large (the
+// huge-page path) and small, the raw_allocate / raw_deallocate path, and the peak of two at once.
+TEST(CpuMemory, TensorBytesAreCountedWhileLiveAndAtTheirPeak) {
+  using liftkit::models::cpu_tensor_memory;
+  const auto before = cpu_tensor_memory();
+  const int64_t n = int64_t{16} << 20;  // floats: 64 MiB
+  {
+    const torch::Tensor a = torch::empty({n});
+    const auto with_a = cpu_tensor_memory();
+    EXPECT_GE(with_a.live_bytes - before.live_bytes, 4 * n);
+    EXPECT_LT(with_a.live_bytes - before.live_bytes, 4 * n + 4096);  // malloc's rounding only
+    EXPECT_GE(with_a.peak_bytes, with_a.live_bytes);
+    {
+      const torch::Tensor b = torch::empty({n});
+      const torch::Tensor small = torch::empty({10});
+      const auto with_all = cpu_tensor_memory();
+      EXPECT_GE(with_all.live_bytes - with_a.live_bytes, 4 * n + 40);
+      EXPECT_GE(with_all.peak_bytes, before.live_bytes + 8 * n + 40);
+      const torch::Tensor view = b.narrow(0, 0, 100);  // a view allocates nothing
+      EXPECT_EQ(cpu_tensor_memory().live_bytes, with_all.live_bytes);
+    }
+    EXPECT_EQ(cpu_tensor_memory().live_bytes, with_a.live_bytes);
+  }
+  const auto after = cpu_tensor_memory();
+  EXPECT_EQ(after.live_bytes, before.live_bytes);
+  EXPECT_GE(after.peak_bytes, before.live_bytes + 8 * n);  // the peak stays
+
+  c10::Allocator* allocator = c10::GetCPUAllocator();
+  void* raw = allocator->raw_allocate(size_t{1} << 20);
+  EXPECT_GE(cpu_tensor_memory().live_bytes - before.live_bytes, int64_t{1} << 20);
+  allocator->raw_deallocate(raw);
+  EXPECT_EQ(cpu_tensor_memory().live_bytes, before.live_bytes);
 }
