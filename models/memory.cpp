@@ -49,9 +49,8 @@ class HugePageAllocator final : public c10::Allocator {
     }
     void* p = block.get();
     if (!counts_ || p == nullptr || block.get_context() != p || block.get_deleter() != g_base_deleter) return block;
-    const int64_t live =
-        g_live.fetch_add(static_cast<int64_t>(malloc_usable_size(p)), std::memory_order_relaxed) +
-        static_cast<int64_t>(malloc_usable_size(p));
+    const auto size = static_cast<int64_t>(malloc_usable_size(p));
+    const int64_t live = g_live.fetch_add(size, std::memory_order_relaxed) + size;
     int64_t peak = g_peak.load(std::memory_order_relaxed);
     while (live > peak && !g_peak.compare_exchange_weak(peak, live, std::memory_order_relaxed)) {
     }
