@@ -19,6 +19,7 @@
 #include "core/error.h"
 #include "models/precision.h"
 #include "tests/models/gradcheck.h"
+#include "tests/models/model_test_util.h"
 
 namespace liftkit::models {
 namespace {
@@ -732,11 +733,8 @@ TEST(FusedBatchNorm, BatchStatisticsEqualTheirDefinition) {
       ours->bias.normal_();
       ours->running_mean.normal_();
       ours->running_var.uniform_(0.5, 2);
-      ref->weight.copy_(ours->weight);
-      ref->bias.copy_(ours->bias);
-      ref->running_mean.copy_(ours->running_mean);
-      ref->running_var.copy_(ours->running_var);
     }
+    ASSERT_TRUE(test::copy_state(*ours, *ref));
     const double rtol = type == torch::kFloat ? 1e-5 : 1e-12, atol = type == torch::kFloat ? 1e-6 : 1e-13;
     for (int step = 0; step < 2; ++step) {  // the second step of a cumulative average weighs by 1/2
       const torch::Tensor x = (torch::randn({301, c}) * 3 + 2).to(type);
