@@ -17,7 +17,7 @@ constexpr size_t kAdviseFrom = size_t{4} << 20;
 
 // The bytes of the blocks below that are live, and the most at once.
 std::atomic<int64_t> g_live{0}, g_peak{0};
-// The base allocator's deleter, which the counting one ends in.
+// The base allocator's deleter, which the counting one ends in; nullptr: nothing is counted.
 c10::DeleterFnPtr g_base_deleter = nullptr;
 
 void count_free(void* p) {
@@ -34,9 +34,7 @@ void count_free(void* p) {
 // posix_memalign, the block as its own context); otherwise nothing is counted.
 class HugePageAllocator final : public c10::Allocator {
  public:
-  explicit HugePageAllocator(c10::Allocator* base) : base_(base), counts_(base->raw_deleter() != nullptr) {
-    if (counts_) g_base_deleter = base->raw_deleter();
-  }
+  explicit HugePageAllocator(c10::Allocator* base) : base_(base) { g_base_deleter = base->raw_deleter(); }
 
   c10::DataPtr allocate(size_t n) const override {
     c10::DataPtr block = base_->allocate(n);
@@ -48,7 +46,8 @@ class HugePageAllocator final : public c10::Allocator {
       if (last > first) madvise(reinterpret_cast<void*>(first), last - first, MADV_HUGEPAGE);
     }
     void* p = block.get();
-    if (!counts_ || p == nullptr || block.get_context() != p || block.get_deleter() != g_base_deleter) return block;
+    if (!g_base_deleter || p == nullptr || block.get_context() != p || block.get_deleter() != g_base_deleter)
+      return block;
     const auto size = static_cast<int64_t>(malloc_usable_size(p));
     const int64_t live = g_live.fetch_add(size, std::memory_order_relaxed) + size;
     int64_t peak = g_peak.load(std::memory_order_relaxed);
@@ -57,11 +56,10 @@ class HugePageAllocator final : public c10::Allocator {
     block.release_context();
     return c10::DataPtr(p, p, &count_free, block.device());
   }
-  c10::DeleterFnPtr raw_deleter() const override { return counts_ ? &count_free : base_->raw_deleter(); }
+  c10::DeleterFnPtr raw_deleter() const override { return g_base_deleter ? &count_free : base_->raw_deleter(); }
 
  private:
   c10::Allocator* base_;
-  bool counts_;
 };
 
 bool g_advised = false;
